@@ -1,0 +1,194 @@
+"""Configs: keyword-only dataclasses filled from YAML presets and ``key=value`` overrides.
+
+Every config class is a ``@dataclass(kw_only=True, frozen=True)`` whose fields carry SI units in
+their docstrings and whose ``__post_init__`` validates values, raising :class:`ConfigError` with
+the field named. YAML files in ``configs/`` hold only values (read with ``yaml.safe_load``).
+
+Example:
+    >>> from softact.retarget import RetargetConfig
+    >>> cfg = load_config(RetargetConfig, "configs/retarget.yaml", ["stage2.delta_max=0.01"])
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import types
+import typing
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+from softact.errors import ConfigError
+
+C = TypeVar("C")
+
+
+def config_from_dict(cls: type[C], data: Mapping[str, Any] | None, *, source: str = "config") -> C:
+    """Build config ``cls`` from a (possibly nested) mapping.
+
+    Args:
+        cls: A dataclass type; nested dataclass fields are filled from nested mappings.
+        data: Field values; missing fields keep their defaults.
+        source: Where the values came from, for error messages (a file name or "overrides").
+
+    Raises:
+        ConfigError: Unknown field, or a value of the wrong type, or a failed validation.
+    """
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{source}: expected a mapping of fields for {cls.__name__}, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(f"{source}: unknown field(s) {unknown} for {cls.__name__}; known: {sorted(fields)}")
+    kwargs: dict[str, Any] = {}
+    for name, value in data.items():
+        kwargs[name] = _coerce(hints[name], value, f"{source}: {cls.__name__}.{name}")
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{source}: {cls.__name__}: {exc}") from exc
+
+
+def _coerce(tp: Any, value: Any, where: str) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if dataclasses.is_dataclass(value):
+            return value
+        return config_from_dict(tp, value, source=where.split(":")[0])
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _coerce(arg, value, where)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(f"{where}: {value!r} matches none of {tp}")
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: expected a list, got {value!r}")
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(args[0], v, where) for v in value)
+        if args and len(args) != len(value):
+            raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}")
+        return tuple(_coerce(a, v, where) for a, v in zip(args, value)) if args else tuple(value)
+    if origin is typing.Literal:
+        if value not in typing.get_args(tp):
+            raise ConfigError(f"{where}: expected one of {typing.get_args(tp)}, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true/false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    return value
+
+
+def config_to_dict(cfg: Any) -> dict[str, Any]:
+    """Return a config as plain nested dicts/lists (JSON and YAML serialisable)."""
+
+    def conv(v: Any) -> Any:
+        if dataclasses.is_dataclass(v):
+            return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, (list, tuple)):
+            return [conv(x) for x in v]
+        return v
+
+    return conv(cfg)
+
+
+def parse_overrides(overrides: Iterable[str]) -> dict[str, Any]:
+    """Parse ``a.b=value`` strings (values read as YAML scalars) into a nested dict.
+
+    Raises:
+        ConfigError: An override without ``=``.
+    """
+    out: dict[str, Any] = {}
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r}: expected KEY=VALUE (e.g. stage2.delta_max=0.01)")
+        key, raw = item.split("=", 1)
+        value = yaml.safe_load(raw) if raw.strip() else ""
+        node = out
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {item!r}: {part} is not a group of fields")
+        node[parts[-1]] = value
+    return out
+
+
+def _merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for key, value in extra.items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
+            merged[key] = _merge(dict(merged[key]), value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def load_config(
+    cls: type[C], path: str | os.PathLike[str] | None = None, overrides: Iterable[str] = ()
+) -> C:
+    """Load config ``cls`` from an optional YAML file, then apply ``key=value`` overrides.
+
+    Args:
+        cls: The config dataclass.
+        path: YAML file holding field values (``yaml.safe_load``); None for defaults.
+        overrides: Strings like ``"stage2.delta_max=0.01"``.
+
+    Raises:
+        ConfigError: Unreadable or malformed file, unknown field, or invalid value.
+    """
+    data: dict[str, Any] = {}
+    source = "defaults"
+    if path is not None:
+        source = str(path)
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read config file ({exc.strerror})") from exc
+        try:
+            loaded = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{path}: not valid YAML ({exc})") from exc
+        if loaded is not None and not isinstance(loaded, Mapping):
+            raise ConfigError(f"{path}: expected a mapping of fields at the top level")
+        data = dict(loaded or {})
+    extra = parse_overrides(overrides)
+    if extra:
+        data = _merge(data, extra)
+        source = f"{source} + overrides"
+    return config_from_dict(cls, data, source=source)
+
+
+def require(cond: bool, field: str, message: str) -> None:
+    """Raise :class:`ConfigError` naming ``field`` unless ``cond`` holds (for ``__post_init__``)."""
+    if not cond:
+        raise ConfigError(f"{field}: {message}")

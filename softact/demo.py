@@ -1,0 +1,248 @@
+"""The ``softact-demo/1`` virtual human demonstration format (see ``docs/demo-format.md``).
+
+A demo is an ``.npz`` archive in SI units, world frame, z up. :func:`load_demo` checks every key,
+dtype, shape, finiteness and index range; a failure raises :class:`~softact.errors.InputError`
+naming the file, the key and what was expected. :func:`save_demo` validates, then writes
+atomically.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from softact.errors import InputError
+from softact.fileio import save_npz_atomic
+
+FORMAT = "softact-demo/1"
+FINGER_NAMES = ("thumb", "index", "middle", "ring", "little")
+"""Finger labels 0..4; −1 marks palm/wrist."""
+
+
+@dataclass(kw_only=True, eq=False)
+class Demo:
+    """A virtual human demonstration. Shapes: T frames, V hand vertices, F faces, J joints, K contacts."""
+
+    fps: float
+    """Frame rate, 1/s."""
+    hand_faces: np.ndarray
+    """``(F, 3)`` int: vertex indices of each triangle (fixed topology)."""
+    hand_vertices: np.ndarray
+    """``(T, V, 3)`` float: hand surface vertices per frame, m."""
+    joints: np.ndarray
+    """``(T, J, 3)`` float: skeleton joint positions, m."""
+    joint_parents: np.ndarray
+    """``(J,)`` int: parent joint index, −1 for the root."""
+    joint_finger: np.ndarray
+    """``(J,)`` int: finger label (0..4) of the bone ending at the joint, −1 for wrist/palm."""
+    fingertip_joints: np.ndarray
+    """``(5,)`` int: joint index of each fingertip, thumb to little."""
+    wrist_pose: np.ndarray
+    """``(T, 7)`` float: wrist position (m) and unit quaternion (w, x, y, z)."""
+    contact_frame: np.ndarray
+    """``(K,)`` int: frame index of each contact."""
+    contact_point: np.ndarray
+    """``(K, 3)`` float: contact location on the hand surface, m."""
+    contact_force: np.ndarray
+    """``(K, 3)`` float: force applied to the hand at the contact, N."""
+    vertex_finger: np.ndarray | None = None
+    """``(V,)`` int or None: finger label per vertex (0..4, −1 palm)."""
+    object_pose: np.ndarray | None = None
+    """``(T, 7)`` float or None: object position (m) and unit quaternion (w, x, y, z)."""
+    object_vertices: np.ndarray | None = None
+    """``(Vo, 3)`` float or None: object mesh in its own frame, m."""
+    object_faces: np.ndarray | None = None
+    """``(Fo, 3)`` int or None: object triangles."""
+    task: str | None = None
+    """Free-text task name (e.g. ``"power_grasp_cylinder"``)."""
+    extras: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    """Further keys found in the file (kept, not interpreted; e.g. ``object_mass``)."""
+
+    @property
+    def num_frames(self) -> int:
+        """Number of frames ``T``."""
+        return int(self.hand_vertices.shape[0])
+
+    @property
+    def num_vertices(self) -> int:
+        """Number of hand vertices ``V``."""
+        return int(self.hand_vertices.shape[1])
+
+    @property
+    def duration(self) -> float:
+        """Length of the demo, s."""
+        return self.num_frames / self.fps
+
+    def contacts_at(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        """Contact points ``(k, 3)`` and forces ``(k, 3)`` of one frame."""
+        mask = self.contact_frame == frame
+        return self.contact_point[mask], self.contact_force[mask]
+
+    def to_arrays(self) -> dict[str, Any]:
+        """The archive contents, ready for :func:`save_demo`."""
+        out: dict[str, Any] = {"format": np.array(FORMAT), "fps": np.array(float(self.fps))}
+        for f in dataclasses.fields(self):
+            if f.name in ("fps", "extras"):
+                continue
+            value = getattr(self, f.name)
+            if value is None:
+                continue
+            out[f.name] = np.array(value) if f.name == "task" else value
+        out.update(self.extras)
+        return out
+
+
+_INT_KEYS = ("hand_faces", "joint_parents", "joint_finger", "fingertip_joints", "contact_frame", "vertex_finger", "object_faces")
+_REQUIRED = (
+    "format", "fps", "hand_faces", "hand_vertices", "joints", "joint_parents", "joint_finger",
+    "fingertip_joints", "wrist_pose", "contact_frame", "contact_point", "contact_force",
+)
+
+
+class _Checker:
+    """Collects the archive and raises errors that name the file and key."""
+
+    def __init__(self, arrays: dict[str, np.ndarray], source: str) -> None:
+        self.arrays = arrays
+        self.source = source
+
+    def fail(self, key: str, message: str) -> None:
+        raise InputError(f"{self.source}: key '{key}': {message}")
+
+    def get(self, key: str, shape: tuple[int | str | None, ...], kind: str, *, sizes: dict[str, int]) -> np.ndarray:
+        """Fetch ``key`` checking dtype kind ('int' or 'float'), rank and named sizes."""
+        a = self.arrays[key]
+        spec = "[" + ",".join(str(s) for s in shape) + "]"
+        if kind == "int":
+            if a.dtype.kind not in "iu":
+                self.fail(key, f"expected integer array {spec}, got dtype {a.dtype}")
+        elif a.dtype.kind not in "fiu" or a.dtype.kind == "b":
+            self.fail(key, f"expected float array {spec}, got dtype {a.dtype}")
+        if a.ndim != len(shape):
+            self.fail(key, f"expected shape {spec}, got {list(a.shape)}")
+        for dim, (want, got) in enumerate(zip(shape, a.shape)):
+            if isinstance(want, int) and want != got:
+                self.fail(key, f"expected shape {spec}, got {list(a.shape)} (axis {dim} must be {want})")
+            if isinstance(want, str):
+                if want in sizes and sizes[want] != got:
+                    self.fail(key, f"expected shape {spec} with {want}={sizes[want]}, got {list(a.shape)}")
+                sizes.setdefault(want, got)
+        if kind == "float":
+            a = a.astype(np.float64)
+            if not np.all(np.isfinite(a)):
+                bad = np.argwhere(~np.isfinite(a))[0].tolist()
+                self.fail(key, f"non-finite value (NaN or inf) at index {bad}")
+        else:
+            a = a.astype(np.int64)
+        return a
+
+    def index_range(self, key: str, a: np.ndarray, lo: int, hi: int, what: str) -> None:
+        if a.size and (a.min() < lo or a.max() >= hi):
+            bad = int(a[(a < lo) | (a >= hi)][0])
+            self.fail(key, f"index {bad} out of range: expected {what} in [{lo}, {hi - 1}]")
+
+
+def validate_arrays(arrays: dict[str, np.ndarray], source: str = "<demo>") -> Demo:
+    """Check a dict of arrays against ``softact-demo/1`` and build a :class:`Demo`.
+
+    Raises:
+        InputError: Naming ``source``, the key and what was expected.
+    """
+    ck = _Checker(arrays, source)
+    for key in _REQUIRED:
+        if key not in arrays:
+            raise InputError(f"{source}: missing required key '{key}' (format {FORMAT}, see docs/demo-format.md)")
+    fmt = arrays["format"]
+    if fmt.shape != () or str(fmt) != FORMAT:
+        ck.fail("format", f"expected '{FORMAT}', got '{fmt}'")
+    if arrays["fps"].shape != () or arrays["fps"].dtype.kind not in "fiu":
+        ck.fail("fps", f"expected a scalar frame rate (1/s), got {arrays['fps']!r}")
+    fps = float(arrays["fps"])
+    if not np.isfinite(fps) or fps <= 0:
+        ck.fail("fps", f"expected a positive finite frame rate (1/s), got {fps}")
+    n: dict[str, int] = {}
+    verts = ck.get("hand_vertices", ("T", "V", 3), "float", sizes=n)
+    if n["T"] < 1 or n["V"] < 3:
+        ck.fail("hand_vertices", f"expected at least 1 frame and 3 vertices, got shape {list(verts.shape)}")
+    faces = ck.get("hand_faces", ("F", 3), "int", sizes=n)
+    ck.index_range("hand_faces", faces, 0, n["V"], "vertex indices")
+    joints = ck.get("joints", ("T", "J", 3), "float", sizes=n)
+    parents = ck.get("joint_parents", ("J",), "int", sizes=n)
+    ck.index_range("joint_parents", parents, -1, n["J"], "parent joint indices (−1 for the root)")
+    if np.any(parents == np.arange(n["J"])):
+        ck.fail("joint_parents", "a joint cannot be its own parent")
+    jfinger = ck.get("joint_finger", ("J",), "int", sizes=n)
+    ck.index_range("joint_finger", jfinger, -1, 5, "finger labels (0 thumb .. 4 little, −1 palm)")
+    tips = ck.get("fingertip_joints", (5,), "int", sizes=n)
+    ck.index_range("fingertip_joints", tips, 0, n["J"], "joint indices")
+    wrist = ck.get("wrist_pose", ("T", 7), "float", sizes=n)
+    _check_quaternions(ck, "wrist_pose", wrist)
+    cframe = ck.get("contact_frame", ("K",), "int", sizes=n)
+    ck.index_range("contact_frame", cframe, 0, n["T"], "frame indices")
+    cpoint = ck.get("contact_point", ("K", 3), "float", sizes=n)
+    cforce = ck.get("contact_force", ("K", 3), "float", sizes=n)
+    vfinger = None
+    if "vertex_finger" in arrays:
+        vfinger = ck.get("vertex_finger", ("V",), "int", sizes=n)
+        ck.index_range("vertex_finger", vfinger, -1, 5, "finger labels (0 thumb .. 4 little, −1 palm)")
+    opose = overt = oface = None
+    if "object_pose" in arrays:
+        opose = ck.get("object_pose", ("T", 7), "float", sizes=n)
+        _check_quaternions(ck, "object_pose", opose)
+    if "object_vertices" in arrays:
+        overt = ck.get("object_vertices", ("Vo", 3), "float", sizes=n)
+    if "object_faces" in arrays:
+        if overt is None:
+            ck.fail("object_faces", "given without 'object_vertices'")
+        oface = ck.get("object_faces", ("Fo", 3), "int", sizes=n)
+        ck.index_range("object_faces", oface, 0, n["Vo"], "object vertex indices")
+    task = None
+    if "task" in arrays:
+        if arrays["task"].shape != () or arrays["task"].dtype.kind != "U":
+            ck.fail("task", f"expected a string, got {arrays['task']!r}")
+        task = str(arrays["task"])
+    known = set(_REQUIRED) | {"vertex_finger", "object_pose", "object_vertices", "object_faces", "task"}
+    extras = {k: v for k, v in arrays.items() if k not in known}
+    return Demo(
+        fps=fps, hand_faces=faces, hand_vertices=verts, joints=joints, joint_parents=parents,
+        joint_finger=jfinger, fingertip_joints=tips, wrist_pose=wrist, contact_frame=cframe,
+        contact_point=cpoint, contact_force=cforce, vertex_finger=vfinger, object_pose=opose,
+        object_vertices=overt, object_faces=oface, task=task, extras=extras,
+    )
+
+
+def _check_quaternions(ck: _Checker, key: str, pose: np.ndarray) -> None:
+    norm = np.linalg.norm(pose[:, 3:], axis=1)
+    bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-3)
+    if bad.size:
+        ck.fail(key, f"frame {int(bad[0])}: quaternion (w, x, y, z) has norm {norm[bad[0]]:.4f}, expected 1")
+
+
+def load_demo(path: str | os.PathLike[str]) -> Demo:
+    """Read and validate a ``softact-demo/1`` file.
+
+    Raises:
+        InputError: Unreadable file, or any key that fails its check (the message names both).
+    """
+    p = Path(path)
+    try:
+        with np.load(p, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except FileNotFoundError as exc:
+        raise InputError(f"{p}: no such file") from exc
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise InputError(f"{p}: cannot read as a softact-demo/1 .npz archive ({exc})") from exc
+    return validate_arrays(arrays, source=str(p))
+
+
+def save_demo(demo: Demo, path: str | os.PathLike[str]) -> Path:
+    """Validate ``demo`` and write it atomically to ``path``."""
+    arrays = demo.to_arrays()
+    validate_arrays({k: np.asarray(v) for k, v in arrays.items()}, source=str(path))
+    return save_npz_atomic(path, arrays)
