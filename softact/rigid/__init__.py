@@ -1,0 +1,1 @@
+"""Rigid-hand modules: tactile in-hand writing and grasp adaptation."""

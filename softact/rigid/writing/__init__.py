@@ -1,0 +1,7 @@
+"""Rigid-hand tactile in-hand writing: tactile pads, calibration, joint system identification,
+extrinsic pen-tip contact estimation, the writing environment, a compliant wrist and PPO.
+
+The environment runs on :mod:`softact.rigid.writing.sim`, a NumPy rigid-body simulator written
+for this module (not Newton); see ``docs/writing.md`` for why and for the interface a Newton
+backend would implement.
+"""

@@ -1,0 +1,97 @@
+"""Tests of taxel calibration (LM fit with dead zone, CSV errors) and CMA-ES joint-gain fitting."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from softact.errors import InputError
+from softact.rigid.writing.calibration import (
+    fit_taxel,
+    inverse_curve,
+    curve,
+    load_calibration,
+    read_calibration_csv,
+    save_calibration,
+    synthetic_calibration_data,
+)
+from softact.rigid.writing.joints import simulate_joint
+from softact.rigid.writing.sysid import JointRecording, SysIdConfig, excitation_targets, fit_gains, load_recording
+
+
+def test_inverse_curve_inverts_curve_above_the_dead_zone() -> None:
+    """inverse_curve is the inverse of curve above c and zero inside the dead zone."""
+    f = np.linspace(0.2, 1.0, 9)
+    v = inverse_curve(f, 0.1, 1.08, 0.16)
+    np.testing.assert_allclose(curve(v, 0.1, 1.08, 0.16), f, rtol=1e-12)
+    assert inverse_curve(np.array([0.1]), 0.1, 1.08, 0.16)[0] == 0.0
+
+
+def test_fit_recovers_known_parameters_with_outliers(rng: np.random.Generator) -> None:
+    """Noisy presses with outliers give back a, b, c of the paper's taxel 71, and the dead zone helps."""
+    v, f = synthetic_calibration_data(rng, 0.1, 1.08, 0.16, n=80, noise=0.004, outliers=4)
+    fit = fit_taxel(v, f, taxel=71)
+    assert abs(fit.a - 0.1) < 0.01 and abs(fit.b - 1.08) < 0.02 and abs(fit.c - 0.16) < 0.01
+    assert fit.num_outliers >= 4
+    assert fit.error_pct < 1.0 < fit.error_pct_nodz
+
+
+def _write_csv(path: Path, rows: list[str]) -> Path:
+    path.write_text("taxel,voltage,force\n" + "\n".join(rows) + "\n", encoding="utf-8")
+    return path
+
+
+def test_csv_errors_name_file_column_and_row(tmp_path: Path) -> None:
+    """Bad CSVs raise InputError naming the file, the column and the row."""
+    bad = _write_csv(tmp_path / "bad.csv", ["0,100,0.5", "0,abc,0.6"])
+    with pytest.raises(InputError, match=r"bad\.csv: row 3, column 'voltage'"):
+        read_calibration_csv(bad)
+    neg = _write_csv(tmp_path / "neg.csv", ["0,100,-0.5"])
+    with pytest.raises(InputError, match=r"row 2, column 'force'"):
+        read_calibration_csv(neg)
+    nocol = tmp_path / "nocol.csv"
+    nocol.write_text("taxel,volt,force\n0,1,1\n", encoding="utf-8")
+    with pytest.raises(InputError, match="missing column 'voltage'"):
+        read_calibration_csv(nocol)
+    few = _write_csv(tmp_path / "few.csv", ["3,100,0.5", "3,200,0.6"])
+    with pytest.raises(InputError, match="taxel 3"):
+        read_calibration_csv(few)
+
+
+def test_calibration_file_roundtrip(tmp_path: Path, rng: np.random.Generator) -> None:
+    """A saved calibration loads back with the same parameters."""
+    v, f = synthetic_calibration_data(rng, 0.2, 0.9, 0.05, n=40)
+    fit = fit_taxel(v, f, taxel=2)
+    path = save_calibration(tmp_path / "cal.json", [fit])
+    cal = load_calibration(path)
+    assert cal.taxels.tolist() == [2]
+    np.testing.assert_allclose([cal.a[0], cal.b[0], cal.c[0]], [fit.a, fit.b, fit.c])
+
+
+def test_cmaes_recovers_gains_used_to_generate_a_trajectory(rng: np.random.Generator) -> None:
+    """CMA-ES with the Table C1 settings recovers the Table C2 gains of F0_MPP and F1_MPP within 5 %."""
+    cfg = SysIdConfig()
+    dt, n = 0.005, 400
+    targets = excitation_targets(rng, n, 2, dt)
+    truth = [(26.27, 2.37), (49.32, 3.96)]
+    measured = np.stack(
+        [simulate_joint(targets[:, j], 0.0, np.array([kp]), np.array([kd]), cfg.joint_inertia, dt, cfg.substeps)[:, 0] for j, (kp, kd) in enumerate(truth)],
+        axis=1,
+    ) + rng.normal(0.0, 1e-3, (n, 2))
+    fits = fit_gains(JointRecording(t=dt * np.arange(n), target=targets, measured=measured, joint_names=("F0_MPP", "F1_MPP")), cfg)
+    for fit, (kp, kd) in zip(fits, truth):
+        assert abs(fit.kp - kp) / kp < 0.05 and abs(fit.kd - kd) / kd < 0.05
+        assert fit.rms_error < 2e-3
+
+
+def test_recording_errors_name_the_key(tmp_path: Path) -> None:
+    """A recording with a wrongly shaped key is rejected naming that key."""
+    p = tmp_path / "rec.npz"
+    np.savez(p, t=np.arange(10) * 0.01, target=np.zeros((10, 6)), measured=np.zeros((9, 6)))
+    with pytest.raises(InputError, match="'measured'"):
+        load_recording(p)
+    np.savez(p, t=np.array([0.0, 0.1, 0.3, 0.4]), target=np.zeros((4, 1)), measured=np.zeros((4, 1)))
+    with pytest.raises(InputError, match="uniformly"):
+        load_recording(p)

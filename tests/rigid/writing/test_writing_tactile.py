@@ -1,0 +1,130 @@
+"""Tests of the fingertip tactile model: layout, sensor dynamics, threshold, hold, dead zones."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from softact.errors import ConfigError
+from softact.rigid.writing.calibration import TaxelCalibration
+from softact.rigid.writing.tactile import (
+    TactileConfig,
+    TactileProcessor,
+    TaxelSensors,
+    capsule_penetration,
+    taxel_layout,
+)
+
+
+def test_layout_has_128_taxels_on_the_sphere_with_gaps() -> None:
+    """128 taxels lie on the pad sphere, neighbours one pitch apart, leaving gaps between hemispheres."""
+    cfg = TactileConfig()
+    pos, nrm = taxel_layout(cfg)
+    assert pos.shape == (128, 3) and nrm.shape == (128, 3)
+    np.testing.assert_allclose(np.linalg.norm(pos, axis=1), cfg.pad_radius, rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(nrm, axis=1), 1.0, rtol=1e-12)
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + np.eye(128)
+    nearest = d.min(axis=1)
+    assert np.all(nearest > 2 * cfg.taxel_radius)  # dead zones between hemispheres
+    np.testing.assert_allclose(np.median(nearest), cfg.pitch, rtol=0.02)
+
+
+def test_bad_geometry_names_the_field() -> None:
+    """Touching hemispheres (no dead zone) are rejected with the field named."""
+    with pytest.raises(ConfigError, match="taxel_radius"):
+        TactileConfig(pitch=0.0005, taxel_radius=0.0003)
+
+
+def test_sensor_step_response_matches_analytic_second_order() -> None:
+    """A held unit step follows the closed-form underdamped mass–spring–damper response."""
+    cfg = TactileConfig()
+    dt = 1e-4
+    sensors = TaxelSensors(cfg, (1,), dt)
+    m, c, k = cfg.sensor_mass, cfg.sensor_damping, cfg.sensor_stiffness
+    wn = np.sqrt(k / m)
+    zeta = c / (2 * np.sqrt(k * m))
+    wd = wn * np.sqrt(1 - zeta**2)
+    out = np.array([sensors.step(np.array([1.0]))[0] for _ in range(400)])
+    t = dt * np.arange(1, 401)
+    analytic = 1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / np.sqrt(1 - zeta**2) * np.sin(wd * t))
+    np.testing.assert_allclose(out, analytic, atol=1e-9)
+
+
+def _frame(proc: TactileProcessor, readings: np.ndarray, pos: np.ndarray, nrm: np.ndarray):
+    return proc.process(readings[None], pos[None], nrm[None])
+
+
+def test_threshold_mean_position_and_vector_sum() -> None:
+    """Below-threshold taxels are ignored; position is the mean of active taxels, force their vector sum."""
+    cfg = TactileConfig(force_resolution=0.0)
+    pos, nrm = taxel_layout(cfg)
+    proc = TactileProcessor(cfg, (1,))
+    r = np.zeros(128)
+    r[[5, 40]] = [0.3, 0.2]
+    r[77] = 0.5 * cfg.threshold
+    fr = _frame(proc, r, pos, nrm)
+    assert fr.in_contact[0] and fr.active[0].sum() == 2
+    np.testing.assert_allclose(fr.position[0], (pos[5] + pos[40]) / 2)
+    np.testing.assert_allclose(fr.force[0], -(0.3 * nrm[5] + 0.2 * nrm[40]))
+    r2 = np.zeros(128)
+    r2[77] = 0.5 * cfg.threshold
+    fr2 = _frame(TactileProcessor(cfg, (1,)), r2, pos, nrm)
+    assert not fr2.in_contact[0] and fr2.magnitude[0] == 0.0
+
+
+def test_hold_last_valid_position_for_hold_frames() -> None:
+    """After contact vanishes the last position is held exactly ``hold_frames`` frames, then dropped."""
+    cfg = TactileConfig(hold_frames=20)
+    pos, nrm = taxel_layout(cfg)
+    proc = TactileProcessor(cfg, (1,))
+    r = np.zeros(128)
+    r[10] = 0.5
+    first = _frame(proc, r, pos, nrm)
+    zero = np.zeros(128)
+    held = [_frame(proc, zero, pos, nrm) for _ in range(21)]
+    for f in held[:20]:
+        assert f.valid[0] and not f.in_contact[0]
+        np.testing.assert_allclose(f.position[0], first.position[0])
+        assert f.magnitude[0] == 0.0
+    assert not held[20].valid[0]
+    np.testing.assert_allclose(held[20].position[0], 0.0)
+
+
+def test_quantisation_and_scale() -> None:
+    """Forces come out on the quantisation grid times the scale, saturated at the range."""
+    cfg = TactileConfig(force_resolution=0.01, force_scale=2.0, force_range=1.0)
+    proc = TactileProcessor(cfg, (1,))
+    out = proc.condition(np.array([[0.123, 0.456, 3.0]]))
+    np.testing.assert_allclose(out, [[0.24, 0.92, 2.0]])
+
+
+def test_calibrated_dead_zone_silences_small_forces() -> None:
+    """With a calibration, forces inside the dead zone read zero and larger ones come back close."""
+    cfg = TactileConfig()
+    n = cfg.num_taxels
+    cal = TaxelCalibration(taxels=np.arange(n), a=np.full(n, 0.1), b=np.full(n, 1.08), c=np.full(n, 0.16), error_pct=np.zeros(n))
+    proc = TactileProcessor(cfg, (1,), calibration=cal)
+    f = np.zeros((1, n))
+    f[0, 0] = 0.3  # below 0.16 * 2.5 N = 0.4 N
+    f[0, 1] = 1.5
+    out = proc.condition(f)
+    assert out[0, 0] == 0.0
+    assert abs(out[0, 1] - 1.5) < 2e-3
+
+
+def test_capsule_in_a_gap_loads_no_taxel_but_on_a_taxel_does() -> None:
+    """A thin rod pressed shallowly between two taxels loads none (dead zone); over a taxel it loads it."""
+    cfg = TactileConfig(rows=2, cols=1, pitch=0.001, taxel_radius=0.0003, pad_radius=0.01)
+    pos, _ = taxel_layout(cfg)
+    mid = pos.mean(axis=0)
+    normal = mid / np.linalg.norm(mid)
+    across = np.array([0.0, 0.0, 1.0])
+    r_rod = 0.0001
+    depth_into_hemisphere_plane = 0.0002  # rod surface 0.2 mm below the hemisphere tops
+    for centre, expect in ((mid, 0), (pos[0], 1)):
+        n = centre / np.linalg.norm(centre)
+        c = centre + n * (cfg.taxel_radius + r_rod - depth_into_hemisphere_plane)
+        if expect == 0:
+            c = mid + normal * (np.linalg.norm(pos[0] - mid) * 0 + cfg.taxel_radius + r_rod - depth_into_hemisphere_plane)
+        depth, _ = capsule_penetration(pos[None], (c - 0.002 * across)[None], (c + 0.002 * across)[None], r_rod, cfg.taxel_radius)
+        assert (depth[0] > 0).sum() == expect
