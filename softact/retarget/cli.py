@@ -1,0 +1,60 @@
+"""Library side of ``softact retarget`` (the command module only parses arguments)."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from softact.config import load_config
+from softact.demo import load_demo
+from softact.errors import InputError
+from softact.hands.base import SoftHandModel
+from softact.hands.spine import QuasiStaticSpineHand
+from softact.retarget.config import RetargetConfig
+from softact.retarget.pipeline import RetargetTimings, retarget
+from softact.retarget.report import plot_tracking, summary
+
+log = logging.getLogger(__name__)
+
+
+def default_output(demo: str | Path) -> Path:
+    """``<dir>/<name>.retarget.npz`` next to the demo."""
+    p = Path(demo)
+    return p.with_name(f"{p.stem}.retarget.npz")
+
+
+def build_hand(kind: str, cfg: RetargetConfig) -> SoftHandModel:
+    """The robot hand model named on the command line."""
+    if kind == "quasi-static":
+        return QuasiStaticSpineHand(cfg.hand)
+    if kind == "sim":
+        try:
+            from softact.sim import SimSoftHand  # noqa: PLC0415 - heavy (warp, newton)
+        except ImportError as exc:
+            raise InputError(f"--hand sim: the Newton simulator backend is not available ({exc})") from exc
+        return SimSoftHand.from_spine_config(cfg.hand)
+    raise InputError(f"--hand: expected 'quasi-static' or 'sim', got {kind!r}")
+
+
+def run_retarget(
+    *, demo: str, output: str | None, method: str | None, config: str | None, overrides: list[str],
+    hand: str, plot: str | None,
+) -> int:
+    """Load, retarget, print the summary, write the output (and plot) atomically."""
+    extra = list(overrides) + ([f"method={method}"] if method else [])
+    cfg = load_config(RetargetConfig, config, extra)
+    d = load_demo(demo)
+    model = build_hand(hand, cfg)
+    timings: list[RetargetTimings] = []
+    result = retarget(d, model, cfg, demo_path=str(demo), timings=timings)
+    out = Path(output) if output else default_output(demo)
+    result.save(out)
+    print(summary(result))
+    tm = timings[0]
+    print(f"time: stage 1 {1e3 * (tm.surface + tm.stage1):.1f} ms, stage 2 {1e3 * tm.stage2:.1f} ms "
+          f"({1e3 * tm.stage2 / d.num_frames:.3f} ms/frame), {d.duration / tm.total:.0f}x real time")
+    print(f"wrote {out}")
+    if plot:
+        plot_tracking(result, plot)
+        print(f"wrote {plot}")
+    return 0

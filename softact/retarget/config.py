@@ -1,0 +1,102 @@
+"""Configuration of the two-stage retargeter (values in ``configs/retarget.yaml``)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal
+
+from softact.config import require
+from softact.hands.spine import SpineHandConfig
+
+
+@dataclass(kw_only=True, frozen=True)
+class Stage1Config:
+    """Offline force-balanced finger assignment (paper Appendix C)."""
+
+    heat_decay: float = 100.0
+    """λ of the heat kernel exp(−λ d_geo) that diffuses contact forces over the hand, 1/m."""
+    heat_cutoff: float = 1e-4
+    """Kernel values below this are dropped (bounds the Dijkstra search radius to −ln(cutoff)/λ)."""
+    allocation: Literal["force", "uniform"] = "force"
+    """``force``: min-max allocation on the per-finger loads; ``uniform``: every finger load 1
+    (the ablation without force-balanced allocation)."""
+    geodesic_frame: int = 0
+    """Frame whose hand surface defines geodesic distances (articulation is near-isometric)."""
+    workspace_samples: int = 2000
+    """Random actuations per robot finger used to estimate its workspace W_i."""
+    overlap_radius: float = 0.006
+    """A human envelope point lies in W_i when a workspace sample is within this distance, m."""
+    overlap_min_fraction: float = 0.05
+    """W_i ∩ W_r ≠ ∅ when at least this fraction of finger r's aligned envelope lies in W_i."""
+    mismatch_penalty: float = 1.0
+    """β: matching cost added when the workspaces do not overlap, m."""
+    alignment_scale: bool = True
+    """Estimate a scale in the Procrustes alignment (else rigid)."""
+    alignment_angles: int = 24
+    """In-plane rotations tried to initialise the alignment–matching iteration."""
+    alignment_iterations: int = 10
+    """Maximum Procrustes ↔ Hungarian refinement rounds."""
+
+    def __post_init__(self) -> None:
+        require(self.heat_decay > 0, "stage1.heat_decay", f"must be > 0 1/m, got {self.heat_decay}")
+        require(0 < self.heat_cutoff < 1, "stage1.heat_cutoff", f"must be in (0, 1), got {self.heat_cutoff}")
+        require(self.allocation in ("force", "uniform"), "stage1.allocation", f"must be 'force' or 'uniform', got {self.allocation!r}")
+        require(self.geodesic_frame >= 0, "stage1.geodesic_frame", f"must be >= 0, got {self.geodesic_frame}")
+        require(self.workspace_samples >= 10, "stage1.workspace_samples", f"must be >= 10, got {self.workspace_samples}")
+        require(self.overlap_radius > 0, "stage1.overlap_radius", f"must be > 0 m, got {self.overlap_radius}")
+        require(0 < self.overlap_min_fraction <= 1, "stage1.overlap_min_fraction", f"must be in (0, 1], got {self.overlap_min_fraction}")
+        require(self.mismatch_penalty >= 0, "stage1.mismatch_penalty", f"must be >= 0 m, got {self.mismatch_penalty}")
+        require(self.alignment_angles >= 1, "stage1.alignment_angles", f"must be >= 1, got {self.alignment_angles}")
+        require(self.alignment_iterations >= 1, "stage1.alignment_iterations", f"must be >= 1, got {self.alignment_iterations}")
+
+
+@dataclass(kw_only=True, frozen=True)
+class Stage2Config:
+    """Online contact-informed fingertip refinement and tracking (paper Appendix D)."""
+
+    refine: bool = True
+    """Apply the contact pull δ (False: the ablation without Stage 2 refinement)."""
+    contact_decay: float = 50.0
+    """λ of the contact weights w_ij = ‖f_j‖ exp(−λ d_geo(s_i, c_j)), 1/m."""
+    delta_max: float = 0.015
+    """Bound on the fingertip adjustment ‖δ_i‖ in the robot EE frame, m."""
+    epsilon: float = 1e-9
+    """ε in the denominator Σ_j w_ij + ε, N."""
+    tracking_iterations: int = 3
+    """Jacobian torque-control updates per frame (the quasi-static hand settles at once)."""
+    tracking_gain: float = 1.0
+    """Fraction of the fingertip error corrected per update (0, 1]."""
+    damping: float = 0.01
+    """Damped-least-squares damping μ of (J Jᵀ + μ² I), m/(N·m)."""
+    null_space_gain: float = 0.05
+    """Pull of redundant torque toward the rest actuation per update, in the null space of J."""
+
+    def __post_init__(self) -> None:
+        require(self.contact_decay > 0, "stage2.contact_decay", f"must be > 0 1/m, got {self.contact_decay}")
+        require(self.delta_max >= 0, "stage2.delta_max", f"must be >= 0 m, got {self.delta_max}")
+        require(self.epsilon > 0, "stage2.epsilon", f"must be > 0 N, got {self.epsilon}")
+        require(self.tracking_iterations >= 1, "stage2.tracking_iterations", f"must be >= 1, got {self.tracking_iterations}")
+        require(0 < self.tracking_gain <= 1, "stage2.tracking_gain", f"must be in (0, 1], got {self.tracking_gain}")
+        require(self.damping > 0, "stage2.damping", f"must be > 0, got {self.damping}")
+        require(0 <= self.null_space_gain <= 1, "stage2.null_space_gain", f"must be in [0, 1], got {self.null_space_gain}")
+
+
+@dataclass(kw_only=True, frozen=True)
+class RetargetConfig:
+    """Everything ``softact retarget`` needs besides the demo."""
+
+    method: Literal["softact", "kinematic"] = "softact"
+    """``softact``: force-balanced allocation + contact refinement (as configured in stage1/stage2);
+    ``kinematic``: fingertip-position mapping only (no force attribution, no refinement)."""
+    seed: int = 0
+    """Seed of the workspace sampling."""
+    hand: SpineHandConfig = dataclasses.field(default_factory=SpineHandConfig)
+    """The robot hand (quasi-static spine model parameters)."""
+    stage1: Stage1Config = dataclasses.field(default_factory=Stage1Config)
+    """Offline assignment."""
+    stage2: Stage2Config = dataclasses.field(default_factory=Stage2Config)
+    """Online refinement and tracking."""
+
+    def __post_init__(self) -> None:
+        require(self.method in ("softact", "kinematic"), "method", f"must be 'softact' or 'kinematic', got {self.method!r}")

@@ -1,0 +1,141 @@
+"""The ``softact-retarget/1`` output format (documented in ``docs/retarget-format.md``)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from softact.errors import InputError
+from softact.fileio import save_npz_atomic
+
+FORMAT = "softact-retarget/1"
+
+
+@dataclass(kw_only=True, eq=False)
+class RetargetResult:
+    """Retargeted soft-hand trajectory. T frames, N_f robot fingers, A actuation values per finger."""
+
+    fps: float
+    """Frame rate, 1/s."""
+    method: str
+    """``softact`` or ``kinematic``."""
+    task: str
+    """Task name from the demo (or the demo's file stem)."""
+    demo: str
+    """Path of the source demo."""
+    finger_loads: np.ndarray
+    """``(5,)`` per-human-finger contact load F_r (Stage 1)."""
+    finger_allocation: np.ndarray
+    """``(5,)`` int: robot fingers allocated to each human finger."""
+    finger_mapping: np.ndarray
+    """``(N_f,)`` int: human finger π(i) tracked by robot finger i."""
+    ee_pose: np.ndarray
+    """``(T, 7)`` end-effector pose in the world: position (m) + quaternion (w, x, y, z)."""
+    fingertip_reference: np.ndarray
+    """``(T, N_f, 3)`` mapped skeleton fingertip before refinement, EE frame, m."""
+    fingertip_target: np.ndarray
+    """``(T, N_f, 3)`` refined target that was tracked, EE frame, m."""
+    fingertip_actual: np.ndarray
+    """``(T, N_f, 3)`` achieved fingertip, EE frame, m."""
+    actuation: np.ndarray
+    """``(T, N_f, A)`` actuation command per frame, N·m."""
+    tracking_rmse: np.ndarray
+    """``(N_f,)`` RMS of ‖target − actual‖ over frames, m."""
+    refinement: np.ndarray
+    """``(T, N_f, 3)`` the clamped contact adjustment δ in the EE frame, m."""
+    alignment_scale: float
+    """Scale s of the wrist → EE similarity."""
+    alignment_rotation: np.ndarray
+    """``(3, 3)`` rotation R of the wrist → EE similarity."""
+    alignment_translation: np.ndarray
+    """``(3,)`` translation t of the wrist → EE similarity, m."""
+    workspace_overlap: np.ndarray
+    """``(N_f, 5)`` bool: W_i ∩ W_r ≠ ∅."""
+    hand: dict[str, Any]
+    """Hand model description (its config fields plus ``model``)."""
+    config: dict[str, Any]
+    """The retarget config that produced this file."""
+    object_pose: np.ndarray | None = None
+    """``(T, 7)`` object pose in the world, copied from the demo, or None."""
+
+    @property
+    def num_frames(self) -> int:
+        """Number of frames T."""
+        return int(self.fingertip_actual.shape[0])
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write atomically as ``softact-retarget/1``."""
+        arrays: dict[str, Any] = {"format": np.array(FORMAT)}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if value is None:
+                continue
+            if f.name in ("hand", "config"):
+                value = np.array(json.dumps(value, sort_keys=True))
+            elif isinstance(value, str):
+                value = np.array(value)
+            arrays[f.name] = value
+        return save_npz_atomic(path, arrays)
+
+
+_ARRAY_SHAPES: dict[str, tuple[str | int, ...]] = {
+    "finger_loads": (5,), "finger_allocation": (5,), "finger_mapping": ("N",), "ee_pose": ("T", 7),
+    "fingertip_reference": ("T", "N", 3), "fingertip_target": ("T", "N", 3), "fingertip_actual": ("T", "N", 3),
+    "actuation": ("T", "N", "A"), "tracking_rmse": ("N",), "refinement": ("T", "N", 3),
+    "alignment_rotation": (3, 3), "alignment_translation": (3,), "workspace_overlap": ("N", 5),
+}
+
+
+def load_result(path: str | os.PathLike[str]) -> RetargetResult:
+    """Read and check a ``softact-retarget/1`` file.
+
+    Raises:
+        InputError: Unreadable file, wrong format tag, missing key or wrong shape (named).
+    """
+    p = Path(path)
+    try:
+        with np.load(p, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except FileNotFoundError as exc:
+        raise InputError(f"{p}: no such file") from exc
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise InputError(f"{p}: cannot read as a {FORMAT} .npz archive ({exc})") from exc
+    if "format" not in arrays or str(arrays["format"]) != FORMAT:
+        raise InputError(f"{p}: key 'format': expected '{FORMAT}', got '{arrays.get('format')}'")
+    names = {f.name for f in dataclasses.fields(RetargetResult)}
+    required = names - {"object_pose"}
+    missing = sorted(required - set(arrays))
+    if missing:
+        raise InputError(f"{p}: missing key(s) {missing} (format {FORMAT})")
+    sizes: dict[str, int] = {}
+    for key, shape in _ARRAY_SHAPES.items():
+        a = arrays[key]
+        ok = a.ndim == len(shape)
+        for want, got in zip(shape, a.shape if ok else ()):
+            if isinstance(want, int):
+                ok &= want == got
+            else:
+                ok &= sizes.setdefault(want, got) == got
+        if not ok:
+            raise InputError(f"{p}: key '{key}': expected shape [{','.join(map(str, shape))}] with {sizes}, got {list(a.shape)}")
+    kwargs: dict[str, Any] = {}
+    for name in names:
+        if name not in arrays:
+            continue
+        v = arrays[name]
+        if name in ("hand", "config"):
+            kwargs[name] = json.loads(str(v))
+        elif name in ("method", "task", "demo"):
+            kwargs[name] = str(v)
+        elif name in ("fps", "alignment_scale"):
+            kwargs[name] = float(v)
+        else:
+            kwargs[name] = v
+    return RetargetResult(**kwargs)

@@ -1,0 +1,102 @@
+"""Stage 2: online contact-informed fingertip refinement and Jacobian torque tracking (Appendix D).
+
+Per frame t and robot finger i tracking human finger π(i):
+``w_ij = ‖f_j‖ exp(−λ d_geo(s_i, c_j))`` and ``δ_i = Σ_j w_ij (c_j − s_i) / (Σ_j w_ij + ε)``, where
+``s_i`` is the skeleton fingertip of π(i) (its geodesic position is its nearest surface vertex)
+and ``c_j`` the frame's contacts. δ is mapped into the robot EE frame with the Stage 1 alignment
+and clamped to ``‖δ_i‖ ≤ δ_max``; the corrected target is tracked by damped-least-squares
+Jacobian torque control.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from softact.hands.base import SoftHandModel
+from softact.retarget.config import Stage2Config
+
+
+def contact_pull(
+    tip_points: np.ndarray,
+    tip_to_contact_distance: np.ndarray,
+    contact_points: np.ndarray,
+    contact_forces: np.ndarray,
+    *,
+    decay: float,
+    epsilon: float,
+) -> np.ndarray:
+    """Unclamped adjustment δ_i toward the contacts (world frame).
+
+    Args:
+        tip_points: ``(N, 3)`` fingertip positions s_i, m.
+        tip_to_contact_distance: ``(N, k)`` geodesic distances d_geo(s_i, c_j), m.
+        contact_points: ``(k, 3)`` contact positions c_j, m.
+        contact_forces: ``(k, 3)`` contact forces f_j, N.
+        decay: λ, 1/m.
+        epsilon: ε, N.
+
+    Returns:
+        ``(N, 3)`` δ, m (zero when k = 0).
+    """
+    if contact_points.shape[0] == 0:
+        return np.zeros_like(tip_points)
+    w = np.linalg.norm(contact_forces, axis=1)[None, :] * np.exp(-decay * tip_to_contact_distance)  # (N, k)
+    num = w @ contact_points - w.sum(axis=1, keepdims=True) * tip_points
+    return num / (w.sum(axis=1, keepdims=True) + epsilon)
+
+
+def clamp_norm(v: np.ndarray, max_norm: float) -> np.ndarray:
+    """Scale rows of ``v`` (..., 3) down to at most ``max_norm``."""
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v * np.minimum(1.0, max_norm / np.maximum(n, 1e-300))
+
+
+class JacobianTracker:
+    """Damped-least-squares torque control of all fingertips toward EE-frame targets.
+
+    Each update: ``Δτ = g Jᵀ (J Jᵀ + μ² I)⁻¹ e + k_n (I − J⁺J)(τ_rest − τ)``, then clipped to the
+    actuation limits. With the quasi-static hand, one update is one settle of the hand; for a
+    dynamic simulator the same law runs once per control tick.
+
+    Args:
+        hand: The robot hand model.
+        config: Stage 2 settings (iterations, gain, damping, null-space gain).
+    """
+
+    def __init__(self, hand: SoftHandModel, config: Stage2Config) -> None:
+        self.hand = hand
+        self.config = config
+        self.lower, self.upper = hand.actuation_limits()
+        self.rest = hand.rest_actuation()
+        self.actuation = self.rest.copy()
+        self._eye3 = np.eye(3)
+        self._eye_a = np.eye(hand.actuation_dim)
+        fast = getattr(hand, "fingertip_positions_and_jacobian", None)
+        self._fk_jac = fast if fast is not None else (lambda a: (hand.fingertip_positions(a), hand.fingertip_jacobian(a)))
+
+    def reset(self, actuation: np.ndarray | None = None) -> None:
+        """Restart from ``actuation`` (default: the rest actuation), ``(N_f, A)``."""
+        self.actuation = (self.rest if actuation is None else np.asarray(actuation, dtype=float)).copy()
+
+    def step(self, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Run the configured updates toward ``target`` ``(N_f, 3)`` (EE frame, m).
+
+        Returns:
+            ``(actuation (N_f, A) N·m, achieved fingertips (N_f, 3) m)``.
+        """
+        c = self.config
+        tau = self.actuation
+        mu2 = c.damping**2
+        for _ in range(c.tracking_iterations):
+            tip, jac = self._fk_jac(tau)
+            err = target - tip
+            jjt = jac @ np.swapaxes(jac, 1, 2) + mu2 * self._eye3
+            sol = np.linalg.solve(jjt, np.concatenate([err[..., None], jac], axis=2))  # (N_f, 3, 1 + A)
+            jt = np.swapaxes(jac, 1, 2)
+            dtau = c.tracking_gain * (jt @ sol[..., :1])[..., 0]
+            if c.null_space_gain > 0:
+                proj = self._eye_a - jt @ sol[..., 1:]
+                dtau += c.null_space_gain * (proj @ (self.rest - tau)[..., None])[..., 0]
+            tau = np.clip(tau + dtau, self.lower, self.upper)
+        self.actuation = tau
+        return tau, self.hand.fingertip_positions(tau)

@@ -1,0 +1,50 @@
+"""Plane fit, Procrustes and rotation helpers."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from softact.geometry import fit_plane, matrix_to_quat, procrustes, quat_to_matrix, rotation_between
+
+
+def test_procrustes_recovers_similarity(rng: np.random.Generator) -> None:
+    """A known rotation, scale and translation is recovered exactly from noiseless points."""
+    x = rng.normal(size=(20, 3))
+    rot = Rotation.random(random_state=3).as_matrix()
+    y = 0.37 * x @ rot.T + np.array([0.1, -0.2, 0.3])
+    s, r, t = procrustes(x, y)
+    assert abs(s - 0.37) < 1e-10
+    np.testing.assert_allclose(r, rot, atol=1e-10)
+    np.testing.assert_allclose(t, [0.1, -0.2, 0.3], atol=1e-10)
+
+
+def test_procrustes_reflection_safe(rng: np.random.Generator) -> None:
+    """Even for mirrored data the rotation is proper (det +1)."""
+    x = rng.normal(size=(10, 3))
+    y = x * np.array([1.0, 1.0, -1.0])
+    _, r, _ = procrustes(x, y, scale=False)
+    assert abs(np.linalg.det(r) - 1.0) < 1e-10
+
+
+def test_fit_plane_normal(rng: np.random.Generator) -> None:
+    """Points on a tilted plane give its normal up to sign."""
+    n = np.array([1.0, 2.0, 2.0]) / 3.0
+    basis = np.linalg.svd(np.eye(3) - np.outer(n, n))[0][:, :2]
+    pts = rng.normal(size=(50, 2)) @ basis.T + 0.5 * n
+    c, normal = fit_plane(pts)
+    assert abs(abs(normal @ n) - 1.0) < 1e-10
+    assert abs(c @ n - 0.5) < 1e-10
+
+
+def test_rotation_between_and_quaternions(rng: np.random.Generator) -> None:
+    """rotation_between maps a onto b (also antiparallel); quaternion round trip agrees with scipy."""
+    for a, b in [(rng.normal(size=3), rng.normal(size=3)), (np.array([0, 0, 1.0]), np.array([0, 0, -1.0]))]:
+        r = rotation_between(a, b)
+        np.testing.assert_allclose(r @ (a / np.linalg.norm(a)), b / np.linalg.norm(b), atol=1e-10)
+        assert abs(np.linalg.det(r) - 1) < 1e-10
+    q = Rotation.random(5, random_state=1).as_quat()[:, [3, 0, 1, 2]]
+    m = quat_to_matrix(q)
+    np.testing.assert_allclose(m, Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix(), atol=1e-12)
+    q2 = matrix_to_quat(m)
+    np.testing.assert_allclose(np.abs(np.sum(q2 * q, axis=1)), 1.0, atol=1e-10)

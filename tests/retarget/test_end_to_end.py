@@ -1,0 +1,69 @@
+"""End to end: demo file → `softact retarget` → softact-retarget/1 file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from softact.cli import main
+from softact.demo import save_demo
+from softact.retarget import RetargetConfig, load_result, retarget
+from tests.meshes import tiny_demo
+
+
+def test_cli_writes_result_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The command prints loads/allocation/mapping/RMSE and writes the output and plot."""
+    demo_path = save_demo(tiny_demo(), tmp_path / "tiny.npz")
+    assert main(["retarget", str(demo_path), "--plot", str(tmp_path / "p.png")]) == 0
+    text = capsys.readouterr().out
+    for word in ("load F_r", "robot fingers n_r", "RMSE (mm)", "thumb"):
+        assert word in text
+    res = load_result(tmp_path / "tiny.retarget.npz")
+    assert res.fingertip_actual.shape == (12, 3, 3) and res.actuation.shape == (12, 3, 14)
+    assert res.config["method"] == "softact"
+    assert (tmp_path / "p.png").stat().st_size > 10_000
+
+
+def test_softact_vs_kinematic() -> None:
+    """Force allocation serves the heavily loaded thumb; kinematic has no refinement."""
+    demo = tiny_demo()
+    soft = retarget(demo, config=RetargetConfig())
+    kin = retarget(demo, config=RetargetConfig(method="kinematic"))
+    assert soft.finger_allocation.sum() == 3 and soft.finger_allocation[0] >= 1
+    assert np.abs(kin.refinement).max() == 0.0
+    assert np.abs(soft.refinement).max() > 0.0
+    # Frames without contacts have no refinement; the adjustment stays within δ_max.
+    first_contact = int(demo.contact_frame.min())
+    assert np.abs(soft.refinement[:first_contact]).max() == 0.0
+    assert np.linalg.norm(soft.refinement, axis=-1).max() <= 0.015 + 1e-12
+    # Reference (unrefined) targets are identical between methods when the mapping agrees.
+    if np.array_equal(soft.finger_mapping, kin.finger_mapping):
+        np.testing.assert_allclose(soft.fingertip_reference, kin.fingertip_reference)
+
+
+def test_deterministic(tmp_path: Path) -> None:
+    """Same demo and seed give identical outputs."""
+    demo = tiny_demo()
+    a = retarget(demo)
+    b = retarget(demo)
+    np.testing.assert_array_equal(a.actuation, b.actuation)
+
+
+def test_ee_pose_scales_about_envelope_centre() -> None:
+    """World targets are the human fingertips scaled by s about the envelope centre."""
+    from softact.geometry import quat_to_matrix
+    from softact.retarget.stage1 import fingertip_envelopes
+
+    demo = tiny_demo()
+    res = retarget(demo)
+    rot = quat_to_matrix(res.ee_pose[:, 3:])
+    world_ref = np.einsum("tij,tnj->tni", rot, res.fingertip_reference) + res.ee_pose[:, None, :3]
+    env = fingertip_envelopes(demo)
+    centre = env.reshape(-1, 3).mean(0)
+    rot_w = quat_to_matrix(demo.wrist_pose[:, 3:])
+    expect = demo.wrist_pose[:, None, :3] + np.einsum(
+        "tij,tnj->tni", rot_w, centre + res.alignment_scale * (env[:, res.finger_mapping] - centre)
+    )
+    np.testing.assert_allclose(world_ref, expect, atol=1e-12)

@@ -1,0 +1,64 @@
+"""Stage 2: contact pull δ and Jacobian tracking."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from softact.hands import QuasiStaticSpineHand
+from softact.retarget.config import Stage2Config
+from softact.retarget.stage2 import JacobianTracker, clamp_norm, contact_pull
+
+
+def test_delta_zero_without_contacts() -> None:
+    """No contacts, no adjustment."""
+    tips = np.ones((3, 3))
+    d = contact_pull(tips, np.zeros((3, 0)), np.zeros((0, 3)), np.zeros((0, 3)), decay=50, epsilon=1e-9)
+    np.testing.assert_array_equal(d, 0.0)
+
+
+def test_delta_points_toward_contacts_and_is_clamped(rng: np.random.Generator) -> None:
+    """δ is a convex pull toward the force-weighted contacts; clamping bounds its norm."""
+    tips = rng.normal(size=(4, 3)) * 0.02
+    contacts = rng.normal(size=(3, 3)) * 0.02
+    forces = rng.normal(size=(3, 3))
+    dist = np.linalg.norm(tips[:, None] - contacts[None], axis=-1)
+    d = contact_pull(tips, dist, contacts, forces, decay=50.0, epsilon=1e-9)
+    w = np.linalg.norm(forces, axis=1)[None] * np.exp(-50.0 * dist)
+    centre = (w @ contacts) / w.sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(tips + d, centre, atol=1e-9)  # lands on the weighted centre
+    assert np.all(np.einsum("nd,nd->n", d, centre - tips) > 0)
+    c = clamp_norm(d, 0.005)
+    assert np.all(np.linalg.norm(c, axis=1) <= 0.005 + 1e-15)
+    small = np.linalg.norm(d, axis=1) <= 0.005
+    np.testing.assert_allclose(c[small], d[small])
+    np.testing.assert_allclose(np.cross(c, d), 0.0, atol=1e-15)
+
+
+def test_single_contact_pull_is_the_offset() -> None:
+    """With one contact the pull is (c − s)·w/(w + ε)."""
+    d = contact_pull(np.zeros((1, 3)), np.array([[0.01]]), np.array([[0.0, 0.0, 0.01]]), np.array([[0.0, 0.0, 2.0]]), decay=50.0, epsilon=1e-9)
+    np.testing.assert_allclose(d, [[0.0, 0.0, 0.01]], rtol=1e-8)
+
+
+def test_tracker_reaches_reachable_targets(rng: np.random.Generator) -> None:
+    """Targets made by random actuation are reached to sub-0.1 mm within a few frames."""
+    hand = QuasiStaticSpineHand()
+    lo, hi = hand.actuation_limits()
+    target = hand.fingertip_positions(rng.uniform(0.5 * lo, 0.5 * hi))
+    tracker = JacobianTracker(hand, Stage2Config(tracking_iterations=3))
+    for _ in range(5):
+        tau, tip = tracker.step(target)
+    assert np.max(np.linalg.norm(tip - target, axis=1)) < 1e-4
+    assert np.all(tau >= lo) and np.all(tau <= hi)
+
+
+def test_tracker_saturates_at_limits() -> None:
+    """An unreachable target drives the torques to the limits and no further."""
+    hand = QuasiStaticSpineHand()
+    lo, hi = hand.actuation_limits()
+    tracker = JacobianTracker(hand, Stage2Config())
+    target = hand.base_positions * np.array([0.0, 0.0, 0.0]) + np.array([0.0, 0.0, 0.0])
+    for _ in range(20):
+        tau, _ = tracker.step(target)
+    assert np.all(tau >= lo - 1e-15) and np.all(tau <= hi + 1e-15)
+    assert np.isclose(np.abs(tau).max(), hi.max())
