@@ -50,24 +50,28 @@ class SpineHandConfig:
             require(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
 
 
-def _bend_rotations(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Local rotations of each joint from bending angles.
+def _bend_rotations(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local rotation of each joint from its bending angles.
 
     Args:
-        theta: ``(..., J, 2)`` angles about local x then y, rad.
+        theta: ``(..., J, 2)`` angles about local x, then about the rotated y, rad.
 
     Returns:
-        ``(Rx, RxRy)``, each ``(..., J, 3, 3)``.
+        ``(cos θx, sin θx, Rx(θx) Ry(θy))``: the first two ``(..., J)``, the rotation ``(..., J, 3, 3)``.
     """
     cx, sx = np.cos(theta[..., 0]), np.sin(theta[..., 0])
     cy, sy = np.cos(theta[..., 1]), np.sin(theta[..., 1])
-    zero, one = np.zeros_like(cx), np.ones_like(cx)
-    rx = np.stack([one, zero, zero, zero, cx, -sx, zero, sx, cx], axis=-1).reshape(*cx.shape, 3, 3)
-    # Rx @ Ry written out.
-    rxry = np.stack(
-        [cy, zero, sy, sx * sy, cx, -sx * cy, -cx * sy, sx, cx * cy], axis=-1
-    ).reshape(*cx.shape, 3, 3)
-    return rx, rxry
+    r = np.empty((*cx.shape, 3, 3))
+    r[..., 0, 0] = cy
+    r[..., 0, 1] = 0.0
+    r[..., 0, 2] = sy
+    r[..., 1, 0] = sx * sy
+    r[..., 1, 1] = cx
+    r[..., 1, 2] = -sx * cy
+    r[..., 2, 0] = -cx * sy
+    r[..., 2, 1] = sx
+    r[..., 2, 2] = cx * cy
+    return cx, sx, r
 
 
 class QuasiStaticSpineHand:
@@ -91,6 +95,9 @@ class QuasiStaticSpineHand:
         self._frames = frames
         # Distal end of the fixed base capsule = position of joint 1.
         self._joint1 = self._base + c.capsule_length * frames[:, :, 2]
+        # Length from each joint to the next (the last one reaches the fingertip).
+        self._lengths = np.full(self._num_joints, c.capsule_length)
+        self._lengths[-1] += c.tip_offset
 
     # -- SoftHandModel -------------------------------------------------------------------
     @property
@@ -157,22 +164,29 @@ class QuasiStaticSpineHand:
         return a
 
     def _forward(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Tip ``(..., 3)``, joint origins ``(..., J, 3)`` and world bending axes ``(..., J, 2, 3)``."""
         c = self.config
-        theta = tau.reshape(*tau.shape[:-1], self._num_joints, 2) / c.joint_stiffness
-        rx, rxry = _bend_rotations(theta)  # (..., N_f, J, 3, 3)
+        nj = self._num_joints
+        theta = tau.reshape(*tau.shape[:-1], nj, 2) / c.joint_stiffness
+        cx, sx, rxry = _bend_rotations(theta)  # (..., N_f, J), (..., N_f, J, 3, 3)
         batch = tau.shape[:-1]  # (..., N_f)
+        # Orientation of the capsule before each joint (the fixed base first) and after the last.
         rot = np.broadcast_to(self._frames, (*batch, 3, 3))
-        pos = np.broadcast_to(self._joint1, (*batch, 3))
-        origins = np.empty((*batch, self._num_joints, 3))
-        axes = np.empty((*batch, self._num_joints, 2, 3))
-        for j in range(self._num_joints):
-            origins[..., j, :] = pos
-            axes[..., j, 0, :] = rot[..., :, 0]
-            axes[..., j, 1, :] = np.einsum("...ab,...b->...a", rot, rx[..., j, :, 1])
+        before = []
+        for j in range(nj):
+            before.append(rot)
             rot = rot @ rxry[..., j, :, :]
-            length = c.capsule_length + (c.tip_offset if j == self._num_joints - 1 else 0.0)
-            pos = pos + length * rot[..., :, 2]
-        return pos, origins, axes
+        rots = np.stack(before + [rot], axis=-3)  # (..., N_f, J + 1, 3, 3)
+        steps = rots[..., 1:, :, 2] * self._lengths[:, None]  # (..., N_f, J, 3)
+        ends = np.cumsum(steps, axis=-2) + self._joint1[..., None, :]
+        origins = np.empty_like(ends)
+        origins[..., 0, :] = self._joint1
+        origins[..., 1:, :] = ends[..., :-1, :]
+        axes = np.empty((*batch, nj, 2, 3))
+        axes[..., 0, :] = rots[..., :-1, :, 0]
+        # Ry's axis after Rx(θx): Rx e_y = (0, cos θx, sin θx) in the parent capsule's frame.
+        axes[..., 1, :] = cx[..., None] * rots[..., :-1, :, 1] + sx[..., None] * rots[..., :-1, :, 2]
+        return ends[..., -1, :], origins, axes
 
     def replace(self, **changes: object) -> "QuasiStaticSpineHand":
         """A copy of this hand with some config fields changed (e.g. for randomisation)."""
