@@ -50,6 +50,12 @@ class SpineHandConfig:
             require(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` over the last axis of broadcastable ``(..., 3)`` arrays, without its overhead."""
+    i, j = [1, 2, 0], [2, 0, 1]
+    return a[..., i] * b[..., j] - a[..., j] * b[..., i]
+
+
 def _bend_rotations(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Local rotation of each joint from its bending angles.
 
@@ -144,7 +150,7 @@ class QuasiStaticSpineHand:
         tip, origins, axes = self._forward(self._check(actuation))
         # axes: (..., N_f, J, 2, 3) world bending axes; origins: (..., N_f, J, 3) joint positions.
         lever = tip[..., None, None, :] - origins[..., :, None, :]
-        jac = np.cross(axes, lever) / self.config.joint_stiffness  # (..., N_f, J, 2, 3)
+        jac = _cross(axes, lever) / self.config.joint_stiffness  # (..., N_f, J, 2, 3)
         jac = jac.reshape(*jac.shape[:-3], self.actuation_dim, 3)
         return tip, np.swapaxes(jac, -1, -2)
 

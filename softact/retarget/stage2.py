@@ -69,6 +69,7 @@ class JacobianTracker:
         self.lower, self.upper = hand.actuation_limits()
         self.rest = hand.rest_actuation()
         self.actuation = self.rest.copy()
+        self._state: tuple[np.ndarray, np.ndarray] | None = None
         self._eye3 = np.eye(3)
         self._eye_a = np.eye(hand.actuation_dim)
         fast = getattr(hand, "fingertip_positions_and_jacobian", None)
@@ -77,6 +78,7 @@ class JacobianTracker:
     def reset(self, actuation: np.ndarray | None = None) -> None:
         """Restart from ``actuation`` (default: the rest actuation), ``(N_f, A)``."""
         self.actuation = (self.rest if actuation is None else np.asarray(actuation, dtype=float)).copy()
+        self._state: tuple[np.ndarray, np.ndarray] | None = None
 
     def step(self, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Run the configured updates toward ``target`` ``(N_f, 3)`` (EE frame, m).
@@ -86,17 +88,20 @@ class JacobianTracker:
         """
         c = self.config
         tau = self.actuation
+        # Fingertips and Jacobian at the current actuation, kept from the previous call.
+        tip, jac = self._state if self._state is not None else self._fk_jac(tau)
         mu2 = c.damping**2
         for _ in range(c.tracking_iterations):
-            tip, jac = self._fk_jac(tau)
             err = target - tip
-            jjt = jac @ np.swapaxes(jac, 1, 2) + mu2 * self._eye3
-            sol = np.linalg.solve(jjt, np.concatenate([err[..., None], jac], axis=2))  # (N_f, 3, 1 + A)
             jt = np.swapaxes(jac, 1, 2)
+            jjt = jac @ jt + mu2 * self._eye3
+            sol = np.linalg.solve(jjt, np.concatenate([err[..., None], jac], axis=2))  # (N_f, 3, 1 + A)
             dtau = c.tracking_gain * (jt @ sol[..., :1])[..., 0]
             if c.null_space_gain > 0:
                 proj = self._eye_a - jt @ sol[..., 1:]
                 dtau += c.null_space_gain * (proj @ (self.rest - tau)[..., None])[..., 0]
             tau = np.clip(tau + dtau, self.lower, self.upper)
+            tip, jac = self._fk_jac(tau)
         self.actuation = tau
-        return tau, self.hand.fingertip_positions(tau)
+        self._state = (tip, jac)
+        return tau, tip
