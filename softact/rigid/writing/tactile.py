@@ -210,13 +210,15 @@ class TactileProcessor:
             f = np.round(f / self.cfg.force_resolution) * self.cfg.force_resolution
         return f * self.cfg.force_scale
 
-    def process(self, readings: np.ndarray, taxel_pos: np.ndarray, taxel_normal: np.ndarray) -> TactileFrame:
+    def process(self, readings: np.ndarray, taxel_pos: np.ndarray, taxel_normal: np.ndarray, mask: np.ndarray | None = None) -> TactileFrame:
         """Turn one frame of raw readings into contact position and force.
 
         Args:
             readings: ``(*shape, T)`` raw taxel forces, N.
             taxel_pos: ``(*shape, T, 3)`` taxel centres, world m.
             taxel_normal: ``(*shape, T, 3)`` outward taxel normals, world.
+            mask: Optional boolean array over the leading dims of ``shape``; only those entries
+                advance their hold state (the others are returned from their current state).
         """
         f = self.condition(readings)
         active = f > self.cfg.threshold
@@ -224,10 +226,15 @@ class TactileProcessor:
         in_contact = count > 0
         w = active.astype(float)
         mean_pos = (w[..., None] * taxel_pos).sum(axis=-2) / np.maximum(count, 1)[..., None]
-        # The pad pushes the object along -normal (into the object).
-        force = -((f * w)[..., None] * taxel_normal).sum(axis=-2)
-        self._age = np.where(in_contact, 0, self._age + 1)
-        self._last_pos = np.where(in_contact[..., None], mean_pos, self._last_pos)
+        # A taxel's outward normal points into the touched object: the pad pushes along it.
+        force = ((f * w)[..., None] * taxel_normal).sum(axis=-2)
+        age = np.where(in_contact, 0, self._age + 1)
+        last = np.where(in_contact[..., None], mean_pos, self._last_pos)
+        if mask is not None:
+            m = np.asarray(mask, bool).reshape(mask.shape + (1,) * (age.ndim - np.ndim(mask)))
+            age = np.where(m, age, self._age)
+            last = np.where(m[..., None], last, self._last_pos)
+        self._age, self._last_pos = age, last
         valid = self._age <= self.cfg.hold_frames
         position = np.where(valid[..., None], self._last_pos, 0.0)
         return TactileFrame(

@@ -65,7 +65,7 @@ def test_threshold_mean_position_and_vector_sum() -> None:
     fr = _frame(proc, r, pos, nrm)
     assert fr.in_contact[0] and fr.active[0].sum() == 2
     np.testing.assert_allclose(fr.position[0], (pos[5] + pos[40]) / 2)
-    np.testing.assert_allclose(fr.force[0], -(0.3 * nrm[5] + 0.2 * nrm[40]))
+    np.testing.assert_allclose(fr.force[0], 0.3 * nrm[5] + 0.2 * nrm[40])
     r2 = np.zeros(128)
     r2[77] = 0.5 * cfg.threshold
     fr2 = _frame(TactileProcessor(cfg, (1,)), r2, pos, nrm)

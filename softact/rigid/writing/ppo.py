@@ -1,0 +1,433 @@
+"""Proximal Policy Optimisation, readable top to bottom (after CleanRL's single-file PPO).
+
+The agent is an MLP trunk of two hidden layers of 256 ReLU units with separate policy and value
+output heads (the paper's "separate output branches"); ``shared_trunk=False`` gives the policy
+and the value their own trunks. Continuous actions use a diagonal Gaussian with a learned,
+state-independent log standard deviation; discrete actions a categorical head.
+
+Any batched environment with ``num_envs``, ``reset(seed) -> (obs, info)`` and
+``step(actions) -> (obs, reward, terminated, truncated, info)`` with same-step autoreset and
+``info["final_obs"]`` works: :class:`softact.rigid.writing.env.WritingVecEnv`, or a gymnasium
+task through :class:`GymVecAdapter`. Truncated episodes bootstrap from the value of the final
+observation. Checkpoints (``checkpoint.pt``) hold the networks, optimiser, RNG states, step
+counters and the learning curve, and are written atomically every ``checkpoint_every`` updates;
+``train(..., resume=True)`` continues from one (the environments restart from fresh episodes).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from torch import nn
+from torch.distributions import Categorical, Normal
+
+from softact.config import config_to_dict, require
+from softact.fileio import atomic_path, write_json_atomic
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(kw_only=True, frozen=True)
+class PPOConfig:
+    """PPO hyper-parameters (defaults: the paper's batch of 4200 transitions over 12 envs, 2 epochs)."""
+
+    total_timesteps: int = 8_000_000
+    """Environment transitions to collect in total (8 M for the paper's full run)."""
+    num_envs: int = 12
+    """Parallel environments."""
+    num_steps: int = 350
+    """Steps per environment per update (12 × 350 = 4200 transitions per update)."""
+    update_epochs: int = 2
+    """Passes over each batch."""
+    num_minibatches: int = 4
+    """Minibatches per epoch."""
+    learning_rate: float = 3e-4
+    """Adam learning rate."""
+    anneal_lr: bool = True
+    """Linearly decay the learning rate to zero over the run."""
+    gamma: float = 0.99
+    """Discount factor."""
+    gae_lambda: float = 0.95
+    """GAE λ."""
+    clip_coef: float = 0.2
+    """Policy ratio clipping."""
+    clip_vloss: bool = True
+    """Clip the value loss around the old values."""
+    ent_coef: float = 0.0
+    """Entropy bonus coefficient."""
+    vf_coef: float = 0.5
+    """Value loss coefficient."""
+    max_grad_norm: float = 0.5
+    """Gradient norm clip."""
+    norm_adv: bool = True
+    """Normalise advantages per minibatch."""
+    target_kl: float | None = None
+    """Stop an update's epochs early above this approximate KL, or None."""
+    hidden: int = 256
+    """Units per hidden layer (two layers, ReLU)."""
+    shared_trunk: bool = True
+    """One trunk with separate policy/value heads (True) or separate trunks (False)."""
+    init_log_std: float = -0.5
+    """Initial log standard deviation of continuous actions."""
+    seed: int = 0
+    """Seed of torch, NumPy and the environments."""
+    device: str = "cpu"
+    """Torch device of the networks."""
+    checkpoint_every: int = 5
+    """Updates between checkpoints."""
+
+    def __post_init__(self) -> None:
+        for n in ("total_timesteps", "num_envs", "num_steps", "update_epochs", "num_minibatches", "hidden", "checkpoint_every"):
+            require(getattr(self, n) >= 1, n, f"must be >= 1, got {getattr(self, n)}")
+        require((self.num_envs * self.num_steps) % self.num_minibatches == 0, "num_minibatches",
+                f"must divide the batch num_envs*num_steps = {self.num_envs * self.num_steps}")
+        require(0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1, "gamma", "gamma in (0, 1], gae_lambda in [0, 1]")
+        require(self.learning_rate > 0 and self.clip_coef > 0, "learning_rate", "learning_rate and clip_coef must be > 0")
+
+    @property
+    def batch_size(self) -> int:
+        """Transitions per update."""
+        return self.num_envs * self.num_steps
+
+    @property
+    def num_updates(self) -> int:
+        """Updates in the run (at least one)."""
+        return max(1, self.total_timesteps // self.batch_size)
+
+
+class VecEnv(Protocol):
+    """What :func:`train` needs from a batched environment."""
+
+    num_envs: int
+
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]: ...
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]: ...
+
+
+def _layer(i: int, o: int, std: float = math.sqrt(2)) -> nn.Linear:
+    lin = nn.Linear(i, o)
+    nn.init.orthogonal_(lin.weight, std)
+    nn.init.zeros_(lin.bias)
+    return lin
+
+
+class Agent(nn.Module):
+    """Policy and value networks.
+
+    Args:
+        obs_dim: Observation size. act_dim: Action size (continuous) or number of actions (discrete).
+        discrete: Categorical actions if True. hidden: Units per layer. shared_trunk: See PPOConfig.
+        init_log_std: Initial log std (continuous).
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, *, discrete: bool = False, hidden: int = 256, shared_trunk: bool = True, init_log_std: float = -0.5) -> None:
+        super().__init__()
+        self.discrete = discrete
+
+        def trunk() -> nn.Sequential:
+            return nn.Sequential(_layer(obs_dim, hidden), nn.ReLU(), _layer(hidden, hidden), nn.ReLU())
+
+        self.pi_trunk = trunk()
+        self.v_trunk = self.pi_trunk if shared_trunk else trunk()
+        self.pi_head = _layer(hidden, act_dim, 0.01)
+        self.v_head = _layer(hidden, 1, 1.0)
+        self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std))) if not discrete else None
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """State value ``(B,)``."""
+        return self.v_head(self.v_trunk(obs)).squeeze(-1)
+
+    def dist(self, obs: torch.Tensor) -> Normal | Categorical:
+        """Action distribution at ``obs (B, obs_dim)``."""
+        out = self.pi_head(self.pi_trunk(obs))
+        if self.discrete:
+            return Categorical(logits=out)
+        assert self.log_std is not None
+        return Normal(out, self.log_std.exp().expand_as(out))
+
+    def act(self, obs: torch.Tensor, action: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Sample (or score) an action: ``(action, log_prob (B,), entropy (B,), value (B,))``."""
+        d = self.dist(obs)
+        if action is None:
+            action = d.sample()
+        if self.discrete:
+            return action, d.log_prob(action), d.entropy(), self.value(obs)
+        return action, d.log_prob(action).sum(-1), d.entropy().sum(-1), self.value(obs)
+
+    def deterministic(self, obs: torch.Tensor) -> torch.Tensor:
+        """Mean (continuous) or most likely (discrete) action."""
+        out = self.pi_head(self.pi_trunk(obs))
+        return out.argmax(-1) if self.discrete else out
+
+
+class GymVecAdapter:
+    """A gymnasium ``SyncVectorEnv`` with same-step autoreset, exposing the :class:`VecEnv` protocol.
+
+    Args:
+        env_id: Registered gymnasium id (e.g. ``"CartPole-v1"``). num_envs: Copies.
+    """
+
+    def __init__(self, env_id: str, num_envs: int) -> None:
+        import gymnasium as gym
+
+        self.env = gym.vector.SyncVectorEnv([lambda: gym.make(env_id) for _ in range(num_envs)], autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+        self.num_envs = num_envs
+        space = self.env.single_action_space
+        self.discrete = isinstance(space, gym.spaces.Discrete)
+        self.action_dim = int(space.n) if self.discrete else int(np.prod(space.shape))
+        self.observation_dim = int(np.prod(self.env.single_observation_space.shape))
+        self._low = None if self.discrete else space.low
+        self._high = None if self.discrete else space.high
+
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset all copies."""
+        obs, info = self.env.reset(seed=seed)
+        return obs.astype(np.float32), info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step all copies; continuous actions are clipped to the action space."""
+        a = action if self.discrete else np.clip(action, self._low, self._high)
+        obs, r, te, tr, info = self.env.step(a)
+        final = obs.copy()
+        if "final_obs" in info:
+            for i in np.flatnonzero(info.get("_final_obs", np.zeros(self.num_envs, bool))):
+                final[i] = info["final_obs"][i]
+        return obs.astype(np.float32), r.astype(np.float32), te, tr, {"final_obs": final.astype(np.float32)}
+
+    def close(self) -> None:
+        """Close the copies."""
+        self.env.close()
+
+
+@dataclass
+class TrainResult:
+    """Outcome of :func:`train`: the agent, global step, and the learning curve rows."""
+
+    agent: Agent
+    global_step: int
+    history: list[dict[str, float]]
+
+
+def _save_checkpoint(path: Path, agent: Agent, opt: torch.optim.Optimizer, update: int, global_step: int, history: list[dict[str, float]]) -> None:
+    state = {
+        "agent": agent.state_dict(), "optimizer": opt.state_dict(), "update": update, "global_step": global_step, "history": history,
+        "torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state(),
+    }
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
+
+
+def plot_curve(history: list[dict[str, float]], path: str | os.PathLike[str], title: str = "PPO") -> None:
+    """Write the learning curve (mean episodic return against steps) as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [h["global_step"] for h in history if not math.isnan(h["episode_return"])]
+    rets = [h["episode_return"] for h in history if not math.isnan(h["episode_return"])]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(steps, rets, marker="o", ms=3)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("mean episodic return (episodes ended in the update)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def train(
+    env: VecEnv,
+    obs_dim: int,
+    act_dim: int,
+    cfg: PPOConfig,
+    run_dir: str | os.PathLike[str] | None = None,
+    *,
+    discrete: bool = False,
+    resume: bool = False,
+    progress: bool = True,
+    extra_config: dict[str, Any] | None = None,
+) -> TrainResult:
+    """Train a PPO agent.
+
+    Args:
+        env: Batched environment with ``cfg.num_envs`` copies.
+        obs_dim, act_dim: Sizes (``act_dim`` = number of actions when ``discrete``).
+        cfg: Hyper-parameters.
+        run_dir: Where ``config.json``, ``checkpoint.pt``, ``history.json`` and ``curve.png`` go
+            (None: nothing is written).
+        discrete: Categorical policy.
+        resume: Continue from ``run_dir/checkpoint.pt`` when present.
+        progress: Show a tqdm bar.
+        extra_config: Recorded in ``config.json`` next to the PPO settings (e.g. the env config).
+    """
+    from tqdm import tqdm
+
+    require(getattr(env, "num_envs", cfg.num_envs) == cfg.num_envs, "num_envs", f"config says {cfg.num_envs}, env has {getattr(env, 'num_envs', None)}")
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    dev = torch.device(cfg.device)
+    agent = Agent(obs_dim, act_dim, discrete=discrete, hidden=cfg.hidden, shared_trunk=cfg.shared_trunk, init_log_std=cfg.init_log_std).to(dev)
+    opt = torch.optim.Adam(agent.parameters(), lr=cfg.learning_rate, eps=1e-5)
+    out = Path(run_dir) if run_dir is not None else None
+    start_update, global_step = 1, 0
+    history: list[dict[str, float]] = []
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(out / "config.json", {"ppo": config_to_dict(cfg), **(extra_config or {})})
+        ck = out / "checkpoint.pt"
+        if resume and ck.exists():
+            state = torch.load(ck, map_location=dev, weights_only=False)
+            agent.load_state_dict(state["agent"])
+            opt.load_state_dict(state["optimizer"])
+            start_update, global_step, history = state["update"] + 1, state["global_step"], state["history"]
+            torch.set_rng_state(state["torch_rng"])
+            np.random.set_state(state["numpy_rng"])
+            log.info("resumed from %s at update %d (%d steps)", ck, state["update"], global_step)
+
+    E, S = cfg.num_envs, cfg.num_steps
+    obs_buf = torch.zeros((S, E, obs_dim), device=dev)
+    act_buf = torch.zeros((S, E) if discrete else (S, E, act_dim), device=dev, dtype=torch.long if discrete else torch.float32)
+    logp_buf = torch.zeros((S, E), device=dev)
+    rew_buf = torch.zeros((S, E), device=dev)
+    done_buf = torch.zeros((S, E), device=dev)
+    val_buf = torch.zeros((S, E), device=dev)
+
+    next_obs_np, _ = env.reset(seed=cfg.seed + start_update)
+    next_obs = torch.as_tensor(next_obs_np, device=dev)
+    next_done = torch.zeros(E, device=dev)
+    ep_ret = np.zeros(E)
+    ep_len = np.zeros(E, dtype=np.int64)
+    bar = tqdm(range(start_update, cfg.num_updates + 1), disable=not progress, desc="ppo", unit="update")
+    for update in bar:
+        t0 = time.perf_counter()
+        if cfg.anneal_lr:
+            opt.param_groups[0]["lr"] = cfg.learning_rate * (1.0 - (update - 1.0) / cfg.num_updates)
+        finished: list[float] = []
+        finished_len: list[int] = []
+
+        # 1. Roll out S steps in every environment.
+        for step in range(S):
+            global_step += E
+            obs_buf[step] = next_obs
+            done_buf[step] = next_done
+            with torch.no_grad():
+                action, logp, _, value = agent.act(next_obs)
+            val_buf[step] = value
+            act_buf[step] = action
+            logp_buf[step] = logp
+            obs_np, reward, term, trunc, info = env.step(action.cpu().numpy())
+            reward = np.asarray(reward, np.float64)
+            ep_ret += reward
+            ep_len += 1
+            if np.any(trunc):
+                # Bootstrap truncated episodes from the value of their final observation.
+                with torch.no_grad():
+                    v_final = agent.value(torch.as_tensor(info["final_obs"], device=dev)).cpu().numpy()
+                reward = reward + cfg.gamma * v_final * (trunc & ~term)
+            done = np.logical_or(term, trunc)
+            for i in np.flatnonzero(done):
+                finished.append(float(ep_ret[i]))
+                finished_len.append(int(ep_len[i]))
+                ep_ret[i], ep_len[i] = 0.0, 0
+            rew_buf[step] = torch.as_tensor(reward, device=dev, dtype=torch.float32)
+            next_obs = torch.as_tensor(obs_np, device=dev)
+            next_done = torch.as_tensor(done, device=dev, dtype=torch.float32)
+
+        # 2. Generalised advantage estimation.
+        with torch.no_grad():
+            next_value = agent.value(next_obs)
+            adv = torch.zeros_like(rew_buf)
+            last = torch.zeros(E, device=dev)
+            for t in reversed(range(S)):
+                nonterminal = 1.0 - (next_done if t == S - 1 else done_buf[t + 1])
+                nv = next_value if t == S - 1 else val_buf[t + 1]
+                delta = rew_buf[t] + cfg.gamma * nv * nonterminal - val_buf[t]
+                last = delta + cfg.gamma * cfg.gae_lambda * nonterminal * last
+                adv[t] = last
+            ret = adv + val_buf
+
+        # 3. Optimise the clipped surrogate for a few epochs of minibatches.
+        b_obs = obs_buf.reshape(-1, obs_dim)
+        b_act = act_buf.reshape(-1) if discrete else act_buf.reshape(-1, act_dim)
+        b_logp, b_adv, b_ret, b_val = logp_buf.reshape(-1), adv.reshape(-1), ret.reshape(-1), val_buf.reshape(-1)
+        mb = cfg.batch_size // cfg.num_minibatches
+        clipfracs: list[float] = []
+        approx_kl = torch.zeros(())
+        pg_loss = v_loss = entropy = torch.zeros(())
+        for _epoch in range(cfg.update_epochs):
+            perm = torch.randperm(cfg.batch_size, device=dev)
+            for start in range(0, cfg.batch_size, mb):
+                idx = perm[start:start + mb]
+                _, new_logp, ent, new_v = agent.act(b_obs[idx], b_act[idx])
+                log_ratio = new_logp - b_logp[idx]
+                ratio = log_ratio.exp()
+                with torch.no_grad():
+                    approx_kl = ((ratio - 1) - log_ratio).mean()
+                    clipfracs.append(((ratio - 1.0).abs() > cfg.clip_coef).float().mean().item())
+                a_mb = b_adv[idx]
+                if cfg.norm_adv:
+                    a_mb = (a_mb - a_mb.mean()) / (a_mb.std() + 1e-8)
+                pg_loss = torch.max(-a_mb * ratio, -a_mb * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
+                if cfg.clip_vloss:
+                    v_clipped = b_val[idx] + (new_v - b_val[idx]).clamp(-cfg.clip_coef, cfg.clip_coef)
+                    v_loss = 0.5 * torch.max((new_v - b_ret[idx]) ** 2, (v_clipped - b_ret[idx]) ** 2).mean()
+                else:
+                    v_loss = 0.5 * ((new_v - b_ret[idx]) ** 2).mean()
+                entropy = ent.mean()
+                loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
+                opt.zero_grad()
+                loss.backward()
+                nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
+                opt.step()
+            if cfg.target_kl is not None and approx_kl.item() > cfg.target_kl:
+                break
+
+        row = {
+            "update": float(update), "global_step": float(global_step),
+            "episode_return": float(np.mean(finished)) if finished else float("nan"),
+            "episode_length": float(np.mean(finished_len)) if finished_len else float("nan"),
+            "episodes": float(len(finished)), "policy_loss": float(pg_loss.item()), "value_loss": float(v_loss.item()),
+            "entropy": float(entropy.item()), "approx_kl": float(approx_kl.item()), "clipfrac": float(np.mean(clipfracs)) if clipfracs else 0.0,
+            "seconds": time.perf_counter() - t0,
+        }
+        history.append(row)
+        bar.set_postfix(ret=f"{row['episode_return']:.2f}", steps=global_step)
+        log.info("update %d: steps %d, return %.3f, %.1f s", update, global_step, row["episode_return"], row["seconds"])
+        if out is not None and (update % cfg.checkpoint_every == 0 or update == cfg.num_updates):
+            _save_checkpoint(out / "checkpoint.pt", agent, opt, update, global_step, history)
+            write_json_atomic(out / "history.json", history)
+            plot_curve(history, out / "curve.png")
+    return TrainResult(agent=agent, global_step=global_step, history=history)
+
+
+def load_agent(path: str | os.PathLike[str], obs_dim: int, act_dim: int, cfg: PPOConfig, *, discrete: bool = False) -> Agent:
+    """Load the agent from a ``checkpoint.pt`` written by :func:`train`.
+
+    Raises:
+        InputError: Missing or unreadable checkpoint, or networks of another shape.
+    """
+    from softact.errors import InputError
+
+    p = Path(path)
+    try:
+        state = torch.load(p, map_location=cfg.device, weights_only=False)
+    except (OSError, RuntimeError) as exc:
+        raise InputError(f"{p}: cannot read PPO checkpoint ({exc})") from exc
+    agent = Agent(obs_dim, act_dim, discrete=discrete, hidden=cfg.hidden, shared_trunk=cfg.shared_trunk, init_log_std=cfg.init_log_std)
+    try:
+        agent.load_state_dict(state["agent"])
+    except (KeyError, RuntimeError) as exc:
+        raise InputError(f"{p}: key 'agent': networks do not match obs_dim={obs_dim}, act_dim={act_dim}, hidden={cfg.hidden} ({exc})") from exc
+    return agent.to(cfg.device)

@@ -1,0 +1,89 @@
+"""Arm–hand collaboration: a compliant wrist holding the pen-tip force and following the target.
+
+The wrist is velocity-commanded in translation. Vertically it is an admittance controller,
+``v_z = −k_a (f_th − f)`` clipped to ``v_z_max`` (too little force → it descends; too much → it
+rises; below ``contact_force`` it approaches at ``approach_speed``), where ``f`` is the estimator's ``f_ext`` (full method) or the wrist force sensor
+(Compliant SP, which has no extrinsic perception). In the full method it also translates in the
+plane when the target leaves the fingers' workspace (a disc of ``workspace_radius`` under the
+wrist), back towards the target at up to ``v_xy_max``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from softact.config import require
+
+WristMode = Literal["fixed", "compliant", "full"]
+
+
+@dataclass(kw_only=True, frozen=True)
+class WristConfig:
+    """Wrist controller gains and limits."""
+
+    force_target: float = 0.5
+    """Pen-tip normal force to hold, N (``f_th``)."""
+    admittance: float = 0.004
+    """Vertical admittance gain in contact, (m/s)/N (kept small: the grasp and paper are stiff)."""
+    v_z_max: float = 0.01
+    """Vertical speed limit, m/s."""
+    approach_speed: float = 0.008
+    """Descent speed while the measured force is below ``contact_force``, m/s."""
+    contact_force: float = 0.05
+    """Force below which the tip is taken to be off the paper, N."""
+    workspace_radius: float = 0.006
+    """Radius of the fingers' workspace on the plane around the wrist axis, m."""
+    v_xy_max: float = 0.02
+    """Planar speed limit, m/s."""
+    xy_gain: float = 4.0
+    """Planar gain on the distance outside the workspace, 1/s."""
+    sensor_noise: float = 0.02
+    """Standard deviation of the wrist force sensor noise (Compliant SP), N."""
+    sensor_time_constant: float = 0.1
+    """Low-pass time constant of the wrist force sensor, s."""
+
+    def __post_init__(self) -> None:
+        for n in ("force_target", "admittance", "v_z_max", "approach_speed", "contact_force", "workspace_radius", "v_xy_max", "xy_gain", "sensor_time_constant"):
+            require(getattr(self, n) > 0, n, f"must be > 0, got {getattr(self, n)}")
+        require(self.sensor_noise >= 0, "sensor_noise", f"must be >= 0 N, got {self.sensor_noise}")
+
+
+def vertical_velocity(cfg: WristConfig, force: np.ndarray) -> np.ndarray:
+    """Admittance ``v_z (E,)`` m/s from the measured or estimated tip force ``(E,)`` N (descends at ``approach_speed`` off contact)."""
+    v = np.clip(-cfg.admittance * (cfg.force_target - force), -cfg.v_z_max, cfg.v_z_max)
+    return np.where(force < cfg.contact_force, -cfg.approach_speed, v)
+
+
+def planar_velocity(cfg: WristConfig, wrist_xy: np.ndarray, target_xy: np.ndarray) -> np.ndarray:
+    """Planar velocity ``(E, 2)`` m/s moving the wrist so the target re-enters its workspace."""
+    d = target_xy - wrist_xy
+    dist = np.linalg.norm(d, axis=-1)
+    excess = np.maximum(dist - cfg.workspace_radius, 0.0)
+    speed = np.minimum(cfg.xy_gain * excess, cfg.v_xy_max)
+    return d / np.maximum(dist, 1e-12)[:, None] * speed[:, None]
+
+
+class WristForceSensor:
+    """Low-passed, noisy wrist force reading of the tip force (for Compliant SP).
+
+    The arm's force sensor sees the pen's weight and the pads' forces; this model returns the
+    tip force it implies, filtered with ``sensor_time_constant`` and with Gaussian noise.
+    """
+
+    def __init__(self, cfg: WristConfig, num_envs: int) -> None:
+        self.cfg = cfg
+        self.value = np.zeros(num_envs)
+
+    def reset(self, mask: np.ndarray) -> None:
+        """Zero the filter where ``mask``."""
+        self.value[mask] = 0.0
+
+    def update(self, true_force: np.ndarray, dt: float, rng: np.random.Generator) -> np.ndarray:
+        """Filter one reading ``(E,)`` N over a step ``dt`` s and return the sensor value."""
+        alpha = dt / (self.cfg.sensor_time_constant + dt)
+        noisy = true_force + self.cfg.sensor_noise * rng.standard_normal(true_force.shape)
+        self.value = self.value + alpha * (noisy - self.value)
+        return self.value

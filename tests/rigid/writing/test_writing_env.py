@@ -1,0 +1,117 @@
+"""Tests of the writing task: reward terms, wrist control, estimator accuracy, environment contract."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from softact.rigid.writing.env import OBS_DIM, WritingEnvConfig, WritingVecEnv
+from softact.rigid.writing.rewards import reward_terms, total_reward
+from softact.rigid.writing.sim import RandomisationConfig, SimConfig
+from softact.rigid.writing.trajectories import SHAPES, target_sequence
+from softact.rigid.writing.wrist import WristConfig, planar_velocity, vertical_velocity
+
+
+def test_reward_terms_match_the_formulas() -> None:
+    """Each reward term equals its closed form from the issue, including the three r_con branches."""
+    x_ext = np.array([[0.003, 0.004, 0.002], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    x_tg = np.zeros((3, 2))
+    a = np.ones((3, 6))
+    a_prev = np.zeros((3, 6))
+    f_int = np.array([[1.0, 2.0, 3.0], [1.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    contact = np.array([[True, True, True], [True, False, True], [False, False, False]])
+    f_ext = np.array([0.5, 1.0, 0.0])
+    t = reward_terms(x_ext, x_tg, 0.0, a, a_prev, f_int, contact, f_ext, f_th=0.5, length_unit=1e-3)
+    assert t["pos"][0] == pytest.approx(-np.log10(5.0 + 3.0))  # 5 mm
+    assert t["height"][0] == pytest.approx(-np.log10(2.0 + 3.0))
+    assert t["pos"][1] == pytest.approx(-np.log10(3.0))
+    np.testing.assert_allclose(t["time"], 0.5)
+    np.testing.assert_allclose(t["smooth"], -0.01 * np.sqrt(6.0))
+    np.testing.assert_allclose(t["con"], [0.006, -0.05, -0.5])
+    np.testing.assert_allclose(t["ext"], [0.0, -0.04, -0.04])
+    np.testing.assert_allclose(total_reward(t), sum(t[k] for k in t))
+    literal = reward_terms(x_ext, x_tg, 0.0, a, a_prev, f_int, contact, f_ext, length_unit=1.0)
+    assert literal["pos"][0] == pytest.approx(-np.log10(0.005 + 3.0))
+
+
+def test_wrist_admittance_and_workspace() -> None:
+    """The wrist descends without contact, rises on excess force, and moves only when the target leaves the workspace."""
+    cfg = WristConfig()
+    v = vertical_velocity(cfg, np.array([0.0, 0.5, 0.7, 100.0]))
+    assert v[0] == -cfg.approach_speed and v[1] == 0.0
+    assert v[2] == pytest.approx(cfg.admittance * 0.2) and v[3] == cfg.v_z_max
+    inside = planar_velocity(cfg, np.zeros((1, 2)), np.array([[cfg.workspace_radius * 0.9, 0.0]]))
+    outside = planar_velocity(cfg, np.zeros((1, 2)), np.array([[0.0, cfg.workspace_radius + 0.001]]))
+    np.testing.assert_allclose(inside, 0.0)
+    assert outside[0, 1] == pytest.approx(cfg.xy_gain * 0.001) and outside[0, 0] == 0.0
+
+
+def test_shapes_start_at_the_origin() -> None:
+    """Every target shape starts at the pen's start point and has finite velocity."""
+    for name in SHAPES:
+        x, v = target_sequence(name, 50, 0.005, 0.05)
+        np.testing.assert_allclose(x[0], 0.0, atol=1e-12)
+        assert np.all(np.isfinite(v)) and np.abs(x).max() > 0.002
+
+
+@pytest.fixture(scope="module")
+def static_env() -> WritingVecEnv:
+    """Two scenes, tip starting on the paper, compliant wrist on the estimate."""
+    cfg = WritingEnvConfig(num_envs=2, episode_steps=40, sim=SimConfig(dt=0.002), randomisation=RandomisationConfig(grasp_vertical=(0.0, 0.0)))
+    env = WritingVecEnv(cfg, shape="circle")
+    env.reset(seed=3)
+    return env
+
+
+def test_estimator_error_bounded_on_a_static_grasp(static_env: WritingVecEnv) -> None:
+    """With the fingers still, the estimated axis, tip and tip force stay close to simulator truth."""
+    env = static_env
+    errs = []
+    for _ in range(20):
+        _, _, term, trunc, info = env.step(np.zeros((2, 6)))
+        assert not term.any() and not trunc.any()
+        rec = info["record"]
+        ang = np.degrees(np.arccos(np.clip((rec.estimate.p_obj * rec.axis_true).sum(-1), -1, 1)))
+        errs.append((ang, np.linalg.norm(rec.estimate.x_ext - rec.tip_true, axis=-1), np.abs(rec.estimate.f_ext - rec.tip_force_true)))
+    ang, pos, force = (np.array([e[i] for e in errs[-5:]]) for i in range(3))
+    assert ang.max() < 3.0
+    assert pos.max() < 0.002
+    assert force.max() < 0.5
+    assert (rec.tip_force_true > 0.05).all()  # the wrist has brought the tip onto the paper
+
+
+def test_observation_uses_estimates_not_truth(static_env: WritingVecEnv) -> None:
+    """The extrinsic slots of the observation are the estimator's values, never the truth."""
+    env = static_env
+    obs, _, _, _, info = env.step(np.zeros((2, 6)))
+    rec = info["record"]
+    assert obs.shape == (2, OBS_DIM) and obs.dtype == np.float32
+    np.testing.assert_allclose(obs[:, 22:25], rec.estimate.p_obj, atol=1e-6)
+    np.testing.assert_allclose(obs[:, 28], rec.estimate.f_ext, atol=1e-5)
+    assert not np.allclose(obs[:, 28], rec.tip_force_true, atol=1e-3)
+
+
+def test_variants_without_perception_zero_the_extrinsic_slots() -> None:
+    """Raw SP keeps its wrist still and sees zeros where the estimate would be."""
+    cfg = WritingEnvConfig(num_envs=1, variant="raw_sp", episode_steps=3, sim=SimConfig(dt=0.002, settle_time=0.02))
+    env = WritingVecEnv(cfg)
+    obs, _ = env.reset(seed=0)
+    w0 = env.sim.state.wrist.copy()
+    for _ in range(3):
+        obs, _, _, trunc, info = env.step(np.ones((1, 6)))
+    np.testing.assert_allclose(info["final_obs"][:, 22:], 0.0)
+    assert trunc.all()
+    np.testing.assert_allclose(info["record"].wrist, w0)
+
+
+def test_actions_move_targets_by_vmax_dt_within_limits() -> None:
+    """An action of +1 moves each joint target by v_max·dt and targets never leave the limits."""
+    cfg = WritingEnvConfig(num_envs=1, episode_steps=5, sim=SimConfig(dt=0.002, settle_time=0.02))
+    env = WritingVecEnv(cfg)
+    env.reset(seed=1)
+    before = env.sim.state.q_target.copy()
+    env.step(np.full((1, 6), 1.0))
+    np.testing.assert_allclose(env.sim.state.q_target - before, cfg.hand.v_max * cfg.control_dt, atol=1e-12)
+    for _ in range(3):
+        env.step(np.full((1, 6), 50.0))
+    assert np.all(env.sim.state.q_target <= cfg.hand.upper + 1e-12)
