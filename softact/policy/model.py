@@ -1,0 +1,122 @@
+"""The diffusion model: a ConditionalUnet1D denoiser with diffusers noise schedulers.
+
+Works in normalised units only (the policy wrapper normalises). Shapes: observation window
+``(B, To, Do)`` → global condition ``(B, To·Do)``; action sequence ``(B, H, Da)``.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from diffusers import DDIMScheduler, DDPMScheduler
+from torch import nn
+
+from softact.errors import InputError
+from softact.policy.config import DiffusionPolicyConfig
+from softact.policy.unet import ConditionalUnet1D
+
+
+def make_train_scheduler(config: DiffusionPolicyConfig) -> DDPMScheduler:
+    """The DDPM forward process of ``config`` (also the source of the inference schedulers)."""
+    return DDPMScheduler(
+        num_train_timesteps=config.num_train_timesteps, beta_start=config.beta_start, beta_end=config.beta_end,
+        beta_schedule=config.beta_schedule, clip_sample=config.clip_sample, clip_sample_range=config.clip_sample_range,
+        prediction_type=config.prediction_type, variance_type="fixed_small",
+    )
+
+
+def make_inference_scheduler(config: DiffusionPolicyConfig, kind: str | None = None, steps: int | None = None) -> DDPMScheduler | DDIMScheduler:
+    """A DDPM or DDIM sampler sharing the training noise schedule, with its timesteps set.
+
+    Args:
+        config: Policy config.
+        kind: 'ddpm' or 'ddim' (default ``config.inference_scheduler``).
+        steps: Denoising steps (default ``config.inference_steps``).
+    """
+    kind = kind or config.inference_scheduler
+    steps = steps or config.inference_steps
+    if not 1 <= steps <= config.num_train_timesteps:
+        raise InputError(f"num_inference_steps: must be in [1, {config.num_train_timesteps}], got {steps}")
+    train = make_train_scheduler(config)
+    if kind == "ddpm":
+        sched: DDPMScheduler | DDIMScheduler = DDPMScheduler.from_config(train.config)
+    elif kind == "ddim":
+        sched = DDIMScheduler.from_config(train.config, set_alpha_to_one=True, steps_offset=0)
+    else:
+        raise InputError(f"inference_scheduler: expected 'ddpm' or 'ddim', got {kind!r}")
+    sched.set_timesteps(steps)
+    return sched
+
+
+class DiffusionModel(nn.Module):
+    """Noise-prediction training loss and conditional sampling of action sequences.
+
+    Args:
+        config: Policy config (windows, UNet, schedule).
+        obs_dim: Observation dimension ``Do``.
+        action_dim: Action dimension ``Da``.
+    """
+
+    def __init__(self, config: DiffusionPolicyConfig, obs_dim: int, action_dim: int) -> None:
+        super().__init__()
+        self.config = config
+        self.obs_dim = obs_dim
+        self.action_dim = action_dim
+        self.unet = ConditionalUnet1D(
+            action_dim, obs_dim * config.n_obs_steps, diffusion_step_embed_dim=config.diffusion_step_embed_dim,
+            down_dims=config.down_dims, kernel_size=config.kernel_size, n_groups=config.n_groups,
+        )
+        self.train_scheduler = make_train_scheduler(config)
+        self.sampler = make_inference_scheduler(config)
+
+    def set_sampler(self, kind: str, steps: int | None = None) -> None:
+        """Switch the inference sampler ('ddpm' or 'ddim') and its number of steps."""
+        self.sampler = make_inference_scheduler(self.config, kind, steps)
+
+    def global_cond(self, obs: torch.Tensor) -> torch.Tensor:
+        """Flatten a normalised observation window ``(B, To, Do)`` to ``(B, To·Do)``."""
+        want = (self.config.n_obs_steps, self.obs_dim)
+        if obs.ndim != 3 or tuple(obs.shape[1:]) != want:
+            raise InputError(f"obs: expected shape (B, {want[0]}, {want[1]}), got {tuple(obs.shape)}")
+        return obs.reshape(obs.shape[0], -1)
+
+    def compute_loss(
+        self, obs: torch.Tensor, action: torch.Tensor, *, noise: torch.Tensor | None = None,
+        timesteps: torch.Tensor | None = None, generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """Mean squared error of the UNet's noise (or sample) prediction.
+
+        Args:
+            obs: ``(B, To, Do)`` normalised observations.
+            action: ``(B, H, Da)`` normalised actions.
+            noise: ``(B, H, Da)`` Gaussian noise to add (drawn from ``generator`` when None).
+            timesteps: ``(B,)`` int diffusion steps (uniform in ``[0, num_train_timesteps)`` when None).
+            generator: Torch generator for the noise and steps (on the action's device).
+
+        Returns:
+            Scalar loss.
+        """
+        want = (self.config.horizon, self.action_dim)
+        if action.ndim != 3 or tuple(action.shape[1:]) != want:
+            raise InputError(f"action: expected shape (B, {want[0]}, {want[1]}), got {tuple(action.shape)}")
+        cond = self.global_cond(obs)
+        b = action.shape[0]
+        if noise is None:
+            noise = torch.randn(action.shape, device=action.device, dtype=action.dtype, generator=generator)
+        if timesteps is None:
+            timesteps = torch.randint(0, self.config.num_train_timesteps, (b,), device=action.device, generator=generator)
+        noisy = self.train_scheduler.add_noise(action, noise, timesteps)
+        pred = self.unet(noisy, timesteps, cond)
+        target = noise if self.config.prediction_type == "epsilon" else action
+        return F.mse_loss(pred, target)
+
+    @torch.no_grad()
+    def conditional_sample(self, obs: torch.Tensor, *, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Denoise a Gaussian action sequence conditioned on ``obs`` ``(B, To, Do)`` → ``(B, H, Da)`` (normalised)."""
+        cond = self.global_cond(obs)
+        b = obs.shape[0]
+        x = torch.randn((b, self.config.horizon, self.action_dim), device=obs.device, dtype=obs.dtype, generator=generator)
+        for t in self.sampler.timesteps:
+            out = self.unet(x, t.to(obs.device), cond)
+            x = self.sampler.step(out, t, x, generator=generator).prev_sample
+        return x

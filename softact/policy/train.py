@@ -1,0 +1,407 @@
+"""Training of the diffusion policy: one process, or DistributedDataParallel under ``torchrun``.
+
+A run directory holds::
+
+    config.json, model.safetensors, normalizer.safetensors   the EMA policy (DiffusionPolicy.from_pretrained)
+    train_config.json     the full run config, data files, split, versions
+    metrics.json          losses per epoch, validation losses, throughput
+    loss.png              loss curves
+    checkpoint/           resumable state (raw weights, EMA, AdamW, LR schedule, RNG), swapped in atomically
+
+Determinism: window order per epoch comes from ``seed + epoch``; diffusion noise and steps are
+drawn for the whole global batch from one generator (identical on every DDP rank, each rank takes
+its slice), so a DDP run sees the same samples as a one-process run with the same global batch,
+and a resumed run continues exactly where the checkpoint stopped.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import platform
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from softact.config import config_from_dict, config_to_dict
+from softact.errors import InputError
+from softact.fileio import atomic_path, write_json_atomic
+from softact.policy.config import DiffusionTrainConfig
+from softact.policy.data import Episode, WindowDataset, resolve_features, split_episodes
+from softact.policy.normalize import MinMaxNormalizer
+from softact.policy.policy import DiffusionPolicy, staged_directory
+
+log = logging.getLogger(__name__)
+
+STATE_FILE = "training_state.pt"
+
+
+def resolve_device(name: str, local_rank: int = 0) -> torch.device:
+    """'auto' → CUDA when present else CPU; an explicit CUDA request without CUDA is an error.
+
+    Raises:
+        InputError: ``name`` asks for a CUDA device that is not available.
+    """
+    if name == "auto":
+        return torch.device(f"cuda:{local_rank}") if torch.cuda.is_available() else torch.device("cpu")
+    if name.startswith("cuda"):
+        if not torch.cuda.is_available():
+            raise InputError(f"train.device: '{name}' requested but CUDA is not available (use 'auto' or 'cpu')")
+        dev = torch.device(name if ":" in name else f"cuda:{local_rank}")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise InputError(f"train.device: '{name}' requested but only {torch.cuda.device_count()} CUDA device(s) exist")
+        return dev
+    if name == "cpu":
+        return torch.device("cpu")
+    raise InputError(f"train.device: expected 'auto', 'cpu', 'cuda' or 'cuda:N', got {name!r}")
+
+
+@dataclass
+class DistInfo:
+    """Process-group facts (world size 1 without ``torchrun``)."""
+
+    rank: int = 0
+    world_size: int = 1
+    local_rank: int = 0
+
+    @property
+    def is_main(self) -> bool:
+        """Rank 0 writes files and shows progress."""
+        return self.rank == 0
+
+
+def init_distributed(device_name: str, backend: str | None = None) -> DistInfo:
+    """Join the process group set up by ``torchrun`` (``WORLD_SIZE`` > 1), else stay single-process.
+
+    Args:
+        device_name: The configured device (selects NCCL for CUDA, gloo for CPU, unless ``backend``).
+        backend: Force a backend (e.g. 'gloo').
+    """
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return DistInfo()
+    import torch.distributed as dist
+
+    rank, local = int(os.environ["RANK"]), int(os.environ.get("LOCAL_RANK", "0"))
+    if not dist.is_initialized():
+        use_cuda = device_name != "cpu" and torch.cuda.is_available()
+        if use_cuda:
+            torch.cuda.set_device(local)
+        dist.init_process_group(backend=backend or ("nccl" if use_cuda else "gloo"))
+    return DistInfo(rank=rank, world_size=world, local_rank=local)
+
+
+def rank_slice(batch_size: int, info: DistInfo) -> slice:
+    """This rank's contiguous part of a global batch (the batch size is a multiple of the world size)."""
+    per = batch_size // info.world_size
+    return slice(info.rank * per, (info.rank + 1) * per)
+
+
+def epoch_batches(num_windows: int, batch_size: int, world_size: int, seed: int, epoch: int) -> list[np.ndarray]:
+    """Global batches of window indices for one epoch (shuffled with ``seed + epoch``).
+
+    The last partial batch is truncated to a multiple of ``world_size`` (dropped if empty), so
+    every rank gets the same number of samples and the DDP mean equals the global mean.
+    """
+    perm = np.random.default_rng([seed, epoch]).permutation(num_windows)
+    size = max(world_size, (min(batch_size, num_windows) // world_size) * world_size)
+    out = []
+    for start in range(0, num_windows, size):
+        b = perm[start : start + size]
+        b = b[: (len(b) // world_size) * world_size]
+        if len(b):
+            out.append(b)
+    return out
+
+
+@dataclass
+class TrainResult:
+    """Outcome of :func:`train`."""
+
+    out_dir: Path
+    """Run directory."""
+    steps: int
+    """Optimiser steps done in total."""
+    epochs: int
+    """Epochs completed."""
+    train_loss: list[float] = field(default_factory=list)
+    """Mean training loss of each completed epoch."""
+    val_loss: list[tuple[int, float]] = field(default_factory=list)
+    """``(epoch, loss)`` of each validation (EMA weights)."""
+    lr: list[float] = field(default_factory=list)
+    """Learning rate used at every optimiser step of this process' lifetime."""
+
+
+def _windows_tensor(ds: WindowDataset, device: torch.device) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    return (torch.as_tensor(ds.obs, device=device), torch.as_tensor(ds.action, device=device), torch.as_tensor(ds.index, device=device))
+
+
+def _gather(obs: torch.Tensor, act: torch.Tensor, index: torch.Tensor, rows: torch.Tensor, n_obs: int) -> tuple[torch.Tensor, torch.Tensor]:
+    idx = index[rows]
+    return obs[idx[:, :n_obs]], act[idx]
+
+
+@torch.no_grad()
+def validation_loss(policy: DiffusionPolicy, ds: WindowDataset, device: torch.device, seed: int, batch_size: int = 1024) -> float:
+    """Mean diffusion loss over every window of ``ds`` with noise from a fixed seed."""
+    obs, act, index = _windows_tensor(ds, device)
+    gen = torch.Generator(device=device).manual_seed(seed)
+    total, count = 0.0, 0
+    was_training = policy.training
+    policy.eval()
+    for start in range(0, len(ds), batch_size):
+        rows = torch.arange(start, min(start + batch_size, len(ds)), device=device)
+        o, a = _gather(obs, act, index, rows, policy.config.n_obs_steps)
+        total += float(policy.compute_loss(o, a, generator=gen)) * len(rows)
+        count += len(rows)
+    policy.train(was_training)
+    return total / max(count, 1)
+
+
+def build_policy(config: DiffusionTrainConfig, train_episodes: Sequence[Episode], metadata: dict[str, Any]) -> tuple[DiffusionPolicy, WindowDataset]:
+    """Feature layout, windows, fitted normaliser and a freshly initialised policy."""
+    pc = config.policy
+    layout = resolve_features(pc.obs_features, train_episodes)
+    ds = WindowDataset(train_episodes, layout, horizon=pc.horizon, n_obs_steps=pc.n_obs_steps, n_action_steps=pc.n_action_steps)
+    norm = MinMaxNormalizer.fit(ds.obs, ds.action)
+    ep = train_episodes[0]
+    return DiffusionPolicy(pc, norm, layout, (ep.num_fingers, ep.actuation_dim), metadata), ds
+
+
+def plot_losses(path: Path, train_loss: Sequence[float], val_loss: Sequence[tuple[int, float]], title: str) -> None:
+    """Write the loss-curve PNG atomically (Agg backend)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(np.arange(1, len(train_loss) + 1), train_loss, label="train (epoch mean)")
+    if val_loss:
+        e, v = zip(*val_loss)
+        ax.plot(e, v, "o-", label="validation (EMA)")
+    ax.set_yscale("log")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("diffusion loss (MSE)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+
+
+def train(
+    config: DiffusionTrainConfig, episodes: Sequence[Episode], out_dir: str | os.PathLike[str], *,
+    resume: bool = False, data_files: Sequence[str] = (), progress: bool = True, backend: str | None = None,
+) -> TrainResult:
+    """Train a diffusion policy on ``episodes`` and write the run directory.
+
+    Args:
+        config: Run config (policy, train, augment).
+        episodes: Episodes (already augmented, if augmentation is wanted); split episode-wise here.
+        out_dir: Run directory.
+        resume: Continue from ``out_dir/checkpoint`` (the LR schedule, EMA, optimiser and RNG continue).
+        data_files: Source files, recorded in ``train_config.json``.
+        progress: Show a tqdm bar (rank 0 only).
+        backend: Force the DDP backend (e.g. 'gloo'); default NCCL on CUDA, gloo on CPU.
+
+    Raises:
+        InputError: Bad data, device or an incompatible checkpoint on resume.
+    """
+    from diffusers.optimization import get_cosine_schedule_with_warmup
+    from diffusers.training_utils import EMAModel
+    from tqdm import tqdm
+
+    tc = config.train
+    out = Path(out_dir)
+    info = init_distributed(tc.device, backend)
+    device = resolve_device(tc.device, info.local_rank)
+    if tc.batch_size % info.world_size:
+        raise InputError(f"train.batch_size: {tc.batch_size} is not divisible by the {info.world_size} DDP processes")
+    episodes = list(episodes)
+    train_ids, val_ids = split_episodes(len(episodes), tc.val_fraction, tc.seed)
+    train_eps = [episodes[i] for i in train_ids]
+    val_eps = [episodes[i] for i in val_ids]
+    metadata = {
+        "hand": train_eps[0].hand, "fps": train_eps[0].fps, "tasks": sorted({e.task for e in episodes}),
+        "train_episodes": [e.name for e in train_eps], "val_episodes": [e.name for e in val_eps],
+    }
+    torch.manual_seed(tc.seed)
+    policy, ds = build_policy(config, train_eps, metadata)
+    val_ds = WindowDataset(val_eps, policy.obs_layout, horizon=config.policy.horizon, n_obs_steps=config.policy.n_obs_steps,
+                           n_action_steps=config.policy.n_action_steps) if val_eps else None
+    policy.to(device).train()
+    params = list(policy.model.parameters())
+    optimizer = torch.optim.AdamW(params, lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
+    steps_per_epoch = len(epoch_batches(len(ds), tc.batch_size, info.world_size, tc.seed, 0))
+    schedule_steps = tc.schedule_steps or tc.epochs * steps_per_epoch
+    scheduler = get_cosine_schedule_with_warmup(optimizer, num_warmup_steps=tc.warmup_steps, num_training_steps=schedule_steps)
+    ema = EMAModel(params, decay=tc.ema_decay, use_ema_warmup=True, power=tc.ema_power, inv_gamma=1.0)
+    noise_gen = torch.Generator(device=device).manual_seed(tc.seed + 1)
+    result = TrainResult(out_dir=out, steps=0, epochs=0)
+    epoch, batch_in_epoch = 0, 0
+    pending: list[float] = []  # losses of a partly done epoch (a run stopped by max_steps)
+    if resume:
+        epoch, batch_in_epoch, pending = _load_state(out, config, policy, optimizer, scheduler, ema, noise_gen, result, device)
+    ddp_model: torch.nn.Module = policy
+    if info.world_size > 1:
+        from torch.nn.parallel import DistributedDataParallel
+
+        ddp_model = DistributedDataParallel(policy, device_ids=[device.index] if device.type == "cuda" else None)
+    obs_t, act_t, index_t = _windows_tensor(ds, device)
+    n_obs = config.policy.n_obs_steps
+    h, da = config.policy.horizon, policy.action_dim
+    if info.is_main:
+        write_json_atomic(out / "train_config.json", {
+            "config": config_to_dict(config), "data_files": [str(f) for f in data_files], "num_episodes": len(episodes),
+            "num_train_windows": len(ds), "num_val_windows": len(val_ds) if val_ds else 0, "steps_per_epoch": steps_per_epoch,
+            "schedule_steps": schedule_steps, "world_size": info.world_size, "device": str(device), **metadata,
+            "versions": _versions(),
+        })
+    bar = tqdm(total=tc.epochs, initial=epoch, desc="train-diffusion", unit="epoch", disable=not (progress and info.is_main))
+    t0, samples = time.perf_counter(), 0
+    stop = False
+    while epoch < tc.epochs and not stop:
+        batches = epoch_batches(len(ds), tc.batch_size, info.world_size, tc.seed, epoch)
+        losses, pending = pending, []
+        for bi in range(batch_in_epoch, len(batches)):
+            rows = torch.as_tensor(batches[bi], device=device)
+            b = len(rows)
+            noise = torch.randn((b, h, da), device=device, generator=noise_gen)
+            steps = torch.randint(0, config.policy.num_train_timesteps, (b,), device=device, generator=noise_gen)
+            sl = rank_slice(b, info)
+            o, a = _gather(obs_t, act_t, index_t, rows[sl], n_obs)
+            loss = ddp_model(o, a, noise=noise[sl], timesteps=steps[sl])
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if tc.grad_clip_norm is not None:
+                torch.nn.utils.clip_grad_norm_(params, tc.grad_clip_norm)
+            result.lr.append(float(scheduler.get_last_lr()[0]))
+            optimizer.step()
+            scheduler.step()
+            ema.step(params)
+            result.steps += 1
+            samples += b
+            losses.append(_global_mean(float(loss.detach()), info))
+            if tc.max_steps is not None and result.steps >= tc.max_steps:
+                stop = bi + 1 < len(batches)
+                if stop:
+                    batch_in_epoch = bi + 1
+                    pending = losses
+                break
+        if stop:
+            break
+        batch_in_epoch = 0
+        epoch += 1
+        result.epochs = epoch
+        result.train_loss.append(float(np.mean(losses)))
+        if val_ds is not None and info.is_main and (epoch % tc.val_every_epochs == 0 or epoch == tc.epochs):
+            ema.store(params)
+            ema.copy_to(params)
+            result.val_loss.append((epoch, validation_loss(policy, val_ds, device, tc.seed + 2)))
+            ema.restore(params)
+        bar.update(1)
+        bar.set_postfix(loss=f"{result.train_loss[-1]:.4f}", lr=f"{scheduler.get_last_lr()[0]:.2e}")
+        if epoch % tc.checkpoint_every_epochs == 0 and epoch < tc.epochs and info.is_main:
+            _save_state(out, config, policy, optimizer, scheduler, ema, noise_gen, result, epoch, 0)
+        if tc.max_steps is not None and result.steps >= tc.max_steps:
+            break
+    bar.close()
+    wall = time.perf_counter() - t0
+    if info.is_main:
+        _save_state(out, config, policy, optimizer, scheduler, ema, noise_gen, result, epoch, batch_in_epoch,
+                    partial=pending)
+        ema_weights = _ema_state_dict(policy, ema, params)
+        policy.save_pretrained(out, state_dict=ema_weights)
+        write_json_atomic(out / "metrics.json", {
+            "epochs_completed": result.epochs, "steps": result.steps, "train_loss_per_epoch": result.train_loss,
+            "val_loss": [list(x) for x in result.val_loss], "final_train_loss": result.train_loss[-1] if result.train_loss else None,
+            "final_val_loss": result.val_loss[-1][1] if result.val_loss else None, "wall_time_s": wall,
+            "samples_per_s": samples / wall if wall > 0 else None, "device": str(device), "world_size": info.world_size,
+            "num_parameters": sum(p.numel() for p in params),
+        })
+        plot_losses(out / "loss.png", result.train_loss, result.val_loss, f"{out.name}: {result.epochs} epochs, {result.steps} steps")
+    if info.world_size > 1:
+        import torch.distributed as dist
+
+        dist.barrier()
+    return result
+
+
+def _global_mean(value: float, info: DistInfo) -> float:
+    if info.world_size == 1:
+        return value
+    import torch.distributed as dist
+
+    t = torch.tensor([value], dtype=torch.float64)
+    if dist.get_backend() == "nccl":
+        t = t.cuda()
+    dist.all_reduce(t)
+    return float(t.item()) / info.world_size
+
+
+def _ema_state_dict(policy: DiffusionPolicy, ema: Any, params: list[torch.nn.Parameter]) -> dict[str, torch.Tensor]:
+    ema.store(params)
+    ema.copy_to(params)
+    weights = {k: v.detach().cpu().clone() for k, v in policy.model.state_dict().items()}
+    ema.restore(params)
+    return weights
+
+
+def _versions() -> dict[str, str]:
+    import diffusers
+
+    import softact
+
+    return {"softact": softact.__version__, "torch": torch.__version__, "diffusers": diffusers.__version__,
+            "python": platform.python_version()}
+
+
+def _save_state(out: Path, config: DiffusionTrainConfig, policy: DiffusionPolicy, optimizer: torch.optim.Optimizer,
+                scheduler: Any, ema: Any, noise_gen: torch.Generator, result: TrainResult, epoch: int, batch_in_epoch: int,
+                partial: Sequence[float] = ()) -> None:
+    state = {
+        "config": config_to_dict(config), "epoch": epoch, "batch_in_epoch": batch_in_epoch, "steps": result.steps,
+        "model": {k: v.detach().cpu() for k, v in policy.model.state_dict().items()},
+        "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "ema": ema.state_dict(),
+        "noise_gen": noise_gen.get_state(), "train_loss": result.train_loss, "val_loss": result.val_loss,
+        "partial_losses": list(partial),
+    }
+    with staged_directory(out / "checkpoint") as tmp:
+        torch.save(state, tmp / STATE_FILE)
+        policy.save_pretrained(tmp / "raw")
+    log.info("checkpoint written at epoch %d (step %d) to %s", epoch, result.steps, out / "checkpoint")
+
+
+def _load_state(out: Path, config: DiffusionTrainConfig, policy: DiffusionPolicy, optimizer: torch.optim.Optimizer,
+                scheduler: Any, ema: Any, noise_gen: torch.Generator, result: TrainResult, device: torch.device) -> tuple[int, int, list[float]]:
+    path = out / "checkpoint" / STATE_FILE
+    if not path.is_file():
+        raise InputError(f"--resume: no checkpoint at {path}")
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    saved = config_from_dict(DiffusionTrainConfig, state["config"], source=str(path))
+    if saved.policy != config.policy:
+        raise InputError(f"--resume: {path}: the policy config differs from the checkpoint's; resume with the saved config (train_config.json)")
+    for name in ("batch_size", "lr", "betas", "warmup_steps", "seed", "schedule_steps", "epochs"):
+        if getattr(saved.train, name) != getattr(config.train, name):
+            raise InputError(f"--resume: {path}: train.{name} = {getattr(config.train, name)!r} differs from the checkpoint's {getattr(saved.train, name)!r}")
+    policy.model.load_state_dict(state["model"])
+    optimizer.load_state_dict(state["optimizer"])
+    scheduler.load_state_dict(state["scheduler"])
+    ema.load_state_dict(state["ema"])
+    ema.to(device)
+    noise_gen.set_state(state["noise_gen"])
+    result.steps = int(state["steps"])
+    result.epochs = int(state["epoch"])
+    result.train_loss = list(state["train_loss"])
+    result.val_loss = [tuple(x) for x in state["val_loss"]]
+    log.info("resuming from %s at epoch %d, step %d", path, state["epoch"], state["steps"])
+    return int(state["epoch"]), int(state["batch_in_epoch"]), [float(x) for x in state["partial_losses"]]

@@ -1,0 +1,108 @@
+"""Episodes, features, padded windows, split and file errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from softact.errors import InputError
+from softact.fileio import save_npz_atomic
+from softact.policy.data import (
+    WindowDataset, episode_actions, episode_observations, load_episode, resolve_features, split_episodes, window_starts,
+)
+from softact.policy.synthetic import episode_arrays
+
+from .helpers import episodes, write_episodes
+
+
+def test_file_round_trip(tmp_path: Path) -> None:
+    """A written softact-retarget/1 file reads back the same arrays."""
+    ep = episodes(1)[0]
+    path = write_episodes(tmp_path, [ep])[0]
+    back = load_episode(path)
+    np.testing.assert_array_equal(back.actuation, ep.actuation)
+    np.testing.assert_array_equal(back.object_pose, ep.object_pose)
+    assert back.hand == ep.hand and back.task == ep.task
+
+
+@pytest.mark.parametrize(
+    ("mutate", "match"),
+    [
+        (lambda a: a.update(format=np.array("softact-demo/1")), "key 'format'"),
+        (lambda a: a.pop("actuation"), "missing required key 'actuation'"),
+        (lambda a: a.update(fingertip_actual=a["fingertip_actual"][:, :1]), "key 'fingertip_actual'.*N_f=2"),
+        (lambda a: a.update(ee_pose=np.where(np.arange(7) == 3, np.nan, a["ee_pose"])), "key 'ee_pose': non-finite"),
+        (lambda a: a.update(fps=np.array(-1.0)), "key 'fps'"),
+        (lambda a: a.update(ee_pose=a["ee_pose"] * 2), "quaternion"),
+    ],
+)
+def test_bad_files_name_file_and_key(tmp_path: Path, mutate: object, match: str) -> None:
+    """Broken files raise InputError naming the file and the key."""
+    arrays = episode_arrays(episodes(1)[0])
+    mutate(arrays)  # type: ignore[operator]
+    path = save_npz_atomic(tmp_path / "bad.npz", arrays)
+    with pytest.raises(InputError, match=match) as info:
+        load_episode(path)
+    assert str(path) in str(info.value)
+
+
+def test_missing_file_is_clear(tmp_path: Path) -> None:
+    """A missing path is reported as such."""
+    with pytest.raises(InputError, match="no such file"):
+        load_episode(tmp_path / "nope.npz")
+
+
+def test_observation_is_state_before_action() -> None:
+    """obs at frame t holds the previous command and its fingertips; action t is command t."""
+    ep = episodes(1)[0]
+    layout = resolve_features(("actuation", "fingertip_actual", "ee_pose", "object_pose"), [ep])
+    assert [d for _, d in layout] == [8, 6, 7, 7]
+    obs, act = episode_observations(ep, layout), episode_actions(ep)
+    np.testing.assert_array_equal(obs[5, :8], ep.actuation[4].ravel())
+    np.testing.assert_array_equal(obs[5, 8:14], ep.fingertip_actual[4].ravel())
+    np.testing.assert_array_equal(obs[5, 14:21], ep.ee_pose[5])
+    np.testing.assert_array_equal(obs[0, :8], ep.actuation[0].ravel())
+    np.testing.assert_array_equal(act[5], ep.actuation[5].ravel())
+
+
+def test_object_pose_dropped_when_any_episode_lacks_it() -> None:
+    """object_pose is used only when every episode has it."""
+    eps = episodes(1) + episodes(1, seed=1, with_object=False)
+    names = [n for n, _ in resolve_features(("actuation", "object_pose"), eps)]
+    assert names == ["actuation"]
+
+
+def test_windows_match_brute_force_padding() -> None:
+    """Every window equals the edge-padded slice computed by hand, and the count matches DP's sampler."""
+    eps = episodes(2, frames=11)
+    layout = resolve_features(("actuation", "ee_pose"), eps)
+    ds = WindowDataset(eps, layout, horizon=8, n_obs_steps=2, n_action_steps=4)
+    starts = window_starts(11, 8, 2, 4)
+    assert starts[0] == -1 and starts[-1] == 11 - 8 + 4 - 1
+    assert len(ds) == 2 * len(starts)
+    for w in range(len(ds)):
+        e = int(ds.episode_of_window[w])
+        s = int(starts[w - e * len(starts)])
+        frames = [min(max(s + k, 0), 10) for k in range(8)]
+        obs, act = ds.window(w)
+        np.testing.assert_array_equal(act, episode_actions(eps[e])[frames].astype(np.float32))
+        np.testing.assert_array_equal(obs, episode_observations(eps[e], layout)[frames[:2]].astype(np.float32))
+
+
+def test_mixed_hands_rejected() -> None:
+    """Episodes of different actuation layouts cannot share a policy."""
+    eps = episodes(2)
+    eps[1].actuation = eps[1].actuation[:, :, :2]
+    with pytest.raises(InputError, match="hand layout"):
+        resolve_features(("actuation",), eps)
+
+
+def test_episode_split_is_disjoint_and_seeded() -> None:
+    """Train/val are disjoint, cover all episodes, keep >= 1 of each and repeat with the seed."""
+    tr, va = split_episodes(10, 0.2, seed=3)
+    assert sorted(tr + va) == list(range(10)) and len(va) == 2
+    assert (tr, va) == split_episodes(10, 0.2, seed=3)
+    assert split_episodes(2, 0.01, 0)[1] and split_episodes(2, 0.99, 0)[0]
+    assert split_episodes(1, 0.5, 0) == ([0], [])

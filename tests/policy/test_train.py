@@ -1,0 +1,102 @@
+"""Training loop: run directory, resume, device errors, and a bimodal DDPM check."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from softact.errors import InputError
+from softact.policy import DiffusionPolicy, DiffusionPolicyConfig
+from softact.policy.model import DiffusionModel
+from softact.policy.train import epoch_batches, resolve_device, train
+
+from .helpers import episodes, tiny_run
+
+
+def test_train_writes_run_directory(tmp_path: Path) -> None:
+    """A short run writes the EMA policy, configs, metrics, loss plot and checkpoint; the policy loads."""
+    res = train(tiny_run(), episodes(4), tmp_path / "run", progress=False, data_files=["a.npz"])
+    out = tmp_path / "run"
+    for name in ("config.json", "model.safetensors", "normalizer.safetensors", "train_config.json", "metrics.json", "loss.png"):
+        assert (out / name).is_file(), name
+    assert (out / "checkpoint" / "training_state.pt").is_file()
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["epochs_completed"] == 4 and len(metrics["train_loss_per_epoch"]) == 4
+    assert [e for e, _ in res.val_loss] == [2, 4]
+    meta = json.loads((out / "train_config.json").read_text())
+    assert meta["data_files"] == ["a.npz"] and len(meta["val_episodes"]) == 1
+    assert set(meta["val_episodes"]).isdisjoint(meta["train_episodes"])
+    policy = DiffusionPolicy.from_pretrained(out)
+    assert policy.obs_dim == 8 + 6 + 7 + 7
+
+
+def test_resume_continues_lr_schedule_and_weights(tmp_path: Path) -> None:
+    """Stopping mid-epoch and resuming gives the same LR sequence and final weights as one run."""
+    eps = episodes(3)
+    full = train(tiny_run(), eps, tmp_path / "full", progress=False)
+    part = train(tiny_run(max_steps=5), eps, tmp_path / "part", progress=False)
+    assert part.steps == 5 and part.lr == full.lr[:5]
+    rest = train(tiny_run(), eps, tmp_path / "part", resume=True, progress=False)
+    assert rest.steps == full.steps
+    assert rest.lr == full.lr[5:]
+    assert rest.train_loss == pytest.approx(full.train_loss, rel=1e-6)
+    a = DiffusionPolicy.from_pretrained(tmp_path / "full").model.state_dict()
+    b = DiffusionPolicy.from_pretrained(tmp_path / "part").model.state_dict()
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=1e-6, atol=1e-7)
+    assert max(full.lr) == pytest.approx(1e-4)
+
+
+def test_resume_rejects_other_config(tmp_path: Path) -> None:
+    """Resuming with a different schedule or policy is refused, naming the field."""
+    train(tiny_run(max_steps=2), episodes(2), tmp_path / "r", progress=False)
+    with pytest.raises(InputError, match="train.lr"):
+        train(tiny_run(lr=3e-4), episodes(2), tmp_path / "r", resume=True, progress=False)
+    with pytest.raises(InputError, match="no checkpoint"):
+        train(tiny_run(), episodes(2), tmp_path / "empty", resume=True, progress=False)
+
+
+def test_missing_cuda_is_an_error() -> None:
+    """Explicitly asking for CUDA without it is an InputError; auto falls back to CPU."""
+    if torch.cuda.is_available():
+        pytest.skip("CUDA present")
+    with pytest.raises(InputError, match="CUDA is not available"):
+        resolve_device("cuda")
+    assert resolve_device("auto").type == "cpu"
+
+
+def test_epoch_batches_cover_and_split_evenly() -> None:
+    """Batches are a permutation prefix, sized by the global batch, a multiple of the world size."""
+    b = epoch_batches(23, 8, 2, seed=0, epoch=1)
+    assert [len(x) for x in b] == [8, 8, 6]
+    assert len(set(np.concatenate(b))) == 22
+    assert [len(x) for x in epoch_batches(5, 256, 1, 0, 0)] == [5]
+
+
+def test_ddpm_learns_both_modes_of_bimodal_actions() -> None:
+    """A tiny DDPM fit to actions of ±0.8 (equal odds) samples both modes and little in between."""
+    torch.manual_seed(0)
+    cfg = DiffusionPolicyConfig(horizon=4, n_obs_steps=1, n_action_steps=1, diffusion_step_embed_dim=16, down_dims=(16, 32),
+                                n_groups=8, kernel_size=3, num_train_timesteps=50)
+    model = DiffusionModel(cfg, obs_dim=1, action_dim=1)
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    gen = torch.Generator().manual_seed(1)
+    for _ in range(300):
+        sign = torch.where(torch.rand(128, 1, 1, generator=gen) < 0.5, -1.0, 1.0)
+        action = 0.8 * sign.expand(128, 4, 1)
+        loss = model.compute_loss(torch.zeros(128, 1, 1), action, generator=gen)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    model.eval()
+    x = model.conditional_sample(torch.zeros(400, 1, 1), generator=torch.Generator().manual_seed(2))[:, :, 0]
+    m = x.mean(dim=1)
+    pos, neg = float((m > 0.5).float().mean()), float((m < -0.5).float().mean())
+    # Each mode holds half the mass: with 400 samples a fair split lies in [0.4, 0.6] with overwhelming odds.
+    assert 0.3 < pos < 0.7 and 0.3 < neg < 0.7
+    assert pos + neg > 0.9
+    assert float(x.std(dim=1).mean()) < 0.1  # each sampled sequence commits to one mode
