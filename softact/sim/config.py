@@ -1,0 +1,211 @@
+"""Configuration of the Newton/Warp soft-hand simulator (every field in SI units).
+
+Defaults follow Table IV of the SoftAct appendix (E = 127 kPa, ν = 0.48, 1000 kg/m³, 8 spine
+capsules of 10 mm, joints 0.2 N·m/rad and 0.02 N·m·s/rad, soft–rigid springs 200 N/m, 1 ms step,
+friction 0.6). Values the paper does not give (finger radius, mesh cell, capsule radius, coupling
+radius, solver substeps) are chosen here and documented in ``docs/simulation.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from softact.config import require
+
+
+@dataclass(kw_only=True, frozen=True)
+class MaterialConfig:
+    """Stable Neo-Hookean elastomer of the soft finger body."""
+
+    youngs_modulus: float = 127.0e3
+    """Young's modulus E, Pa."""
+    poisson_ratio: float = 0.48
+    """Poisson's ratio ν, dimensionless, in (-1, 0.5)."""
+    density: float = 1000.0
+    """Mass density, kg/m³."""
+    damping: float = 0.0
+    """Per-tet stiffness-proportional damping coefficient passed to VBD (``k_damp``), s."""
+
+    def __post_init__(self) -> None:
+        require(self.youngs_modulus > 0, "youngs_modulus", f"must be > 0 Pa, got {self.youngs_modulus}")
+        require(-1.0 < self.poisson_ratio < 0.5, "poisson_ratio", f"must be in (-1, 0.5), got {self.poisson_ratio}")
+        require(self.density > 0, "density", f"must be > 0 kg/m³, got {self.density}")
+        require(self.damping >= 0, "damping", f"must be >= 0 s, got {self.damping}")
+
+    @property
+    def lame_mu(self) -> float:
+        """Shear modulus μ = E / (2 (1 + ν)), Pa (what SolverVBD takes as ``k_mu``)."""
+        return self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
+
+    @property
+    def lame_lambda(self) -> float:
+        """First Lamé parameter λ = E ν / ((1 + ν)(1 − 2ν)), Pa (SolverVBD's ``k_lambda``)."""
+        nu = self.poisson_ratio
+        return self.youngs_modulus * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
+
+
+@dataclass(kw_only=True, frozen=True)
+class FingerConfig:
+    """Geometry, spine and coupling of one soft finger (its local frame: z = finger axis)."""
+
+    soft_body: bool = True
+    """Include the FEM body (False: the bare capsule spine, for spine-only validation)."""
+    radius: float = 0.008
+    """Radius of the soft finger body, m."""
+    length: float = 0.088
+    """Length of the soft body from its base (z = 0) to the apex of its domed tip, m."""
+    cell: float = 0.0053
+    """Target tet-grid edge length, m (the cross-section gets round(2·radius/cell) cells)."""
+    num_capsules: int = 8
+    """Spine capsules, the first (base) one fixed in all 6 DoF."""
+    capsule_length: float = 0.010
+    """Length of one spine segment (capsule end to end), m."""
+    capsule_radius: float = 0.0025
+    """Radius of each spine capsule, m."""
+    capsule_density: float = 1000.0
+    """Density of the spine capsules, kg/m³."""
+    tip_offset: float = 0.008
+    """Fingertip point beyond the distal end of the spine along the last capsule's axis, m."""
+    joint_stiffness: float = 0.2
+    """Bending stiffness of each spherical spine joint about each bending axis, N·m/rad."""
+    twist_stiffness: float = 0.2
+    """Stiffness of each spine joint about the finger axis (twist), N·m/rad."""
+    joint_damping: float = 0.02
+    """Damping of each spine joint about each axis, N·m·s/rad."""
+    coupling_radius: float = 0.006
+    """FEM nodes within this distance of a capsule's axis segment are tied to that capsule, m."""
+    coupling_stiffness: float = 200.0
+    """Stiffness of each soft–rigid spring, N/m."""
+    coupling_damping: float = 0.0
+    """Damping of each soft–rigid spring, N·s/m."""
+    fixed_base_height: float = 0.001
+    """FEM nodes with local z below this height are fixed to the hand base, m."""
+    torque_limit: float = 0.05
+    """Symmetric bound on every bending torque, N·m."""
+
+    def __post_init__(self) -> None:
+        for name in ("radius", "length", "cell", "capsule_length", "capsule_radius", "capsule_density",
+                     "joint_stiffness", "twist_stiffness", "coupling_radius", "torque_limit", "fixed_base_height"):
+            require(getattr(self, name) > 0, name, f"must be > 0 (SI units), got {getattr(self, name)}")
+        for name in ("tip_offset", "joint_damping", "coupling_stiffness", "coupling_damping"):
+            require(getattr(self, name) >= 0, name, f"must be >= 0 (SI units), got {getattr(self, name)}")
+        require(self.num_capsules >= 2, "num_capsules", f"must be >= 2 (one fixed, one moving), got {self.num_capsules}")
+        require(2 * self.capsule_radius <= self.capsule_length, "capsule_radius",
+                f"a capsule of length {self.capsule_length} m needs radius <= {self.capsule_length / 2} m")
+        require(self.capsule_radius < self.radius, "capsule_radius", "must be smaller than the finger radius (m)")
+        require(self.length >= self.radius, "length", f"must be >= radius {self.radius} m, got {self.length}")
+        require(self.spine_length <= self.length, "length",
+                f"the soft body ({self.length} m) must enclose the spine ({self.spine_length} m)")
+
+    @property
+    def spine_length(self) -> float:
+        """Length of the capsule chain, m."""
+        return self.num_capsules * self.capsule_length
+
+    @property
+    def num_joints(self) -> int:
+        """Actuated spine joints (all but the base)."""
+        return self.num_capsules - 1
+
+    @property
+    def actuation_dim(self) -> int:
+        """Two bending torques per actuated joint."""
+        return 2 * self.num_joints
+
+
+@dataclass(kw_only=True, frozen=True)
+class SolverConfig:
+    """Time stepping, VBD iterations and contact settings."""
+
+    dt: float = 1.0e-3
+    """Control/observation time step, s."""
+    substeps: int = 5
+    """VBD substeps per ``dt`` (validated against the cantilever; see docs/simulation.md)."""
+    iterations: int = 10
+    """VBD iterations per substep."""
+    particle_radius: float = 0.001
+    """Contact radius of the FEM nodes, m."""
+    rigid_gap: float = 0.002
+    """Contact detection gap of rigid shapes, m."""
+    soft_contact_ke: float = 1.0e4
+    """Particle–shape contact stiffness, N/m."""
+    soft_contact_kd: float = 1.0e-2
+    """Particle–shape contact damping, N·s/m."""
+    shape_ke: float = 1.0e4
+    """Rigid shape contact stiffness, N/m."""
+    shape_kd: float = 1.0e1
+    """Rigid shape contact damping, N·s/m."""
+    graph_capture: bool = True
+    """Record one ``dt`` of kernels as a Warp graph and replay it (CPU and CUDA)."""
+
+    def __post_init__(self) -> None:
+        require(self.dt > 0, "dt", f"must be > 0 s, got {self.dt}")
+        require(self.substeps >= 1, "substeps", f"must be >= 1, got {self.substeps}")
+        require(self.iterations >= 1, "iterations", f"must be >= 1, got {self.iterations}")
+        for name in ("particle_radius", "rigid_gap", "soft_contact_ke", "shape_ke"):
+            require(getattr(self, name) > 0, name, f"must be > 0 (SI units), got {getattr(self, name)}")
+        for name in ("soft_contact_kd", "shape_kd"):
+            require(getattr(self, name) >= 0, name, f"must be >= 0 (SI units), got {getattr(self, name)}")
+
+
+@dataclass(kw_only=True, frozen=True)
+class ObjectConfig:
+    """A free rigid object in the scene (world frame)."""
+
+    kind: Literal["sphere", "cylinder", "box", "bulb"] = "sphere"
+    """Shape: sphere, cylinder (axis along its local z), box, or bulb (a sphere on a cylinder neck)."""
+    size: tuple[float, float, float] = (0.02, 0.02, 0.02)
+    """Sphere: (radius, -, -); cylinder: (radius, half-height, -); box: half-extents; bulb: (bulb radius, neck radius, neck half-length), m."""
+    position: tuple[float, float, float] = (0.0, 0.0, 0.02)
+    """Initial position of the object's origin, m, world frame."""
+    density: float = 500.0
+    """Density, kg/m³."""
+
+    def __post_init__(self) -> None:
+        require(len(self.size) == 3, "size", "expected 3 values (m)")
+        n = {"sphere": 1, "cylinder": 2, "box": 3, "bulb": 3}[self.kind]
+        require(all(s > 0 for s in self.size[:n]), "size", f"the first {n} value(s) must be > 0 m for a {self.kind}, got {self.size}")
+        require(self.density > 0, "density", f"must be > 0 kg/m³, got {self.density}")
+
+
+@dataclass(kw_only=True, frozen=True)
+class HandSimConfig:
+    """A soft hand (fingers on a circular base at a kinematic end-effector pose) plus its scene."""
+
+    num_fingers: int = 3
+    """Fingers ``N_f`` on the circular base (finger i at angle 2π i / N_f, as in ``softact.hands.spine``)."""
+    base_radius: float = 0.03
+    """Radius of the circle of finger bases, m."""
+    finger: FingerConfig = field(default_factory=FingerConfig)
+    """Finger geometry, spine and coupling."""
+    material: MaterialConfig = field(default_factory=MaterialConfig)
+    """Soft body material."""
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    """Stepping and contact."""
+    friction: float = 0.6
+    """Coulomb friction coefficient of every shape and of particle contacts."""
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    """Gravity, m/s², world frame."""
+    ee_position: tuple[float, float, float] = (0.0, 0.0, 0.2)
+    """Initial end-effector position, m, world frame."""
+    ee_quaternion: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+    """Initial end-effector orientation as a unit quaternion (x, y, z, w), world frame."""
+    ground: bool = True
+    """Add a ground plane at z = 0."""
+    objects: tuple[ObjectConfig, ...] = ()
+    """Free rigid objects."""
+
+    def __post_init__(self) -> None:
+        require(self.num_fingers >= 1, "num_fingers", f"must be >= 1, got {self.num_fingers}")
+        require(self.base_radius >= 0, "base_radius", f"must be >= 0 m, got {self.base_radius}")
+        require(self.friction >= 0, "friction", f"must be >= 0, got {self.friction}")
+        require(len(self.gravity) == 3 and len(self.ee_position) == 3, "gravity/ee_position", "expected 3 values each")
+        require(len(self.ee_quaternion) == 4, "ee_quaternion", "expected 4 values (x, y, z, w)")
+        norm = sum(q * q for q in self.ee_quaternion) ** 0.5
+        require(abs(norm - 1.0) < 1e-3, "ee_quaternion", f"must be a unit quaternion (x, y, z, w), norm is {norm:.4f}")
+
+    @property
+    def actuation_dim(self) -> int:
+        """Actuation values per finger ``A``."""
+        return self.finger.actuation_dim

@@ -1,0 +1,310 @@
+"""Runtime of the soft-hand simulator: stepping, actuation, kinematic EE pose, reset, observations.
+
+Typical use::
+
+    sim = HandSimBuilder(HandSimConfig(), num_worlds=4).finalize(device="cpu")
+    sim.set_actuation(tau)            # (N_f, A) or (W, N_f, A), N·m
+    sim.step(100)                     # 100 × dt
+    obs = sim.observe()               # dict of NumPy arrays (world frame)
+
+Every world is an independent copy of the same hand and scene. Stepping one ``dt`` runs the
+collision pipeline once, then ``solver.substeps`` VBD steps of ``dt / substeps``; with
+``graph_capture`` the whole ``dt`` is recorded once as a Warp graph and replayed.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from softact.errors import InputError
+from softact.sim.builder import WorldLayout, add_hand, matrix_to_quat, quat_to_matrix
+from softact.sim.config import HandSimConfig
+
+log = logging.getLogger(__name__)
+
+
+class HandSimBuilder:
+    """Builds ``num_worlds`` independent copies of one hand scene.
+
+    Args:
+        config: The hand and scene.
+        num_worlds: Number of independent worlds in the model (>= 1).
+    """
+
+    def __init__(self, config: HandSimConfig, num_worlds: int = 1) -> None:
+        if num_worlds < 1:
+            raise InputError(f"num_worlds: expected an integer >= 1, got {num_worlds}")
+        self.config = config
+        self.num_worlds = int(num_worlds)
+
+    def build(self):  # -> tuple[newton.ModelBuilder, WorldLayout]
+        """Return the (uncoloured) multi-world ``ModelBuilder`` and the per-world layout."""
+        import newton
+
+        cfg = self.config
+        world = newton.ModelBuilder(gravity=tuple(cfg.gravity))
+        layout = add_hand(world, cfg)
+        builder = newton.ModelBuilder(gravity=tuple(cfg.gravity))
+        builder.replicate(world, self.num_worlds)
+        return builder, layout
+
+    def finalize(self, device: str | None = None) -> "HandSim":
+        """Colour the graph for VBD, finalize on ``device`` and return the runtime."""
+        builder, layout = self.build()
+        builder.color()
+        model = builder.finalize(device=device)
+        return HandSim(self.config, model, layout, self.num_worlds)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One snapshot of all worlds (world frame, SI units).
+
+    Attributes:
+        time: Simulated time since the last reset, s.
+        fingertip_pos: ``(W, N_f, 3)``, m.
+        fingertip_vel: ``(W, N_f, 3)``, m/s.
+        joint_angles: ``(W, N_f, J, 3)`` D6 coordinates (x bend, y bend, twist) of each spine joint, rad.
+        object_pose: ``(W, O, 7)`` position (m) and quaternion (x, y, z, w) of each object.
+    """
+
+    time: float
+    fingertip_pos: np.ndarray
+    fingertip_vel: np.ndarray
+    joint_angles: np.ndarray
+    object_pose: np.ndarray
+
+
+def relative_d6_angles(r_parent: np.ndarray, r_child: np.ndarray) -> np.ndarray:
+    """D6 coordinates (a, b, c) with ``R_parent^T R_child = Rx(a) Ry(b) Rz(c)``, ``(..., 3)``, rad."""
+    r = np.swapaxes(r_parent, -1, -2) @ r_child
+    b = np.arcsin(np.clip(r[..., 0, 2], -1.0, 1.0))
+    a = np.arctan2(-r[..., 1, 2], r[..., 2, 2])
+    c = np.arctan2(-r[..., 0, 1], r[..., 0, 0])
+    return np.stack([a, b, c], axis=-1)
+
+
+class HandSim:
+    """A finalized multi-world soft-hand model with its VBD solver.
+
+    Attributes:
+        config: The scene config.
+        model: The ``newton.Model``.
+        layout: Per-world entity indices.
+        num_worlds: Number of independent worlds ``W``.
+    """
+
+    def __init__(self, config: HandSimConfig, model, layout: WorldLayout, num_worlds: int) -> None:
+        import newton
+        import warp as wp
+
+        self.config = config
+        self.model = model
+        self.layout = layout
+        self.num_worlds = num_worlds
+        self.device = model.device
+        sc = config.solver
+        model.soft_contact_ke = sc.soft_contact_ke
+        model.soft_contact_kd = sc.soft_contact_kd
+        model.soft_contact_mu = config.friction
+        self.solver = newton.solvers.SolverVBD(model, iterations=sc.iterations, particle_enable_self_contact=False)
+        self.pipeline = newton.CollisionPipeline(model, broad_phase="nxn", soft_contact_gap=sc.rigid_gap)
+        self.contacts = self.pipeline.contacts()
+        self.state_0 = model.state()
+        self.state_1 = model.state()
+        self.control = model.control()
+        self._initial = model.state()
+        self._initial.assign(self.state_0)
+        self._target0 = self.control.joint_target_q.numpy().copy()
+        fc = config.finger
+        w = np.arange(num_worlds)
+        self._target_idx = layout.joint_target_index[None] + (w * layout.coords_per_world)[:, None, None, None]
+        self._tip_bodies = layout.spine_bodies[:, -1][None] + (w * layout.bodies_per_world)[:, None]
+        self._spine_bodies = layout.spine_bodies[None] + (w * layout.bodies_per_world)[:, None, None]
+        self._obj_bodies = layout.object_bodies[None] + (w * layout.bodies_per_world)[:, None]
+        self._fixed = layout.fixed_particles[None] + (w * layout.particles_per_world)[:, None]
+        self._finger_particles = layout.finger_particles[None] + (w * layout.particles_per_world)[:, None, None]
+        self._stiffness = fc.joint_stiffness
+        self._limit = fc.torque_limit
+        self.actuation = np.zeros((num_worlds, config.num_fingers, fc.actuation_dim))
+        self.ee_pose = np.tile(np.r_[config.ee_position, config.ee_quaternion], (num_worlds, 1))
+        self.time = 0.0
+        self._graph = None
+        self._use_graph = sc.graph_capture
+        self._wp = wp
+
+    # -- actuation and kinematic base --------------------------------------------------------
+    def set_actuation(self, actuation: np.ndarray) -> None:
+        """Set bending torques, ``(N_f, A)`` (all worlds) or ``(W, N_f, A)``, N·m, clipped to the limits.
+
+        Ordering per finger: ``[τx_1, τy_1, τx_2, τy_2, ...]`` from the base joint outward.
+        """
+        tau = np.asarray(actuation, dtype=float)
+        shape = (self.config.num_fingers, self.config.actuation_dim)
+        if tau.shape == shape:
+            tau = np.broadcast_to(tau, (self.num_worlds, *shape))
+        if tau.shape != (self.num_worlds, *shape):
+            raise InputError(f"actuation: expected shape {shape} or ({self.num_worlds}, {shape[0]}, {shape[1]}) (N·m), got {tau.shape}")
+        if not np.all(np.isfinite(tau)):
+            raise InputError("actuation: contains NaN or inf")
+        tau = np.clip(tau, -self._limit, self._limit)
+        self.actuation = tau.copy()
+        target = self.control.joint_target_q.numpy()
+        theta = (tau / self._stiffness).reshape(self.num_worlds, shape[0], -1, 2)
+        target[self._target_idx.reshape(-1)] = theta.reshape(-1)
+        self.control.joint_target_q.assign(target)
+
+    def set_ee_pose(self, position: np.ndarray, quaternion: np.ndarray) -> None:
+        """Move the kinematic hand base: position ``(3,)`` or ``(W, 3)`` m, quaternion (x, y, z, w) ``(4,)`` or ``(W, 4)``.
+
+        The fixed FEM nodes and the base capsules are placed rigidly; call it every step with small
+        increments to move the hand smoothly (the soft body follows through the solver).
+        """
+        p = np.broadcast_to(np.asarray(position, dtype=float), (self.num_worlds, 3))
+        q = np.broadcast_to(np.asarray(quaternion, dtype=float), (self.num_worlds, 4))
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+            raise InputError("set_ee_pose: position/quaternion contain NaN or inf")
+        rot = quat_to_matrix(q)
+        lay = self.layout
+        fixed = p[:, None, :] + np.einsum("wab,nb->wna", rot, lay.fixed_local)
+        base_r = np.einsum("wab,kbc->wkac", rot, lay.base_local[:, :3, :3])
+        base_p = p[:, None, :] + np.einsum("wab,kb->wka", rot, lay.base_local[:, :3, 3])
+        base_q = np.concatenate([base_p, matrix_to_quat(base_r)], axis=-1)
+        for st in (self.state_0, self.state_1):
+            if self._fixed.size:
+                pq = st.particle_q.numpy()
+                pq[self._fixed.reshape(-1)] = fixed.reshape(-1, 3)
+                st.particle_q.assign(pq)
+            bq = st.body_q.numpy()
+            bq[self._spine_bodies[:, :, 0].reshape(-1)] = base_q.reshape(-1, 7)
+            st.body_q.assign(bq)
+        self.ee_pose = np.concatenate([p, q], axis=-1)
+
+    # -- stepping --------------------------------------------------------------------------
+    def _simulate_dt(self) -> None:
+        sc = self.config.solver
+        h = sc.dt / sc.substeps
+        self.pipeline.collide(self.state_0, self.contacts)
+        for _ in range(sc.substeps):
+            self.state_0.clear_forces()
+            self.solver.step(self.state_0, self.state_1, self.control, self.contacts, h)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+        if sc.substeps % 2 == 1:  # keep the result in the same buffer so a captured graph replays
+            self.state_1.assign(self.state_0)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+
+    def step(self, num_steps: int = 1) -> None:
+        """Advance every world by ``num_steps × dt``."""
+        wp = self._wp
+        for _ in range(int(num_steps)):
+            if self._use_graph:
+                if self._graph is None:
+                    with wp.ScopedCapture(device=self.device) as capture:
+                        self._simulate_dt()
+                    self._graph = capture.graph
+                    # The capture recorded kernels without running them: run the step once for real.
+                wp.capture_launch(self._graph)
+            else:
+                self._simulate_dt()
+            self.time += self.config.solver.dt
+
+    def reset(self) -> None:
+        """Restore the initial state, zero actuation and the initial EE pose."""
+        self.state_0.assign(self._initial)
+        self.state_1.assign(self._initial)
+        self.control.joint_target_q.assign(self._target0)
+        self.actuation[:] = 0.0
+        self.ee_pose = np.tile(np.r_[self.config.ee_position, self.config.ee_quaternion], (self.num_worlds, 1))
+        self.time = 0.0
+
+    # -- observations ----------------------------------------------------------------------
+    def fingertip_positions(self) -> np.ndarray:
+        """Fingertips ``(W, N_f, 3)``, m, world frame (the last capsule's tip point)."""
+        bq = self.state_0.body_q.numpy()[self._tip_bodies]  # (W, N_f, 7)
+        rot = quat_to_matrix(bq[..., 3:])
+        return bq[..., :3] + rot @ self.layout.tip_point
+
+    def fingertip_positions_ee(self) -> np.ndarray:
+        """Fingertips ``(W, N_f, 3)``, m, in each world's EE frame."""
+        p, rot = self.ee_pose[:, :3], quat_to_matrix(self.ee_pose[:, 3:])
+        return np.einsum("wba,wnb->wna", rot, self.fingertip_positions() - p[:, None, :])
+
+    def observe(self) -> Observation:
+        """All observations of every world (see :class:`Observation`)."""
+        bq = self.state_0.body_q.numpy()
+        bqd = self.state_0.body_qd.numpy()
+        tips = self.fingertip_positions()
+        com = self.model.body_com.numpy()
+        tb = self._tip_bodies
+        rot = quat_to_matrix(bq[tb][..., 3:])
+        com_w = bq[tb][..., :3] + np.einsum("wnab,wnb->wna", rot, com[tb])
+        v, omega = bqd[tb][..., :3], bqd[tb][..., 3:]
+        tip_vel = v + np.cross(omega, tips - com_w)
+        rs = quat_to_matrix(bq[self._spine_bodies][..., 3:])  # (W, N_f, C, 3, 3)
+        angles = relative_d6_angles(rs[:, :, :-1], rs[:, :, 1:])
+        obj = bq[self._obj_bodies] if self._obj_bodies.size else np.zeros((self.num_worlds, 0, 7))
+        return Observation(self.time, tips, tip_vel, angles, obj)
+
+    def is_finite(self) -> bool:
+        """True when every particle and body coordinate is finite."""
+        arrays = [self.state_0.body_q, self.state_0.particle_q]
+        return all(bool(np.all(np.isfinite(a.numpy()))) for a in arrays if a is not None and a.shape[0] > 0)
+
+    def kinetic_energy(self) -> np.ndarray:
+        """Translational kinetic energy of the FEM nodes plus the spine and object bodies, ``(W,)``, J."""
+        ke = np.zeros(self.num_worlds)
+        st = self.state_0
+        if self.model.particle_count:
+            qd = st.particle_qd.numpy().reshape(self.num_worlds, -1, 3)
+            m = self.model.particle_mass.numpy().reshape(self.num_worlds, -1)
+            ke += 0.5 * np.sum(m * np.sum(qd * qd, axis=-1), axis=1)
+        if self.model.body_count:
+            qd = st.body_qd.numpy().reshape(self.num_worlds, -1, 6)
+            m = self.model.body_mass.numpy().reshape(self.num_worlds, -1)
+            ke += 0.5 * np.sum(m * np.sum(qd[..., :3] ** 2, axis=-1), axis=1)
+        return ke
+
+    def settle(self, max_time: float = 1.0, tol: float = 1.0e-5, window: float = 0.02,
+               kinetic_damping: bool = True) -> float:
+        """Step until every fingertip moves less than ``tol`` over ``window``; returns the simulated time, s.
+
+        With ``kinetic_damping`` (dynamic relaxation) all velocities are zeroed whenever the
+        total kinetic energy passes a peak: the static equilibrium is unchanged and is reached in
+        a few oscillation periods instead of many damping times. Use it only for quasi-static
+        queries (it is not physical motion).
+
+        Args:
+            max_time: Give up after this much simulated time, s.
+            tol: Fingertip displacement tolerance over ``window``, m.
+            window: Observation window, s.
+            kinetic_damping: Apply dynamic relaxation.
+        """
+        dt = self.config.solver.dt
+        n_win = max(1, int(round(window / dt)))
+        prev_ke = 0.0
+        history = [self.fingertip_positions()]
+        t0 = self.time
+        for i in range(1, int(round(max_time / dt)) + 1):
+            self.step(1)
+            if kinetic_damping:
+                ke = float(self.kinetic_energy().sum())
+                if ke < prev_ke:
+                    self.zero_velocities()
+                    ke = 0.0
+                prev_ke = ke
+            if i % n_win == 0:
+                history.append(self.fingertip_positions())
+                if np.max(np.linalg.norm(history[-1] - history[-2], axis=-1)) < tol:
+                    break
+        return self.time - t0
+
+    def zero_velocities(self) -> None:
+        """Set every particle and body velocity to zero (both state buffers)."""
+        for st in (self.state_0, self.state_1):
+            if st.particle_qd is not None and self.model.particle_count:
+                st.particle_qd.zero_()
+            if st.body_qd is not None and self.model.body_count:
+                st.body_qd.zero_()

@@ -1,0 +1,53 @@
+"""Tet meshes and configs of the soft-hand simulator (no Warp needed)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from softact.errors import ConfigError
+from softact.sim.config import FingerConfig, HandSimConfig, MaterialConfig
+from softact.sim.mesh import box_mesh, rounded_cylinder_mesh
+
+
+def test_box_mesh_volume_mass_and_conformity() -> None:
+    """A box mesh has positive tets summing to the box volume and a closed, conforming surface."""
+    size = (0.06, 0.01, 0.012)
+    mesh = box_mesh(size, (6, 2, 3))
+    vol = mesh.tet_volumes()
+    assert np.all(vol > 0)
+    assert vol.sum() == pytest.approx(np.prod(size), rel=1e-9)
+    assert mesh.node_masses(1000.0).sum() == pytest.approx(1000.0 * np.prod(size), rel=1e-9)
+    faces = mesh.surface_triangles()
+    a, b, c = (mesh.vertices[faces[:, i]] for i in range(3))
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum()
+    sx, sy, sz = size
+    # A non-conforming split would leave interior faces unmatched and inflate the "surface".
+    assert area == pytest.approx(2 * (sx * sy + sy * sz + sx * sz), rel=1e-9)
+    # Divergence theorem on the outward-oriented surface recovers the volume.
+    assert np.einsum("ij,ij->", a, np.cross(b, c)) / 6.0 == pytest.approx(np.prod(size), rel=1e-9)
+
+
+def test_rounded_cylinder_shape() -> None:
+    """The finger mesh spans z in [0, L], stays within the radius and has a volume near the analytic one."""
+    r, length = 0.008, 0.088
+    mesh = rounded_cylinder_mesh(r, length, 0.004)
+    assert np.all(mesh.tet_volumes() > 0)
+    assert mesh.vertices[:, 2].min() == 0.0 and mesh.vertices[:, 2].max() == pytest.approx(length)
+    assert np.linalg.norm(mesh.vertices[:, :2], axis=1).max() <= r * (1 + 1e-9)
+    exact = np.pi * r**2 * (length - r) + 2.0 / 3.0 * np.pi * r**3
+    assert 0.8 * exact < mesh.tet_volumes().sum() <= 1.02 * exact
+
+
+def test_lame_parameters_and_validation() -> None:
+    """Lamé parameters follow E and ν; invalid fields raise a ConfigError naming the field."""
+    m = MaterialConfig()
+    assert m.lame_mu == pytest.approx(127e3 / (2 * 1.48))
+    assert m.lame_lambda == pytest.approx(127e3 * 0.48 / (1.48 * 0.04))
+    with pytest.raises(ConfigError, match="poisson_ratio"):
+        MaterialConfig(poisson_ratio=0.5)
+    with pytest.raises(ConfigError, match="length"):
+        FingerConfig(length=0.05)
+    with pytest.raises(ConfigError, match="ee_quaternion"):
+        HandSimConfig(ee_quaternion=(0.0, 0.0, 0.0, 2.0))
+    assert HandSimConfig().actuation_dim == 14
