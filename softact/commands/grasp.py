@@ -1,0 +1,91 @@
+"""``softact grasp``: rigid-hand grasp adaptation (GMM/GMR with reliability).
+
+Subcommands:
+    ``softact grasp eval --object small_can [--model M.npz] --out DIR`` — develop (or load) a model and
+    run one perturbation trial, writing metrics JSON and the config.
+    ``softact grasp study [--quick] [--config F.yaml] --out DIR`` — the refinement / reuse /
+    corrupted-finger study (resumable), writing tables.md, results.json and PNG plots.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``grasp`` command and its subcommands."""
+    p = subparsers.add_parser("grasp", help="rigid-hand grasp adaptation learned from corrections (GMM/GMR)")
+    sub = p.add_subparsers(dest="grasp_command", metavar="SUBCOMMAND")
+    ev = sub.add_parser("eval", help="develop (or load) a model for one object and run a perturbation trial")
+    ev.add_argument("--object", default="small_can", help="small_can, big_can, box or ruler")
+    ev.add_argument("--model", default=None, help="a stored model (.npz from a study's models/ folder); default: develop Ω2 from scratch")
+    ev.add_argument("--phase", default="Omega2", help="which developed model to evaluate when --model is not given (Omega0 … Omega2)")
+    ev.add_argument("--config", default=None, help="YAML with StudyConfig values (its learning: section is used)")
+    ev.add_argument("--quick", action="store_true", help="short trials (the values of configs/grasp_quick.yaml)")
+    ev.add_argument("--plain", action="store_true", help="ignore reliability (α = 1)")
+    ev.add_argument("--corrupt-finger", type=int, default=None, help="replace this fingertip's taxels by noise (0 thumb, 1 index, 2 middle)")
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--out", required=True, help="output folder")
+    ev.add_argument("overrides", nargs="*", help="KEY=VALUE config overrides, e.g. learning.eval_duration=5")
+    ev.set_defaults(func=_eval)
+    st = sub.add_parser("study", help="refinement, reuse and corrupted-finger study (Tables 1–2, Fig. 12 shapes)")
+    st.add_argument("--config", default=None, help="YAML with StudyConfig values")
+    st.add_argument("--quick", action="store_true", help="short trials (configs/grasp_quick.yaml values)")
+    st.add_argument("--workers", type=int, default=1, help="processes for the independent developments")
+    st.add_argument("--out", required=True, help="output folder (resumes what is already there)")
+    st.add_argument("--docs", default=None, help="also write the tables into this markdown file between the study markers")
+    st.add_argument("overrides", nargs="*", help="KEY=VALUE config overrides")
+    st.set_defaults(func=_study)
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def _load(args: argparse.Namespace):
+    from softact.config import load_config
+    from softact.rigid.grasp.study import QUICK_OVERRIDES, StudyConfig
+
+    quick = list(QUICK_OVERRIDES) if args.quick else []
+    return load_config(StudyConfig, args.config, quick + list(args.overrides))
+
+
+def _eval(args: argparse.Namespace) -> int:
+    import logging
+    from pathlib import Path
+
+    from softact.config import config_to_dict
+    from softact.fileio import write_json_atomic
+    from softact.rigid.grasp.learning import GraspLab
+    from softact.rigid.grasp.objects import get_object
+    from softact.errors import InputError
+    from softact.rigid.grasp.study import PHASES, load_model
+
+    cfg = _load(args)
+    lab = GraspLab(get_object(args.object), cfg.learning, args.seed)
+    if args.model is not None:
+        model = load_model(Path(args.model))
+    else:
+        if args.phase not in PHASES:
+            raise InputError(f"--phase: expected one of {PHASES}, got {args.phase!r}")
+        model = lab.develop()[args.phase]
+    if args.corrupt_finger is not None and args.corrupt_finger not in (0, 1, 2):
+        raise InputError(f"--corrupt-finger: expected 0, 1 or 2, got {args.corrupt_finger}")
+    metrics = lab.evaluate(model, augmented=not args.plain, corrupt_finger=args.corrupt_finger)
+    out = Path(args.out)
+    write_json_atomic(out / "config.json", {"study": config_to_dict(cfg), "object": args.object, "model": args.model, "phase": args.phase, "plain": args.plain, "corrupt_finger": args.corrupt_finger, "seed": args.seed})
+    write_json_atomic(out / "metrics.json", metrics)
+    for k, v in metrics.items():
+        logging.getLogger("softact.grasp").warning("%s = %.3f", k, v)
+    print("\n".join(f"{k:>24s}  {v:.3f}" for k, v in metrics.items()))
+    return 0
+
+
+def _study(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from softact.rigid.grasp.study import Study, write_docs_tables
+
+    cfg = _load(args)
+    results = Study(cfg, args.out, progress=True, workers=args.workers).run()
+    if args.docs:
+        write_docs_tables(Path(args.docs), Path(args.out), results)
+    print((Path(args.out) / "tables.md").read_text())
+    return 0

@@ -1,0 +1,189 @@
+"""Iterative learning with a simulated teacher (Sauser et al. 2012, Algorithm 1 and §4.3).
+
+Demonstration (teleoperation) → model Ω0; then per round: tactile correction while the current
+model runs (only ``(θ, s)`` kept for replay; Ω̃ is learned from this phase's polluted
+``(θ, s, φ)``), self-demonstration (replay of the corrected ``(θ, s)`` with no teacher, recording
+``(θ, s, φ)``) and model learning. Reuse starts the correction on object B from object A's model.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from softact.config import require
+from softact.rigid.grasp.controller import ControllerGains
+from softact.rigid.grasp.episode import (
+    CorrectionTeacher, ModelPolicy, NoTeacher, PerturbTeacher, ReplayPolicy, TeleopPolicy, Trace, run_episode,
+)
+from softact.rigid.grasp.gmr import ReliableGMR
+from softact.rigid.grasp.hand import ThreeDigitHand
+from softact.rigid.grasp.metrics import GROUPS, contact_error, range_of_motion, shakiness, time_in_force_closure, within_model
+from softact.rigid.grasp.objects import GraspObject
+from softact.rigid.grasp.scene import nominal_pose, object_start
+from softact.rigid.grasp.sim import PenaltyGraspSim, SimConfig
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(kw_only=True, frozen=True)
+class LearningConfig:
+    """Teacher, model and evaluation settings of the learning loop."""
+
+    sim: SimConfig = field(default_factory=SimConfig)
+    """Simulator parameters."""
+    gains: ControllerGains = field(default_factory=ControllerGains)
+    """Controller gains (Eq. 9)."""
+    sample_dt: float = 0.02
+    """Recording period, s (20 ms in the paper)."""
+    demo_duration: float = 6.0
+    """Teleoperated demonstration length, s."""
+    correction_duration: float = 20.0
+    """Tactile correction length per round, s."""
+    eval_duration: float = 15.0
+    """Perturbation trial length, s."""
+    squeeze: float = 0.010
+    """Depth by which the teleoperated fingertip targets sit inside the object, m."""
+    teleop_jitter_deg: float = 1.5
+    """Amplitude of the teleoperator's tremor per joint, degrees."""
+    correction_force: float = 0.5
+    """Amplitude of the teacher's common fingertip force, N."""
+    press_force: float = 0.25
+    """Teacher's press of each fingertip toward the object, N."""
+    touch_gain: float = 1.0
+    """Force of the teacher's finger on the taxel pad per newton applied, N/N."""
+    replay_sigma_deg: float = 4.0
+    """Pose tolerance that sets λ during self-demonstration, degrees."""
+    pre_grasp_duration: float = 1.0
+    """Position-controlled grasp acquisition before every recorded phase, s."""
+    lambda_sigma_floor_deg: float = 5.0
+    """Per-joint standard deviation added to Σ̂_θθ when computing λ (Eq. 8), degrees."""
+    perturb_force: float = 0.5
+    """Amplitude of the evaluation sweep force on the object, N."""
+    perturb_torque: float = 0.012
+    """Amplitude of the evaluation pitching torque, N·m."""
+    fc_friction: float = 0.5
+    """Friction coefficient assumed by the force-closure test (below the simulated 1.0)."""
+    s_min: float = 1.5
+    """Reliability threshold s_min (Eq. 3) and contact level, sensor units."""
+    s_max: float = 6.0
+    """Reliability threshold s_max (Eq. 3), sensor units."""
+    beta: float = 2.0
+    """Membership threshold in standard deviations (η = exp(-½β²))."""
+    k_max: int = 6
+    """Largest K tried by BIC."""
+    corrupt_mean: float = 0.4
+    """Mean of the corrupted fingertip's taxel noise, sensor units."""
+    corrupt_std: float = 0.4
+    """Standard deviation of the corrupted fingertip's taxel noise, sensor units."""
+
+    def __post_init__(self) -> None:
+        for name in ("sample_dt", "demo_duration", "correction_duration", "eval_duration", "squeeze", "replay_sigma_deg", "beta"):
+            require(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
+        for name in ("teleop_jitter_deg", "correction_force", "press_force", "touch_gain", "perturb_force", "perturb_torque", "fc_friction", "corrupt_std"):
+            require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
+        require(self.s_max > self.s_min >= 0, "s_max", f"need s_max > s_min >= 0, got s_min={self.s_min}, s_max={self.s_max}")
+        require(self.k_max >= 1, "k_max", f"must be >= 1, got {self.k_max}")
+        ratio = self.sample_dt / self.sim.control_dt
+        require(abs(ratio - round(ratio)) < 1e-9 and ratio >= 1, "sample_dt", f"must be a multiple of sim.control_dt={self.sim.control_dt} s")
+
+
+class GraspLab:
+    """Runs the phases of the learning loop for one object on one simulator.
+
+    Args:
+        obj: The object.
+        config: Learning settings.
+        seed: Seed of every random draw of this lab (teacher, noise, EM).
+    """
+
+    def __init__(self, obj: GraspObject, config: LearningConfig, seed: int) -> None:
+        self.obj = obj
+        self.cfg = config
+        self.hand = ThreeDigitHand()
+        self.sim = PenaltyGraspSim(config.sim, self.hand)
+        self.rng = np.random.default_rng(seed)
+        self.seed = seed
+        self.theta_squeeze, self.theta_touch = nominal_pose(self.hand, obj, config.squeeze)
+        self.x0 = object_start(obj)
+
+    def _run(self, policy, teacher, duration: float, theta0: np.ndarray | None = None, corrupt: tuple[int, float, float] | None = None, pre_grasp: bool = True) -> Trace:
+        c = self.cfg
+        return run_episode(
+            self.sim, self.hand, self.obj, self.theta_touch if theta0 is None else theta0, self.x0, policy, teacher,
+            duration=duration, sample_dt=c.sample_dt, gains=c.gains, contact_level=c.s_min, fc_friction=c.fc_friction,
+            rng=self.rng, corrupt=corrupt, pre_grasp=(self.theta_squeeze, c.pre_grasp_duration) if pre_grasp else None,
+        )
+
+    def _steps(self, duration: float) -> int:
+        return int(round(duration / self.sim.control_dt))
+
+    def fit(self, trace: Trace) -> ReliableGMR:
+        """Fit a model on the valid samples of a trace (all fingertips touching, object held)."""
+        keep = trace.in_contact.all(axis=1) & ~trace.dropped
+        data = trace.data()[keep] if keep.sum() >= 20 else trace.data()
+        c = self.cfg
+        return ReliableGMR(k_range=(1, c.k_max), s_min=c.s_min, s_max=c.s_max, beta=c.beta, random_state=int(self.rng.integers(2**31))).fit(data)
+
+    def demonstrate(self) -> Trace:
+        """Teleoperated demonstration of the initial grasp (position control, tremor)."""
+        c = self.cfg
+        pol = TeleopPolicy(self.theta_squeeze, np.deg2rad(c.teleop_jitter_deg), self.sim.control_dt, self.rng)
+        return self._run(pol, NoTeacher(), c.demo_duration)
+
+    def correct(self, model: ReliableGMR) -> Trace:
+        """Tactile correction while ``model`` runs; the returned trace's ``s``/``φ`` are polluted."""
+        c = self.cfg
+        teacher = CorrectionTeacher(self._steps(c.correction_duration), self.sim.control_dt, c.correction_force, c.press_force, c.touch_gain, self.rng)
+        return self._run(ModelPolicy(model, sigma_floor=np.deg2rad(c.lambda_sigma_floor_deg)), teacher, c.correction_duration)
+
+    def self_demonstrate(self, corrected: Trace) -> Trace:
+        """Replay the corrected ``(θ, s)`` sequence without the teacher and record ``(θ, s, φ)``."""
+        c = self.cfg
+        every = int(round(c.sample_dt / self.sim.control_dt))
+        pol = ReplayPolicy(corrected.theta, corrected.s, every, np.deg2rad(c.replay_sigma_deg))
+        return self._run(pol, NoTeacher(), corrected.theta.shape[0] * c.sample_dt)
+
+    def refine(self, model: ReliableGMR) -> tuple[ReliableGMR, ReliableGMR]:
+        """One correction–replay–learning round: returns ``(Ω̃ from correction data, Ω from replay)``."""
+        corrected = self.correct(model)
+        tilde = self.fit(corrected)
+        replay = self.self_demonstrate(corrected)
+        return tilde, self.fit(replay)
+
+    def develop(self) -> dict[str, ReliableGMR]:
+        """Demonstration–Refinement–Refinement: Ω0 → Ω̃1 → Ω1 → Ω̃2 → Ω2."""
+        m0 = self.fit(self.demonstrate())
+        t1, m1 = self.refine(m0)
+        t2, m2 = self.refine(m1)
+        return {"Omega0": m0, "Omega1~": t1, "Omega1": m1, "Omega2~": t2, "Omega2": m2}
+
+    def evaluate(self, model: ReliableGMR, *, augmented: bool = True, corrupt_finger: int | None = None) -> dict[str, float]:
+        """Perturbation trial and the four metrics on samples within the model (Eq. 8).
+
+        Returns:
+            ``rom_<group>`` (deg), ``time_in_fc`` (%), ``contact_error`` (sensor units),
+            ``shakiness`` (deg/s), ``kept`` (fraction of samples within the model) and ``dropped``.
+        """
+        c = self.cfg
+        teacher = PerturbTeacher(self._steps(c.eval_duration), self.sim.control_dt, self.obj.perturbations, c.perturb_force, c.perturb_torque, self.rng)
+        corrupt = None if corrupt_finger is None else (corrupt_finger, c.corrupt_mean, c.corrupt_std)
+        tr = self._run(ModelPolicy(model, augmented=augmented, sigma_floor=np.deg2rad(c.lambda_sigma_floor_deg)), teacher, c.eval_duration, corrupt=corrupt)
+        return trace_metrics(tr, c.beta)
+
+
+def trace_metrics(tr: Trace, beta: float) -> dict[str, float]:
+    """The paper's metrics of an evaluation trace (range, contact error and shakiness over the samples
+    within the model; time in force closure over all samples, so losing the object counts)."""
+    keep = within_model(tr.lam, beta)
+    sub = tr.subset(keep)
+    rom = range_of_motion(sub.theta)
+    out = {f"rom_{g}": float(v) for g, v in zip(GROUPS, rom)}
+    out["time_in_fc"] = time_in_force_closure(tr.in_contact, tr.closed)
+    out["contact_error"] = contact_error(sub.s, sub.s_hat)
+    out["shakiness"] = shakiness(sub.theta, tr.sample_dt) if sub.theta.shape[0] >= 3 else float("nan")
+    out["kept"] = float(keep.mean())
+    out["dropped"] = float(tr.dropped.any())
+    return out

@@ -1,0 +1,330 @@
+"""The study of Sauser et al. (2012) §4–5 on the simulator: refinement (Table 1), reuse (Table 2)
+and the corrupted-finger experiment (Fig. 12), with tables, plots and the recorded config.
+
+Every (object, repetition) uses its own seed, derived from the study seed, so results are
+reproducible and a resumed study recomputes nothing it already stored: each finished unit of work
+is written to ``<out>/units/<name>.json`` atomically and skipped on the next run.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from softact.config import config_to_dict, require
+from softact.fileio import save_npz_atomic, write_json_atomic, write_text_atomic
+from softact.rigid.grasp.gmr import ReliableGMR
+from softact.rigid.grasp.learning import GraspLab, LearningConfig
+from softact.rigid.grasp.metrics import GROUPS
+from softact.rigid.grasp.objects import get_object
+
+log = logging.getLogger(__name__)
+
+PHASES = ("Omega0", "Omega1~", "Omega1", "Omega2~", "Omega2")
+REUSE_PAIRS = (("big_can", "small_can"), ("box", "big_can"), ("small_can", "box"))
+METRICS = tuple(f"rom_{g}" for g in GROUPS) + ("time_in_fc", "contact_error", "shakiness")
+LABELS = {
+    "rom_thumb_opposition": "Range of motion: thumb opposition (deg)",
+    "rom_thumb": "Range of motion: thumb finger (deg)",
+    "rom_index": "Range of motion: index finger (deg)",
+    "rom_middle": "Range of motion: middle finger (deg)",
+    "time_in_fc": "Time in force-closure (%)",
+    "contact_error": "Contact error (sensor unit)",
+    "shakiness": "Shakiness (deg/s)",
+}
+
+
+@dataclass(kw_only=True, frozen=True)
+class StudyConfig:
+    """What the study runs."""
+
+    learning: LearningConfig = field(default_factory=LearningConfig)
+    """Teacher, model and evaluation settings."""
+    objects: tuple[str, ...] = ("small_can", "big_can", "box", "ruler")
+    """Objects of the refinement study."""
+    repetitions: int = 3
+    """Repetitions per object (each a full DRR development with its own seed)."""
+    reuse: bool = True
+    """Run the reuse study on the pairs of Table 2 whose objects are both in ``objects``."""
+    corrupt: bool = True
+    """Run the corrupted-finger experiment (augmented vs plain Ω2, each finger, each repetition)."""
+    seed: int = 0
+    """Study seed."""
+
+    def __post_init__(self) -> None:
+        require(self.repetitions >= 1, "repetitions", f"must be >= 1, got {self.repetitions}")
+        require(len(self.objects) >= 1, "objects", "need at least one object")
+        for name in self.objects:
+            get_object(name)
+
+
+def _unit_seed(seed: int, *parts: str | int) -> int:
+    key = "/".join(str(p) for p in (seed,) + parts)
+    return int(np.random.SeedSequence([ord(ch) for ch in key]).generate_state(1)[0])
+
+
+def _save_model(path: Path, model: ReliableGMR) -> None:
+    save_npz_atomic(path, model.to_arrays())
+
+
+QUICK_OVERRIDES = (
+    "learning.demo_duration=2.0",
+    "learning.correction_duration=6.0",
+    "learning.eval_duration=4.0",
+    "learning.k_max=4",
+)
+"""What ``--quick`` changes (mirrored in ``configs/grasp_quick.yaml``)."""
+
+
+def load_model(path: Path) -> ReliableGMR:
+    """Load a model written by the study (``models/<object>/rep<r>/<phase>.npz``).
+
+    Raises:
+        InputError: Unreadable file or a missing key.
+    """
+    from softact.errors import InputError
+
+    try:
+        z = np.load(path)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read model ({exc})") from exc
+    with z:
+        return ReliableGMR.from_arrays({k: z[k] for k in z.files}, source=str(path))
+
+
+class Study:
+    """Runs (and resumes) the study into ``out``.
+
+    Args:
+        config: Study settings.
+        out: Output folder (units, models, tables, plots, config.json).
+        progress: Show a tqdm bar.
+    """
+
+    def __init__(self, config: StudyConfig, out: str | Path, progress: bool = True, workers: int = 1) -> None:
+        self.cfg = config
+        self.out = Path(out)
+        self.progress = progress
+        self.workers = max(1, int(workers))
+
+    def _units(self) -> list[tuple[str, ...]]:
+        units: list[tuple[str, ...]] = []
+        for rep in range(self.cfg.repetitions):
+            for obj in self.cfg.objects:
+                units.append(("drr", obj, str(rep)))
+        if self.cfg.reuse:
+            for a, b in REUSE_PAIRS:
+                if a in self.cfg.objects and b in self.cfg.objects:
+                    for rep in range(self.cfg.repetitions):
+                        units.append(("reuse", a, b, str(rep)))
+        return units
+
+    def run(self) -> dict:
+        """Run every unit not yet stored, then write tables, plots and the summary."""
+        from tqdm import tqdm
+
+        self.out.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(self.out / "config.json", config_to_dict(self.cfg))
+        todo = [u for u in self._units() if not self._unit_path(u).exists()]
+        bar = tqdm(total=len(todo), desc="grasp study", disable=not self.progress)
+        # DRR units are independent; reuse units need the DRR models, so they run afterwards.
+        for stage in ("drr", "reuse"):
+            batch = [u for u in todo if u[0] == stage]
+            if self.workers > 1 and len(batch) > 1:
+                from concurrent.futures import ProcessPoolExecutor
+
+                with ProcessPoolExecutor(max_workers=self.workers) as pool:
+                    for _ in pool.map(self.run_unit, batch):
+                        bar.update(1)
+            else:
+                for unit in batch:
+                    self.run_unit(unit)
+                    bar.update(1)
+        bar.close()
+        results = self.collect()
+        write_json_atomic(self.out / "results.json", results)
+        write_text_atomic(self.out / "tables.md", format_tables(results))
+        plot_results(results, self.out)
+        return results
+
+    def _unit_path(self, unit: tuple[str, ...]) -> Path:
+        return self.out / "units" / ("_".join(unit) + ".json")
+
+    def run_unit(self, unit: tuple[str, ...]) -> None:
+        """Run one unit (``("drr", obj, rep)`` or ``("reuse", a, b, rep)``) and store its metrics."""
+        result = self._drr(unit[1], int(unit[2])) if unit[0] == "drr" else self._reuse(unit[1], unit[2], int(unit[3]))
+        write_json_atomic(self._unit_path(unit), result)
+
+    def _drr(self, obj_name: str, rep: int) -> dict:
+        cfg = self.cfg.learning
+        lab = GraspLab(get_object(obj_name), cfg, _unit_seed(self.cfg.seed, "drr", obj_name, rep))
+        models = lab.develop()
+        mdir = self.out / "models" / obj_name / f"rep{rep}"
+        for name, m in models.items():
+            _save_model(mdir / f"{name.replace('~', '_tilde')}.npz", m)
+        out: dict = {"object": obj_name, "rep": rep, "K": {n: m.n_components_ for n, m in models.items()}, "phases": {}}
+        for name in PHASES:
+            out["phases"][name] = lab.evaluate(models[name])
+        if self.cfg.corrupt:
+            out["corrupt"] = {}
+            for finger in range(3):
+                for aug in (True, False):
+                    out["corrupt"][f"{'augmented' if aug else 'plain'}_{finger}"] = lab.evaluate(models["Omega2"], augmented=aug, corrupt_finger=finger)
+        return out
+
+    def _reuse(self, a: str, b: str, rep: int) -> dict:
+        src = self.out / "models" / a / f"rep{rep}" / "Omega2.npz"
+        if not src.exists():
+            raise FileNotFoundError(f"{src}: the DRR model of {a} (rep {rep}) must be built first")
+        model_a = load_model(src)
+        lab = GraspLab(get_object(b), self.cfg.learning, _unit_seed(self.cfg.seed, "reuse", a, b, rep))
+        direct = lab.evaluate(model_a)
+        _, refined = lab.refine(model_a)
+        _save_model(self.out / "models" / b / f"rep{rep}" / f"Omega1_from_{a}.npz", refined)
+        return {"from": a, "to": b, "rep": rep, "Omega2A": direct, "Omega1BA": lab.evaluate(refined)}
+
+    def collect(self) -> dict:
+        """Aggregate stored units into mean ± std tables (JSON-friendly)."""
+        units_dir = self.out / "units"
+        drr: dict[str, dict[str, dict[str, list[float]]]] = {}
+        corrupt: dict[str, dict[str, list[float]]] = {}
+        reuse: dict[str, dict[str, dict[str, list[float]]]] = {}
+        for path in sorted(units_dir.glob("*.json")):
+            u = json.loads(path.read_text())
+            if "phases" in u:
+                for ph, met in u["phases"].items():
+                    for k in METRICS:
+                        drr.setdefault(u["object"], {}).setdefault(ph, {}).setdefault(k, []).append(met[k])
+                for key, met in u.get("corrupt", {}).items():
+                    kind = key.split("_")[0]
+                    for k in ("time_in_fc", "shakiness"):
+                        corrupt.setdefault(kind, {}).setdefault(k, []).append(met[k])
+                        corrupt.setdefault(f"{kind}_finger{key.split('_')[1]}", {}).setdefault(k, []).append(met[k])
+            else:
+                pair = f"{u['from']}->{u['to']}"
+                for ph in ("Omega2A", "Omega1BA"):
+                    for k in METRICS:
+                        reuse.setdefault(pair, {}).setdefault(ph, {}).setdefault(k, []).append(u[ph][k])
+        # Ω1^B from scratch for the reuse table.
+        for pair in list(reuse):
+            b = pair.split("->")[1]
+            if b in drr:
+                reuse[pair]["Omega1B"] = drr[b]["Omega1"]
+        return {"drr": drr, "reuse": reuse, "corrupt": corrupt}
+
+
+def _ms(vals: list[float]) -> tuple[float, float]:
+    v = np.asarray(vals, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return float("nan"), float("nan")
+    return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else 0.0
+
+
+def _fmt(vals: list[float], metric: str) -> str:
+    m, s = _ms(vals)
+    if not np.isfinite(m):
+        return "n/a"
+    d = 2 if metric in ("shakiness",) else 1
+    return f"{m:.{d}f} ± {s:.{d}f}"
+
+
+def format_tables(results: dict) -> str:
+    """Markdown tables shaped like the paper's Tables 1 and 2 and the Fig. 12 summary."""
+    lines: list[str] = []
+    drr = results["drr"]
+    if drr:
+        lines += ["### Table 1 — refinement (mean ± std over repetitions)", ""]
+        lines += ["| | " + " | ".join(PHASES) + " |", "|---" * (len(PHASES) + 1) + "|"]
+        for metric in METRICS:
+            lines.append(f"| **{LABELS[metric]}** |" + " |" * len(PHASES))
+            for obj in drr:
+                lines.append(f"| {obj} | " + " | ".join(_fmt(drr[obj].get(ph, {}).get(metric, []), metric) for ph in PHASES) + " |")
+            allv = {ph: sum((drr[o].get(ph, {}).get(metric, []) for o in drr), []) for ph in PHASES}
+            lines.append("| average | " + " | ".join(_fmt(allv[ph], metric) for ph in PHASES) + " |")
+        lines.append("")
+    reuse = results["reuse"]
+    if reuse:
+        cols = ("Omega2A", "Omega1BA", "Omega1B")
+        lines += ["### Table 2 — reuse A → B (mean ± std over repetitions)", ""]
+        lines += ["| A → B | Ω2^A on B | Ω1^{B←A} | Ω1^B (scratch) |", "|---|---|---|---|"]
+        for metric in METRICS:
+            lines.append(f"| **{LABELS[metric]}** | | | |")
+            for pair in reuse:
+                lines.append(f"| {pair} | " + " | ".join(_fmt(reuse[pair].get(c, {}).get(metric, []), metric) for c in cols) + " |")
+        lines.append("")
+    corrupt = results["corrupt"]
+    if corrupt:
+        lines += ["### Corrupted fingertip — augmented vs plain Ω2 (mean ± std over objects × fingers × repetitions)", ""]
+        lines += ["| model | time in force closure (%) | shakiness (deg/s) |", "|---|---|---|"]
+        for kind in sorted(corrupt):
+            lines.append(f"| {kind} | {_fmt(corrupt[kind]['time_in_fc'], 'time_in_fc')} | {_fmt(corrupt[kind]['shakiness'], 'shakiness')} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def plot_results(results: dict, out: Path) -> list[Path]:
+    """Bar plots of the averages per phase (Fig. 9 / Fig. 10 / Fig. 12 style), PNG files in ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from softact.fileio import atomic_path
+
+    paths: list[Path] = []
+    groups = (("refinement.png", results["drr"], PHASES), ("reuse.png", results["reuse"], ("Omega2A", "Omega1BA", "Omega1B")))
+    for fname, table, cols in groups:
+        if not table:
+            continue
+        fig, axes = plt.subplots(1, len(METRICS), figsize=(3.0 * len(METRICS), 3.2))
+        for ax, metric in zip(axes, METRICS):
+            stats = [_ms(sum((table[r].get(c, {}).get(metric, []) for r in table), [])) for c in cols]
+            ax.bar(range(len(cols)), [m for m, _ in stats], yerr=[s for _, s in stats], color="tab:blue", alpha=0.8, capsize=3)
+            ax.set_xticks(range(len(cols)))
+            ax.set_xticklabels(cols, rotation=45, fontsize=7)
+            ax.set_title(LABELS[metric], fontsize=7)
+        fig.tight_layout()
+        with atomic_path(out / fname) as tmp:
+            fig.savefig(tmp, dpi=110)
+        plt.close(fig)
+        paths.append(out / fname)
+    if results["corrupt"]:
+        kinds = [k for k in ("augmented", "plain") if k in results["corrupt"]]
+        fig, axes = plt.subplots(1, 2, figsize=(6, 3))
+        for ax, metric in zip(axes, ("time_in_fc", "shakiness")):
+            stats = [_ms(results["corrupt"][k][metric]) for k in kinds]
+            ax.bar(kinds, [m for m, _ in stats], yerr=[s for _, s in stats], color=["tab:green", "tab:red"][: len(kinds)], capsize=3)
+            ax.set_title(LABELS[metric], fontsize=8)
+        fig.tight_layout()
+        with atomic_path(out / "corrupted_finger.png") as tmp:
+            fig.savefig(tmp, dpi=110)
+        plt.close(fig)
+        paths.append(out / "corrupted_finger.png")
+    return paths
+
+
+DOC_BEGIN = "<!-- grasp-study:begin -->"
+DOC_END = "<!-- grasp-study:end -->"
+
+
+def write_docs_tables(doc: Path, out: Path, results: dict) -> None:
+    """Put the study tables (and links to its plots) between the study markers of ``doc``.
+
+    Raises:
+        InputError: The markers are missing from ``doc``.
+    """
+    from softact.errors import InputError
+
+    text = doc.read_text(encoding="utf-8") if doc.exists() else f"{DOC_BEGIN}\n{DOC_END}\n"
+    if DOC_BEGIN not in text or DOC_END not in text:
+        raise InputError(f"{doc}: missing the markers {DOC_BEGIN} / {DOC_END}")
+    cfg = json.loads((out / "config.json").read_text())
+    body = f"Generated by `softact grasp study` into `{out}` (config: `{out / 'config.json'}`; learning: " + json.dumps({k: cfg["learning"][k] for k in ("demo_duration", "correction_duration", "eval_duration")}) + ").\n\n" + format_tables(results)
+    head, rest = text.split(DOC_BEGIN, 1)
+    _, tail = rest.split(DOC_END, 1)
+    write_text_atomic(doc, head + DOC_BEGIN + "\n" + body + "\n" + DOC_END + tail)
