@@ -63,8 +63,8 @@ class RandomisationConfig:
 class SimConfig:
     """Physics of the writing scene."""
 
-    dt: float = 0.001
-    """Physics step, s."""
+    dt: float = 0.002
+    """Physics step, s (2 ms was checked stable for the default stiffnesses)."""
     pen_length: float = 0.14
     """Pen length, m."""
     tip_radius: float = 0.0005

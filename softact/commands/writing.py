@@ -1,0 +1,201 @@
+"""``softact writing …``: rigid-hand tactile in-hand writing (train, eval, ablation, calibrate, sysid)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+
+def register(subparsers: Any) -> None:
+    """Add ``writing`` and its subcommands."""
+    p = subparsers.add_parser("writing", help="rigid-hand tactile in-hand writing", description=__doc__)
+    sub = p.add_subparsers(dest="writing_command", metavar="SUBCOMMAND")
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+    def add_config(q: argparse.ArgumentParser) -> None:
+        q.add_argument("--config", default=None, help="YAML preset (e.g. configs/writing_quick.yaml); defaults otherwise")
+        q.add_argument("--set", dest="overrides", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
+                       help="config overrides, e.g. --set ppo.total_timesteps=42000 env.variant=full")
+
+    t = sub.add_parser("train", help="train the PPO finger policy")
+    add_config(t)
+    t.add_argument("--run-dir", required=True, help="output folder: config.json, checkpoint.pt, history.json, curve.png")
+    t.add_argument("--resume", action="store_true", help="continue from RUN_DIR/checkpoint.pt")
+    t.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    t.set_defaults(func=_train)
+
+    e = sub.add_parser("eval", help="evaluate a trained policy (or the hold policy) on a shape")
+    add_config(e)
+    e.add_argument("--run-dir", default=None, help="training folder holding checkpoint.pt (omit for the hold policy)")
+    e.add_argument("--shape", default="circle", help="circle, line, heart, figure_eight or spiral")
+    e.add_argument("--trials", type=int, default=5, help="parallel trials")
+    e.add_argument("--seed", type=int, default=0, help="environment seed")
+    e.add_argument("--json", action="store_true", help="print metrics as JSON")
+    e.set_defaults(func=_eval)
+
+    a = sub.add_parser("ablation", help="Raw SP vs Compliant SP vs full method (appendix D)")
+    add_config(a)
+    a.add_argument("--out", required=True, help="output folder for ablation.json and PNG plots")
+    a.add_argument("--policy", default=None, help="training folder whose policy drives the full method")
+    a.add_argument("--policy-compliant", default=None, help="training folder for Compliant SP (default: hold policy)")
+    a.add_argument("--policy-raw", default=None, help="training folder for Raw SP (default: hold policy)")
+    a.add_argument("--all-shapes", action="store_true", help="also lines, a heart, a figure-eight and a spiral")
+    a.add_argument("--trials", type=int, default=5)
+    a.add_argument("--steps", type=int, default=140)
+    a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--json", action="store_true", help="print the summary as JSON")
+    a.set_defaults(func=_ablation)
+
+    c = sub.add_parser("calibrate", help="fit per-taxel force curves from a taxel,voltage,force CSV")
+    c.add_argument("data", metavar="DATA.csv", help="CSV with header taxel,voltage,force (counts 0-18000, N)")
+    c.add_argument("--out", default=None, help="calibration JSON to write (default: DATA.calibration.json)")
+    c.add_argument("--outlier-sigma", type=float, default=3.5, help="reject residuals beyond this many robust sigmas")
+    c.add_argument("--json", action="store_true", help="print per-taxel results as JSON")
+    c.set_defaults(func=_calibrate)
+
+    for name in ("sysid", "fit-gains"):
+        s = sub.add_parser(name, help="CMA-ES fit of per-joint Kp, Kd to a recorded trajectory" + (" (alias of sysid)" if name == "fit-gains" else ""))
+        s.add_argument("recording", metavar="REAL.npz", help="t (T,) s, target (T,J) rad, measured (T,J) rad[, joint_names]")
+        s.add_argument("--config", default=None, help="YAML with SysIdConfig fields")
+        s.add_argument("--set", dest="overrides", nargs="+", action="extend", default=[], metavar="KEY=VALUE", help="SysIdConfig overrides, e.g. --set max_iterations=50")
+        s.add_argument("--out", default=None, help="write the fitted gains as JSON here")
+        s.add_argument("--json", action="store_true", help="print per joint kp, kd as JSON")
+        s.set_defaults(func=_sysid)
+
+    d = sub.add_parser("synth-data", help="write a synthetic calibration CSV and joint recording to try calibrate/sysid")
+    d.add_argument("--out", required=True, help="folder for calibration.csv and joints.npz")
+    d.add_argument("--seed", type=int, default=0)
+    d.set_defaults(func=_synth)
+
+
+def _run_config(args: argparse.Namespace) -> Any:
+    from softact.config import load_config
+    from softact.rigid.writing.training import WritingRunConfig
+
+    return load_config(WritingRunConfig, args.config, args.overrides)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from softact.rigid.writing.training import train_writing
+
+    cfg = _run_config(args)
+    res = train_writing(cfg, args.run_dir, resume=args.resume, progress=not args.no_progress)
+    last = [h for h in res.history if h["episode_return"] == h["episode_return"]]
+    ret = last[-1]["episode_return"] if last else float("nan")
+    print(f"trained to {res.global_step} steps; last mean episodic return {ret:.3f}; outputs in {args.run_dir}")
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from softact.rigid.writing.training import load_writing_agent, rollout
+
+    cfg = _run_config(args)
+    agent = load_writing_agent(args.run_dir, cfg) if args.run_dir else None
+    r = rollout(cfg.env, agent, shape=args.shape, trials=args.trials, seed=args.seed)
+    m = r.metrics()
+    if args.json:
+        print(json.dumps(m, indent=2))
+    else:
+        for k, v in m["summary"].items():
+            print(f"{k:32s} {v:10.4f}")
+    return 0
+
+
+def _ablation(args: argparse.Namespace) -> int:
+    from softact.rigid.writing.ablation import run_ablation
+    from softact.rigid.writing.trajectories import SHAPES
+    from softact.rigid.writing.training import load_writing_agent
+
+    cfg = _run_config(args)
+    policies = {
+        "full": load_writing_agent(args.policy, cfg) if args.policy else None,
+        "compliant_sp": load_writing_agent(args.policy_compliant, cfg) if args.policy_compliant else None,
+        "raw_sp": load_writing_agent(args.policy_raw, cfg) if args.policy_raw else None,
+    }
+    shapes = SHAPES if args.all_shapes else ("circle",)
+    doc = run_ablation(cfg.env, policies, args.out, shapes=shapes, trials=args.trials, steps=args.steps, seed=args.seed)
+    summary = {s: {v: doc["results"][s][v]["summary"] for v in doc["results"][s]} for s in doc["results"]}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"{'shape':13s} {'variant':13s} {'contact':>8s} {'force N':>8s} {'err mm':>8s} {'est |Δf| N':>10s}")
+        for s, per in summary.items():
+            for v, m in per.items():
+                print(f"{s:13s} {v:13s} {m['contact_fraction']:8.3f} {m['mean_tip_force_n']:8.3f} {m['rms_tracking_error_mm']:8.3f} {m['estimator_force_error_n']:10.3f}")
+        print(f"plots and ablation.json in {args.out}")
+    return 0
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from softact.rigid.writing.calibration import fit_taxel, fits_to_json, read_calibration_csv, save_calibration
+
+    data = read_calibration_csv(args.data)
+    fits = [fit_taxel(v, f, taxel=tid, outlier_sigma=args.outlier_sigma) for tid, (v, f) in data.items()]
+    out = Path(args.out) if args.out else Path(args.data).with_suffix(".calibration.json")
+    save_calibration(out, fits)
+    if args.json:
+        print(json.dumps(fits_to_json(fits), indent=2))
+    else:
+        print(f"{'taxel':>5s} {'a':>8s} {'b':>8s} {'c':>8s} {'err %':>7s} | {'a (no dz)':>9s} {'b (no dz)':>9s} {'err %':>7s} {'outliers':>8s}")
+        for t in fits:
+            print(f"{t.taxel:5d} {t.a:8.4f} {t.b:8.4f} {t.c:8.4f} {t.error_pct:7.2f} | {t.a_nodz:9.4f} {t.b_nodz:9.4f} {t.error_pct_nodz:7.2f} {t.num_outliers:8d}")
+        import numpy as np
+
+        print(f"mean error: {np.mean([t.error_pct for t in fits]):.2f} % with dead zone, {np.mean([t.error_pct_nodz for t in fits]):.2f} % without")
+        print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+def _sysid(args: argparse.Namespace) -> int:
+    from softact.config import load_config
+    from softact.fileio import write_json_atomic
+    from softact.rigid.writing.sysid import SysIdConfig, fit_gains, load_recording
+
+    cfg = load_config(SysIdConfig, args.config, args.overrides)
+    rec = load_recording(args.recording)
+    fits = fit_gains(rec, cfg)
+    doc = {"joints": {f.name: {"kp": f.kp, "kd": f.kd, "rms_error_rad": f.rms_error, "iterations": f.iterations} for f in fits}}
+    if args.out:
+        write_json_atomic(args.out, doc)
+    if args.json:
+        print(json.dumps(doc, indent=2))
+    else:
+        print(f"{'joint':10s} {'Kp N·m/rad':>11s} {'Kd N·m·s/rad':>13s} {'RMS rad':>9s} {'iters':>6s}")
+        for f in fits:
+            print(f"{f.name:10s} {f.kp:11.3f} {f.kd:13.3f} {f.rms_error:9.5f} {f.iterations:6d}")
+    return 0
+
+
+def _synth(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from softact.fileio import atomic_path, save_npz_atomic
+    from softact.rigid.writing.calibration import synthetic_calibration_data
+    from softact.rigid.writing.hand import HandConfig
+    from softact.rigid.writing.joints import simulate_joint
+    from softact.rigid.writing.sysid import JOINT_NAMES, SysIdConfig, excitation_targets
+
+    rng = np.random.default_rng(args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = ["taxel,voltage,force"]
+    for tid in range(8):
+        a, b, c = rng.uniform(0.08, 0.2), rng.uniform(0.85, 1.1), rng.uniform(0.05, 0.18)
+        v, f = synthetic_calibration_data(rng, a, b, c, n=45, outliers=2)
+        lines += [f"{tid},{int(vi)},{fi:.5f}" for vi, fi in zip(v, f)]
+    with atomic_path(out / "calibration.csv") as tmp:
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    hand, sc = HandConfig(), SysIdConfig()
+    dt, n = 0.005, 400
+    targets = excitation_targets(rng, n, 6, dt)
+    meas = np.stack([simulate_joint(targets[:, j], 0.0, np.array([hand.kp[j]]), np.array([hand.kd[j]]), sc.joint_inertia, dt, sc.substeps)[:, 0] for j in range(6)], 1)
+    meas += rng.normal(0, 1e-3, meas.shape)
+    save_npz_atomic(out / "joints.npz", {"t": dt * np.arange(n), "target": targets, "measured": meas, "joint_names": np.array(JOINT_NAMES)})
+    print(f"wrote {out / 'calibration.csv'} (8 taxels) and {out / 'joints.npz'} (gains of Table C2, 1 mrad noise)")
+    return 0

@@ -1,0 +1,113 @@
+"""The ablation of the paper's appendix D: Raw SP, Compliant SP and the full method.
+
+Each variant runs ``trials`` parallel trials of a shape (circle by default, 140 policy steps) and
+reports the pen-tip contact force over time, the fraction of steps in contact, the trajectory
+error, and plots the drawn trajectories side by side (like the paper's Fig. D1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from softact.fileio import atomic_path, write_json_atomic
+from softact.rigid.writing.env import WritingEnvConfig
+from softact.rigid.writing.ppo import Agent
+from softact.rigid.writing.training import Rollout, rollout
+
+log = logging.getLogger(__name__)
+
+VARIANTS = (("raw_sp", "Raw SP"), ("compliant_sp", "Compliant SP"), ("full", "Full (ours)"))
+
+
+def run_ablation(
+    env_cfg: WritingEnvConfig,
+    policies: dict[str, Agent | None],
+    out_dir: str | os.PathLike[str],
+    *,
+    shapes: tuple[str, ...] = ("circle",),
+    trials: int = 5,
+    steps: int = 140,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Run every variant on every shape, write ``ablation.json`` and PNG plots to ``out_dir``.
+
+    Args:
+        env_cfg: Task (its ``variant`` is overridden per variant; ``episode_steps`` = ``steps``).
+        policies: Variant name → policy, None for the hold policy (zero finger action).
+        out_dir: Output folder. shapes: Shapes to draw. trials: Trials per variant.
+        steps: Policy steps per trial. seed: Environment seed (same for every variant).
+
+    Returns:
+        The JSON document written (metrics per shape and variant).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    doc: dict[str, Any] = {"trials": trials, "steps": steps, "seed": seed, "policies": {}, "results": {}}
+    for shape in shapes:
+        runs: dict[str, Rollout] = {}
+        doc["results"][shape] = {}
+        for name, _label in VARIANTS:
+            cfg = dataclasses.replace(env_cfg, variant=name, episode_steps=steps)
+            agent = policies.get(name)
+            doc["policies"][name] = "hold (zero finger action)" if agent is None else "trained PPO policy"
+            r = rollout(cfg, agent, shape=shape, trials=trials, seed=seed)
+            runs[name] = r
+            doc["results"][shape][name] = r.metrics()
+            doc["results"][shape][name]["tip_force_over_time_n"] = r.tip_force.mean(axis=1).tolist()
+            log.info("%s / %s: %s", shape, name, doc["results"][shape][name]["summary"])
+        _plot(runs, shape, out, env_cfg.control_dt, env_cfg.wrist.force_target)
+    write_json_atomic(out / "ablation.json", doc)
+    return doc
+
+
+def _plot(runs: dict[str, Rollout], shape: str, out: Path, dt: float, f_th: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(VARIANTS), figsize=(4 * len(VARIANTS), 4), sharex=True, sharey=True)
+    for ax, (name, label) in zip(axes, VARIANTS):
+        r = runs[name]
+        origin = r.target[0, :, :]
+        tgt = (r.target[:, 0] - origin[0]) * 1000
+        ax.plot(tgt[:, 0], tgt[:, 1], "k--", lw=1, label="target")
+        for e in range(r.tip.shape[1]):
+            drawn = (r.tip_force[:, e] > 0.05) & r.alive[:, e]
+            xy = (r.tip[:, e, :2] - origin[e]) * 1000
+            pts = np.where(drawn[:, None], xy, np.nan)
+            ax.plot(pts[:, 0], pts[:, 1], lw=1.5)
+        ax.set_title(label)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (mm)")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("y (mm)")
+    axes[0].legend(loc="best", fontsize=8)
+    fig.suptitle(f"{shape}: pen-tip trace while in contact (> 0.05 N)")
+    fig.tight_layout()
+    with atomic_path(out / f"trajectories_{shape}.png") as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for name, label in VARIANTS:
+        f = runs[name].tip_force
+        t = dt * np.arange(1, f.shape[0] + 1)
+        ax.plot(t, f.mean(axis=1), label=label)
+        ax.fill_between(t, f.min(axis=1), f.max(axis=1), alpha=0.15)
+    ax.axhline(f_th, color="k", ls=":", lw=1, label=f"f_th = {f_th} N")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("pen-tip normal force (N)")
+    ax.set_title(f"{shape}: contact force (mean and range over trials)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(out / f"force_{shape}.png") as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)

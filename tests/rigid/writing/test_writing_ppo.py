@@ -1,0 +1,73 @@
+"""PPO smoke, checkpoint/resume, CLI and (slow) gymnasium cross-check tests."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from softact.cli import main
+from softact.rigid.writing.env import WritingEnvConfig
+from softact.rigid.writing.ppo import PPOConfig
+from softact.rigid.writing.sim import SimConfig
+from softact.rigid.writing.training import WritingRunConfig, load_writing_agent, rollout, train_writing
+
+
+def _tiny(total: int) -> WritingRunConfig:
+    env = WritingEnvConfig(num_envs=2, episode_steps=6, sim=SimConfig(settle_time=0.02))
+    return WritingRunConfig(env=env, ppo=PPOConfig(total_timesteps=total, num_envs=2, num_steps=8, num_minibatches=2, hidden=32, checkpoint_every=1))
+
+
+def test_ppo_smoke_run_writes_outputs_and_resumes(tmp_path: Path) -> None:
+    """Two updates write config, checkpoint, history and curve; resuming continues to the third update."""
+    run = tmp_path / "run"
+    res = train_writing(_tiny(32), run, progress=False)
+    assert res.global_step == 32 and len(res.history) == 2
+    for name in ("config.json", "checkpoint.pt", "history.json", "curve.png"):
+        assert (run / name).stat().st_size > 0
+    assert json.loads((run / "config.json").read_text())["env"]["num_envs"] == 2
+    assert all(np.isfinite(h["policy_loss"]) for h in res.history)
+    res2 = train_writing(_tiny(48), run, resume=True, progress=False)
+    assert res2.global_step == 48 and [h["update"] for h in res2.history] == [1.0, 2.0, 3.0]
+    agent = load_writing_agent(run, _tiny(48))
+    r = rollout(_tiny(48).env, agent, shape="line", trials=2, seed=0, steps=3)
+    assert r.tip.shape == (3, 2, 3) and np.isfinite(r.metrics()["summary"]["rms_tracking_error_mm"])
+
+
+def test_cli_calibrate_and_sysid(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The calibrate and sysid commands fit synthetic data and print JSON with the documented keys."""
+    assert main(["writing", "synth-data", "--out", str(tmp_path)]) == 0
+    capsys.readouterr()
+    assert main(["writing", "calibrate", str(tmp_path / "calibration.csv"), "--json", "--out", str(tmp_path / "cal.json")]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    t0 = doc["taxels"][0]
+    assert {"a", "b", "c", "error_pct", "no_dead_zone"} <= set(t0) and (tmp_path / "cal.json").exists()
+    rec = np.load(tmp_path / "joints.npz")
+    np.savez(tmp_path / "two.npz", t=rec["t"][:200], target=rec["target"][:200, :2], measured=rec["measured"][:200, :2])
+    assert main(["writing", "fit-gains", str(tmp_path / "two.npz"), "--json", "--set", "max_iterations=10"]) == 0
+    gains = json.loads(capsys.readouterr().out)["joints"]
+    assert set(gains) == {"joint0", "joint1"} and {"kp", "kd"} <= set(gains["joint0"])
+
+
+def test_cli_bad_csv_is_a_clean_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A malformed CSV gives exit code 2 and a message naming file, row and column."""
+    bad = tmp_path / "bad.csv"
+    bad.write_text("taxel,voltage,force\n1,12,x\n", encoding="utf-8")
+    assert main(["writing", "calibrate", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.csv" in err and "row 2" in err and "'force'" in err
+
+
+@pytest.mark.slow
+def test_ppo_solves_cartpole() -> None:
+    """PPO with CleanRL's CartPole settings reaches a mean return above 400 within 150 k steps."""
+    from softact.rigid.writing.ppo import GymVecAdapter, train
+
+    cfg = PPOConfig(total_timesteps=150_000, num_envs=4, num_steps=128, update_epochs=4, num_minibatches=4, learning_rate=2.5e-4,
+                    ent_coef=0.01, hidden=64, shared_trunk=False, seed=1)
+    env = GymVecAdapter("CartPole-v1", 4)
+    res = train(env, env.observation_dim, env.action_dim, cfg, None, discrete=True, progress=False)
+    rets = [h["episode_return"] for h in res.history if np.isfinite(h["episode_return"])]
+    assert max(np.mean(rets[i:i + 5]) for i in range(len(rets) - 5)) > 400
