@@ -19,11 +19,14 @@ method) or the wrist axis; variants without extrinsic perception get zeros in th
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 
 from softact.config import require
 from softact.rigid.writing.calibration import load_calibration
@@ -265,3 +268,33 @@ def _merge_frame(old: TactileFrame, new: TactileFrame, mask: np.ndarray) -> Tact
 def _merge_est(old: Estimate, new: Estimate, mask: np.ndarray) -> Estimate:
     pick = lambda a, b: np.where(mask.reshape(mask.shape + (1,) * (a.ndim - 1)), b, a)  # noqa: E731
     return Estimate(*(pick(getattr(old, f), getattr(new, f)) for f in ("p_obj", "x_ext", "f_ext", "in_contact", "pad_force")))
+
+
+class WritingEnv(gym.Env):
+    """One writing scene as a ``gymnasium.Env`` (observation ``Box(29)``, action ``Box(−1, 1, (6,))``).
+
+    ``step`` returns the episode's last observation when it ends; call ``reset`` to start the
+    next one (as gymnasium expects). For training, prefer the batched :class:`WritingVecEnv`.
+
+    Args:
+        cfg: Task (``num_envs`` is forced to 1). shape: Fixed target shape or None.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, cfg: WritingEnvConfig | None = None, shape: str | None = None) -> None:
+        self._vec = WritingVecEnv(dataclasses.replace(cfg or WritingEnvConfig(), num_envs=1), shape=shape)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``seed`` reseeds the scene's generator."""
+        obs, info = self._vec.reset(seed=seed)
+        return obs[0], info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One policy step; ``info["terms"]`` holds the reward terms."""
+        obs, r, te, tr, info = self._vec.step(np.asarray(action, float)[None])
+        terms = {k: float(v[0]) for k, v in info["terms"].items()}
+        out = info["final_obs"][0] if (te[0] or tr[0]) else obs[0]
+        return out, float(r[0]), bool(te[0]), bool(tr[0]), {"terms": terms}

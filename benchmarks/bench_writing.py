@@ -1,0 +1,115 @@
+"""Benchmark of the writing module: environment throughput, sensing, estimation, PPO update.
+
+Prints a table of medians over repeats on this machine's CPU (named in the header), with the
+batched environment's throughput as a ratio against one scene stepped alone in the same
+process. ``--cartpole`` adds the PPO cross-check on gymnasium's CartPole-v1 (CleanRL's settings,
+150 k steps) and prints its learning curve.
+
+Usage: ``python benchmarks/bench_writing.py [--repeats 5] [--cartpole]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def _median(fn: Callable[[], None], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> None:
+    """Run the benchmarks and print the table."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--steps", type=int, default=5, help="env steps per repeat")
+    ap.add_argument("--cartpole", action="store_true", help="also run the PPO CartPole-v1 cross-check")
+    args = ap.parse_args()
+
+    import torch
+
+    from softact.rigid.writing.env import ACT_DIM, OBS_DIM, WritingEnvConfig, WritingVecEnv
+    from softact.rigid.writing.ppo import Agent
+
+    torch.set_num_threads(1)
+    print(f"device: CPU {_cpu_name()} ({torch.get_num_threads()} torch thread); numpy {np.__version__}, torch {torch.__version__}")
+    print(f"{'case':44s} {'median s':>10s} {'per transition ms':>18s} {'transitions/s':>14s} {'ratio':>7s}")
+    rng = np.random.default_rng(0)
+    base_rate = None
+    for E in (1, 4, 12):
+        env = WritingVecEnv(WritingEnvConfig(num_envs=E))
+        env.reset(seed=0)
+
+        def run(env: WritingVecEnv = env, E: int = E) -> None:
+            for _ in range(args.steps):
+                env.step(rng.uniform(-1, 1, (E, ACT_DIM)))
+
+        t = _median(run, args.repeats)
+        rate = E * args.steps / t
+        base_rate = base_rate or rate
+        print(f"{'env step, ' + str(E) + ' scene(s), 25 x 2 ms physics':44s} {t / args.steps:10.4f} {1000 * t / (E * args.steps):18.2f} {rate:14.1f} {rate / base_rate:7.2f}")
+
+    env = WritingVecEnv(WritingEnvConfig(num_envs=12))
+    env.reset(seed=0)
+    env.step(np.zeros((12, ACT_DIM)))
+    t = _median(lambda: env.sim.advance(env.cfg.sim.dt), args.repeats * 4)
+    print(f"{'physics substep (12 scenes, 384 taxels each)':44s} {t:10.5f} {1000 * t / 12:18.3f} {'':>14s} {'':>7s}")
+    t = _median(lambda: env._sense(None), args.repeats * 4)
+    print(f"{'tactile processing + estimator (12 scenes)':44s} {t:10.5f} {1000 * t / 12:18.3f} {'':>14s} {'':>7s}")
+
+    agent = Agent(OBS_DIM, ACT_DIM, hidden=256)
+    opt = torch.optim.Adam(agent.parameters(), lr=3e-4)
+    obs = torch.randn(4200, OBS_DIM)
+    act = torch.randn(4200, ACT_DIM)
+
+    def update() -> None:
+        for _ in range(2):
+            for idx in torch.randperm(4200).split(1050):
+                _, logp, _, v = agent.act(obs[idx], act[idx])
+                loss = -(logp.mean()) + 0.5 * (v**2).mean()
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+
+    t = _median(update, args.repeats)
+    print(f"{'PPO update: 4200 transitions, 2 epochs, 4 mb':44s} {t:10.4f} {1000 * t / 4200:18.4f} {'':>14s} {'':>7s}")
+
+    if args.cartpole:
+        from softact.rigid.writing.ppo import GymVecAdapter, PPOConfig, train
+
+        cfg = PPOConfig(total_timesteps=150_000, num_envs=4, num_steps=128, update_epochs=4, num_minibatches=4, learning_rate=2.5e-4,
+                        ent_coef=0.01, hidden=64, shared_trunk=False, seed=1)
+        genv = GymVecAdapter("CartPole-v1", 4)
+        t0 = time.perf_counter()
+        res = train(genv, genv.observation_dim, genv.action_dim, cfg, None, discrete=True, progress=False)
+        print(f"\nCartPole-v1 cross-check ({time.perf_counter() - t0:.0f} s): mean episodic return per 25 k steps")
+        rows = [h for h in res.history if np.isfinite(h["episode_return"])]
+        for k in range(0, 150_001, 25_000):
+            near = [h["episode_return"] for h in rows if abs(h["global_step"] - k) <= 2_600]
+            if near:
+                print(f"  {k:7d} steps: {np.mean(near):7.1f}")
+
+
+if __name__ == "__main__":
+    main()
