@@ -1,0 +1,112 @@
+"""Grasp synthesis: close fingers until they touch an object's analytic surface.
+
+Closing follows the classic "close until contact" rule of grasp planners: all flexion joints of a
+finger move together along a straight path in joint space from the open to the closed angles;
+when a phalanx touches, its joint and the joints proximal to it stop and the distal ones keep
+closing. Each stop is found by bisection on the common path parameter against the object's signed
+distance (a few µm of tolerance), with a small target penetration so that contacts form patches.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from softact.synth.hand import HandTemplate
+from softact.synth.objects import RigidObject
+from softact.synth.posing import pose_hand
+from softact.synth.skeleton import BASE_JOINTS
+
+log = logging.getLogger(__name__)
+
+
+def finger_vertices(template: HandTemplate, finger: int) -> np.ndarray:
+    """Vertices skinned mostly to the segments of ``finger`` (0 thumb .. 4 little)."""
+    base = BASE_JOINTS[finger]
+    return np.flatnonzero(np.isin(template.vertex_segment, [base, base + 1, base + 2]))
+
+
+def close_finger(
+    template: HandTemplate,
+    obj: RigidObject,
+    finger: int,
+    angles_open: np.ndarray,
+    angles_closed: np.ndarray,
+    hand_rotation: np.ndarray,
+    hand_position: np.ndarray,
+    *,
+    penetration: float = 0.0015,
+    tolerance: float = 1e-5,
+) -> tuple[np.ndarray, list[int]]:
+    """Close one finger onto ``obj`` and return its contact angles.
+
+    Args:
+        template: The hand.
+        obj: The object (its frame is the reference frame here).
+        finger: Finger to close, 0 thumb .. 4 little.
+        angles_open: ``(5, 4)`` full-hand open pose, rad (other fingers stay as given).
+        angles_closed: ``(5, 4)`` fully closed pose, rad (only row ``finger`` is used).
+        hand_rotation: ``(3, 3)`` hand-to-object rotation.
+        hand_position: ``(3,)`` wrist position in the object frame, m.
+        penetration: Depth at which a phalanx counts as touching, m.
+        tolerance: Bisection tolerance on the path parameter.
+
+    Returns:
+        ``angles (5, 4)`` with row ``finger`` at the contact pose, and the list of joints whose
+        segment touched the object (empty if the finger closed fully without touching).
+
+    Raises:
+        ValueError: If the finger already penetrates the object in the open pose.
+    """
+    verts = finger_vertices(template, finger)
+    seg = template.vertex_segment[verts]
+    base = int(BASE_JOINTS[finger])
+    open_row = np.asarray(angles_open, float)[finger]
+    closed_row = np.asarray(angles_closed, float)[finger]
+    current = np.asarray(angles_open, dtype=np.float64).copy()
+    active = [1, 2, 3]
+    touched: list[int] = []
+    s0 = 0.0
+
+    def pose_at(s: float) -> np.ndarray:
+        a = current.copy()
+        for d in active:
+            a[finger, d] = open_row[d] + s * (closed_row[d] - open_row[d])
+        if 1 in active:
+            a[finger, 0] = open_row[0] + s * (closed_row[0] - open_row[0])
+        return a
+
+    def clearance(s: float) -> tuple[float, int]:
+        first = base + active[0] - 1
+        moving = seg >= first
+        _, v = pose_hand(template, pose_at(s), hand_rotation, hand_position, vertex_subset=verts[moving])
+        d = obj.sdf(v)
+        i = int(np.argmin(d))
+        return float(d[i]) + penetration, int(seg[moving][i])
+
+    g0, _ = clearance(0.0)
+    if g0 <= 0:
+        raise ValueError(f"finger {finger} penetrates the object in the open pose (clearance {g0 - penetration:.4f} m)")
+    while active:
+        g1, seg1 = clearance(1.0)
+        if g1 > 0:
+            current = pose_at(1.0)
+            break
+        lo, hi = s0, 1.0
+        while hi - lo > tolerance:
+            mid = 0.5 * (lo + hi)
+            if clearance(mid)[0] > 0:
+                lo = mid
+            else:
+                hi = mid
+        _, hit = clearance(hi)
+        current = pose_at(hi)
+        touched.append(hit)
+        stop_dof = hit - base + 1  # flexion DOF index of the touching segment
+        active = [d for d in active if d > stop_dof]
+        s0 = hi
+        # Back off to the exact contact depth for the remaining distal joints.
+        if active and clearance(s0)[0] <= 0:
+            break
+    return current, touched
