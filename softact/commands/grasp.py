@@ -65,7 +65,7 @@ def _eval(args: argparse.Namespace) -> int:
     else:
         if args.phase not in PHASES:
             raise InputError(f"--phase: expected one of {PHASES}, got {args.phase!r}")
-        model = lab.develop()[args.phase]
+        model = lab.develop(rounds=int(args.phase[5]))[args.phase]
     if args.corrupt_finger is not None and args.corrupt_finger not in (0, 1, 2):
         raise InputError(f"--corrupt-finger: expected 0, 1 or 2, got {args.corrupt_finger}")
     metrics = lab.evaluate(model, augmented=not args.plain, corrupt_finger=args.corrupt_finger)

@@ -48,18 +48,24 @@ class ModelPolicy:
             simulated θ–φ relation is nearly deterministic, so the conditional covariance alone
             would keep λ ≈ 0 for sub-degree errors; the floor plays the role of the encoder and
             tendon-slack noise of a real hand.
+        hold_steps: Recompute the prediction every this many control steps (λ every step).
     """
 
-    def __init__(self, model: ReliableGMR, augmented: bool = True, sigma_floor: float = 0.0) -> None:
+    def __init__(self, model: ReliableGMR, augmented: bool = True, sigma_floor: float = 0.0, hold_steps: int = 1) -> None:
         self.model = model
         self.augmented = augmented
         self.floor = sigma_floor**2 * np.eye(model.n_theta)
+        self.hold = max(1, int(hold_steps))
+        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def __call__(self, step: int, theta: np.ndarray, s: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        alpha = self.model.alpha_from_s(s) if self.augmented else np.ones(self.model.n_s)
-        th_hat, s_hat, cov = self.model.predict(phi, alpha)
-        nt = self.model.n_theta
-        return th_hat, s_hat, blend_factor(th_hat, theta, cov[:nt, :nt] + self.floor)
+        if self._last is None or step % self.hold == 0:
+            alpha = self.model.alpha_from_s(s) if self.augmented else np.ones(self.model.n_s)
+            th_hat, s_hat, cov = self.model.predict(phi, alpha)
+            nt = self.model.n_theta
+            self._last = (th_hat, s_hat, cov[:nt, :nt] + self.floor)
+        th_hat, s_hat, cov_th = self._last
+        return th_hat, s_hat, blend_factor(th_hat, theta, cov_th)
 
 
 class ReplayPolicy:

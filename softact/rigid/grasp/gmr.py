@@ -24,11 +24,19 @@ import logging
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.special import logsumexp
 
 from softact.errors import InputError
 
 log = logging.getLogger(__name__)
+
+def logsumexp(a: np.ndarray, axis: int | None = None, keepdims: bool = False) -> np.ndarray:
+    """``log Σ exp(a)`` along ``axis``, stable (NumPy only; scipy's version is slow for tiny arrays)."""
+    a = np.asarray(a, dtype=float)
+    m = np.max(a, axis=axis, keepdims=True)
+    m = np.where(np.isfinite(m), m, 0.0)
+    out = np.log(np.sum(np.exp(a - m), axis=axis, keepdims=True)) + m
+    return out if keepdims else (np.squeeze(out, axis=axis) if axis is not None else out.reshape(()))
+
 
 _ALPHA_ZERO = 1e-12
 """Reliabilities at or below this are treated as exactly 0 (the φ dimensions are dropped)."""
@@ -360,7 +368,7 @@ class ReliableGMR:
                 break
             if lf_c >= log_eta:
                 lo, hi = 0.0, t
-                for _ in range(30):
+                for _ in range(12):
                     mid = 0.5 * (lo + hi)
                     lf_m, _, _ = self._log_membership_and_grad(x + mid * direction, keep, mu, prec)
                     if lf_m >= log_eta:

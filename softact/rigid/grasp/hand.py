@@ -92,26 +92,26 @@ class ThreeDigitHand:
             raise InputError(f"ThreeDigitHand: theta must be (7,) rad, got {th.shape}")
         l1, l2 = self.config.link_lengths
         psi = th[0]
-        dirs = self._plane_dirs(psi)
+        d = self._plane_dirs(psi)  # (3, 3) flexion direction of each digit
+        q1 = th[[1, 3, 5]]
+        q12 = q1 + th[[2, 4, 6]]
+        s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
+        h = l1 * s1 + l2 * s12
+        v = l1 * c1 + l2 * c12
+        pos = self.bases + h[:, None] * d
+        pos[:, 2] += v
         zhat = np.array([0.0, 0.0, 1.0])
-        pos = np.empty((3, 3))
-        frames = np.empty((3, 3, 3))
+        axial = s12[:, None] * d + c12[:, None] * zhat
+        palmar = c12[:, None] * d - s12[:, None] * zhat
+        side = np.stack([axial[:, 1] * palmar[:, 2] - axial[:, 2] * palmar[:, 1], axial[:, 2] * palmar[:, 0] - axial[:, 0] * palmar[:, 2], axial[:, 0] * palmar[:, 1] - axial[:, 1] * palmar[:, 0]], axis=-1)
+        frames = np.stack([palmar, side, axial], axis=2)
         jac = np.zeros((3, 3, 7))
-        for j, (a, b) in enumerate(FLEX_JOINTS):
-            q1, q12 = th[a], th[a] + th[b]
-            h = l1 * np.sin(q1) + l2 * np.sin(q12)
-            v = l1 * np.cos(q1) + l2 * np.cos(q12)
-            d = dirs[j]
-            pos[j] = self.bases[j] + h * d + v * zhat
-            axial = np.sin(q12) * d + np.cos(q12) * zhat
-            palmar = np.cos(q12) * d - np.sin(q12) * zhat
-            frames[j] = np.stack([palmar, np.cross(axial, palmar), axial], axis=1)
-            dh1, dv1 = l1 * np.cos(q1) + l2 * np.cos(q12), -l1 * np.sin(q1) - l2 * np.sin(q12)
-            dh2, dv2 = l2 * np.cos(q12), -l2 * np.sin(q12)
-            jac[j, :, a] = dh1 * d + dv1 * zhat
-            jac[j, :, b] = dh2 * d + dv2 * zhat
-            if j == 0:
-                jac[j, :, 0] = h * np.array([np.sin(psi), np.cos(psi), 0.0])
+        j1 = (l1 * c1 + l2 * c12)[:, None] * d - (l1 * s1 + l2 * s12)[:, None] * zhat
+        j2 = (l2 * c12)[:, None] * d - (l2 * s12)[:, None] * zhat
+        rows = np.arange(3)
+        jac[rows, :, [1, 3, 5]] = j1
+        jac[rows, :, [2, 4, 6]] = j2
+        jac[0, :, 0] = h[0] * np.array([np.sin(psi), np.cos(psi), 0.0])
         return pos, frames, jac
 
     def digit_ik(self, digit: int, target: np.ndarray) -> np.ndarray:

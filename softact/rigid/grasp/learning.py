@@ -56,6 +56,8 @@ class LearningConfig:
     """Force of the teacher's finger on the taxel pad per newton applied, N/N."""
     replay_sigma_deg: float = 4.0
     """Pose tolerance that sets λ during self-demonstration, degrees."""
+    predict_dt: float = 0.02
+    """Period of the model prediction (projection + GMR), s; targets are held in between."""
     pre_grasp_duration: float = 1.0
     """Position-controlled grasp acquisition before every recorded phase, s."""
     lambda_sigma_floor_deg: float = 5.0
@@ -86,6 +88,9 @@ class LearningConfig:
             require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
         require(self.s_max > self.s_min >= 0, "s_max", f"need s_max > s_min >= 0, got s_min={self.s_min}, s_max={self.s_max}")
         require(self.k_max >= 1, "k_max", f"must be >= 1, got {self.k_max}")
+        for name in ("sample_dt", "predict_dt"):
+            r = getattr(self, name) / self.sim.control_dt
+            require(abs(r - round(r)) < 1e-9 and r >= 1, name, f"must be a multiple of sim.control_dt={self.sim.control_dt} s")
         ratio = self.sample_dt / self.sim.control_dt
         require(abs(ratio - round(ratio)) < 1e-9 and ratio >= 1, "sample_dt", f"must be a multiple of sim.control_dt={self.sim.control_dt} s")
 
@@ -108,6 +113,7 @@ class GraspLab:
         self.seed = seed
         self.theta_squeeze, self.theta_touch = nominal_pose(self.hand, obj, config.squeeze)
         self.x0 = object_start(obj)
+        self._hold = int(round(config.predict_dt / config.sim.control_dt))
 
     def _run(self, policy, teacher, duration: float, theta0: np.ndarray | None = None, corrupt: tuple[int, float, float] | None = None, pre_grasp: bool = True) -> Trace:
         c = self.cfg
@@ -137,7 +143,7 @@ class GraspLab:
         """Tactile correction while ``model`` runs; the returned trace's ``s``/``φ`` are polluted."""
         c = self.cfg
         teacher = CorrectionTeacher(self._steps(c.correction_duration), self.sim.control_dt, c.correction_force, c.press_force, c.touch_gain, self.rng)
-        return self._run(ModelPolicy(model, sigma_floor=np.deg2rad(c.lambda_sigma_floor_deg)), teacher, c.correction_duration)
+        return self._run(ModelPolicy(model, sigma_floor=np.deg2rad(c.lambda_sigma_floor_deg), hold_steps=self._hold), teacher, c.correction_duration)
 
     def self_demonstrate(self, corrected: Trace) -> Trace:
         """Replay the corrected ``(θ, s)`` sequence without the teacher and record ``(θ, s, φ)``."""
@@ -153,12 +159,17 @@ class GraspLab:
         replay = self.self_demonstrate(corrected)
         return tilde, self.fit(replay)
 
-    def develop(self) -> dict[str, ReliableGMR]:
-        """Demonstration–Refinement–Refinement: Ω0 → Ω̃1 → Ω1 → Ω̃2 → Ω2."""
-        m0 = self.fit(self.demonstrate())
-        t1, m1 = self.refine(m0)
-        t2, m2 = self.refine(m1)
-        return {"Omega0": m0, "Omega1~": t1, "Omega1": m1, "Omega2~": t2, "Omega2": m2}
+    def develop(self, rounds: int = 2) -> dict[str, ReliableGMR]:
+        """Demonstration–Refinement–Refinement: Ω0 → Ω̃1 → Ω1 → Ω̃2 → Ω2 (``rounds`` refinements).
+
+        Returns:
+            ``{"Omega0": …, "Omega1~": …, "Omega1": …, …}`` up to round ``rounds``.
+        """
+        models = {"Omega0": self.fit(self.demonstrate())}
+        for i in range(1, rounds + 1):
+            tilde, full = self.refine(models[f"Omega{i - 1}"])
+            models[f"Omega{i}~"], models[f"Omega{i}"] = tilde, full
+        return models
 
     def evaluate(self, model: ReliableGMR, *, augmented: bool = True, corrupt_finger: int | None = None) -> dict[str, float]:
         """Perturbation trial and the four metrics on samples within the model (Eq. 8).
@@ -170,7 +181,7 @@ class GraspLab:
         c = self.cfg
         teacher = PerturbTeacher(self._steps(c.eval_duration), self.sim.control_dt, self.obj.perturbations, c.perturb_force, c.perturb_torque, self.rng)
         corrupt = None if corrupt_finger is None else (corrupt_finger, c.corrupt_mean, c.corrupt_std)
-        tr = self._run(ModelPolicy(model, augmented=augmented, sigma_floor=np.deg2rad(c.lambda_sigma_floor_deg)), teacher, c.eval_duration, corrupt=corrupt)
+        tr = self._run(ModelPolicy(model, augmented=augmented, sigma_floor=np.deg2rad(c.lambda_sigma_floor_deg), hold_steps=self._hold), teacher, c.eval_duration, corrupt=corrupt)
         return trace_metrics(tr, c.beta)
 
 

@@ -143,6 +143,11 @@ class GraspSimulator(Protocol):
         ...
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of ``(..., 3)`` arrays (cheaper than ``np.cross`` for tiny inputs)."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2], a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
 def _rodrigues(w: np.ndarray) -> np.ndarray:
     ang = float(np.linalg.norm(w))
     if ang < 1e-12:
@@ -200,7 +205,7 @@ class PenaltyGraspSim:
         pen = rho - sdf
         cpt = pos - rho * n
         arm = cpt - self.x
-        v_obj = self.v + np.cross(self.w, arm)
+        v_obj = self.v + _cross(self.w[None, :], arm)
         v_tip = np.einsum("jkt,t->jk", jac, self.theta_dot)
         v_rel = v_obj - v_tip
         vn = np.einsum("jk,jk->j", v_rel, n)
@@ -234,10 +239,9 @@ class PenaltyGraspSim:
         for _ in range(self._substeps):
             f_obj, arm, jac, _ = self._contact_forces()
             force = f_obj.sum(axis=0) + m * g + t_in.object_force - c.object_linear_drag * self.v
-            torque = np.cross(arm, f_obj).sum(axis=0) + t_in.object_torque - c.object_angular_drag * self.w
-            i_world = self.R @ np.diag(self.inertia) @ self.R.T
+            torque = _cross(arm, f_obj).sum(axis=0) + t_in.object_torque - c.object_angular_drag * self.w
             self.v = self.v + force / m * c.dt
-            self.w = self.w + np.linalg.solve(i_world, torque) * c.dt
+            self.w = self.w + self.R @ ((self.R.T @ torque) / self.inertia) * c.dt
             self.x = self.x + self.v * c.dt
             self.R = _rodrigues(self.w * c.dt) @ self.R
             tau = tau_motor + np.einsum("jkt,jk->t", jac, -f_obj + t_in.tip_forces)

@@ -1,0 +1,33 @@
+"""`softact grasp eval` end to end on very short trials, and its input errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from softact.cli import main
+
+
+def test_grasp_eval_omega0_writes_metrics_and_config(tmp_path: Path) -> None:
+    """A demonstration-only model evaluated for 1 s writes metrics.json (finite, in range) and config.json."""
+    out = tmp_path / "ev"
+    rc = main(["grasp", "eval", "--object", "box", "--phase", "Omega0", "--out", str(out),
+               "learning.demo_duration=1.0", "learning.eval_duration=1.0", "learning.pre_grasp_duration=0.5"])
+    assert rc == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert 0.0 <= metrics["time_in_fc"] <= 100.0
+    assert np.isfinite(metrics["rom_index"]) and metrics["rom_index"] >= 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["study"]["learning"]["eval_duration"] == 1.0 and cfg["object"] == "box"
+
+
+def test_grasp_eval_bad_inputs(tmp_path: Path, capsys) -> None:
+    """Unknown object, unknown config key and a missing model file exit with code 2 and a named error."""
+    assert main(["grasp", "eval", "--object", "mug", "--out", str(tmp_path)]) == 2
+    assert "mug" in capsys.readouterr().err
+    assert main(["grasp", "eval", "--out", str(tmp_path), "learning.nope=1"]) == 2
+    assert "nope" in capsys.readouterr().err
+    assert main(["grasp", "eval", "--model", str(tmp_path / "missing.npz"), "--out", str(tmp_path)]) == 2
+    assert "missing.npz" in capsys.readouterr().err

@@ -1,0 +1,109 @@
+"""Sensing, controller, metrics, kinematics and a short simulator run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from softact.rigid.grasp.controller import BlendedController, ControllerGains, blend_factor, digit_motor_map
+from softact.rigid.grasp.hand import DIGIT_OF_JOINT, ThreeDigitHand
+from softact.rigid.grasp.metrics import contact_error, range_of_motion, shakiness, time_in_force_closure, within_model
+from softact.rigid.grasp.sensing import contact_signature, taxel_normals
+
+
+def test_contact_signature_definition(rng: np.random.Generator) -> None:
+    """s_j is the taxel sum and φ_j the normalised pressure-weighted normal; zero pressure gives φ_j = 0."""
+    r = taxel_normals(12)
+    np.testing.assert_allclose(np.linalg.norm(r, axis=1), 1.0)
+    p = rng.uniform(0, 2, size=(3, 12))
+    p[2] = 0.0
+    s, phi = contact_signature(p, r)
+    np.testing.assert_allclose(s, p.sum(axis=1))
+    rstar = p[0] @ r
+    np.testing.assert_allclose(phi[:3], rstar / np.linalg.norm(rstar))
+    np.testing.assert_array_equal(phi[6:], 0.0)
+    # A single pressed taxel reports exactly its own normal.
+    q = np.zeros((3, 12))
+    q[1, 5] = 3.0
+    _, phi1 = contact_signature(q, r)
+    np.testing.assert_allclose(phi1[3:6], r[5])
+
+
+def test_motor_map_and_blend() -> None:
+    """M maps each sensor to its own digit's motors (thumb owns opposition); λ follows Eq. 8."""
+    m = digit_motor_map(DIGIT_OF_JOINT, 3)
+    np.testing.assert_array_equal(m.sum(axis=0), [3, 2, 2])
+    np.testing.assert_array_equal(m.sum(axis=1), np.ones(7))
+    cov = np.diag(np.full(7, 0.01))
+    assert blend_factor(np.zeros(7), np.zeros(7), cov) == 1.0
+    e = np.zeros(7)
+    e[2] = 0.2  # two standard deviations
+    assert blend_factor(e, np.zeros(7), cov) == pytest.approx(np.exp(-2.0))
+
+
+def test_controller_limits() -> None:
+    """λ = 0 gives the PID on degrees; λ = 1 gives M(κc ŝ + κp e_s) on the first step."""
+    g = ControllerGains()
+    ctl = BlendedController(g, digit_motor_map(DIGIT_OF_JOINT, 3), 0.01)
+    th_hat = np.deg2rad(np.arange(7.0))
+    u0 = ctl(th_hat, np.zeros(3), np.zeros(7), np.zeros(3), 0.0)
+    np.testing.assert_allclose(u0, g.kp_theta * np.arange(7.0) + g.ki_theta * np.arange(7.0) * 0.01)
+    ctl.reset()
+    s_hat, s = np.array([10.0, 5.0, 2.0]), np.array([8.0, 5.0, 0.0])
+    u1 = ctl(np.zeros(7), s_hat, np.zeros(7), s, 1.0)
+    per_digit = g.kc_s * s_hat + g.kp_s * (s_hat - s)
+    np.testing.assert_allclose(u1, per_digit[DIGIT_OF_JOINT])
+
+
+def test_metrics_on_synthetic_signals() -> None:
+    """Range, force-closure time, contact error and shakiness on signals with known values."""
+    t = np.arange(0, 2, 0.02)
+    th = np.zeros((t.size, 7))
+    th[:, 0] = np.deg2rad(10 * np.sin(2 * np.pi * t))  # ±10° → range 20°
+    th[:, 1] = np.deg2rad(np.linspace(0, 5, t.size))
+    th[:, 2] = np.deg2rad(np.linspace(0, 3, t.size))
+    rom = range_of_motion(th)
+    assert rom[0] == pytest.approx(20.0, abs=0.1)
+    assert rom[1] == pytest.approx(8.0)
+    assert rom[2] == rom[3] == 0.0
+    contact = np.ones((4, 3), bool)
+    contact[1, 2] = False
+    assert time_in_force_closure(contact, np.array([True, True, False, True])) == 50.0
+    assert contact_error(np.array([[1.0, 2, 3]]), np.array([[2.0, 2, 1]])) == 3.0
+    # Smooth ramps have zero shakiness; alternating jitter has |v| minus ~0.
+    assert shakiness(th[:, 1:3], 0.02) == pytest.approx(0.0, abs=1e-9)
+    jitter = np.deg2rad(np.tile([0.0, 0.1], 50))[:, None]
+    assert shakiness(jitter, 0.02) == pytest.approx(5.0, rel=0.06)
+    np.testing.assert_array_equal(within_model(np.array([0.2, 0.1, 0.14])), [True, False, True])
+
+
+def test_hand_ik_roundtrip_and_jacobian() -> None:
+    """Grasp IK reproduces the fingertip targets and the Jacobian matches finite differences."""
+    hand = ThreeDigitHand()
+    th = np.array([0.2, 0.3, 0.8, 0.1, 0.9, 0.2, 0.7])
+    pos, frames, jac = hand.fingertips(th)
+    np.testing.assert_allclose(hand.grasp_ik(pos), th, atol=1e-10)
+    fd = np.stack([(hand.fingertips(th + 1e-6 * e)[0] - hand.fingertips(th - 1e-6 * e)[0]) / 2e-6 for e in np.eye(7)], -1)
+    np.testing.assert_allclose(jac, fd, atol=1e-8)
+    np.testing.assert_allclose(np.einsum("jab,jac->jbc", frames, frames), np.broadcast_to(np.eye(3), (3, 3, 3)), atol=1e-12)
+
+
+def test_simulator_holds_box_under_position_grasp() -> None:
+    """Closing on the box by position control gives contact on all three pads and keeps the box."""
+    from softact.rigid.grasp.objects import get_object
+    from softact.rigid.grasp.scene import nominal_pose, object_start
+    from softact.rigid.grasp.sensing import contact_signature
+    from softact.rigid.grasp.sim import PenaltyGraspSim
+
+    hand = ThreeDigitHand()
+    obj = get_object("box")
+    sim = PenaltyGraspSim(hand=hand)
+    squeeze, touch = nominal_pose(hand, obj, 0.01)
+    obs = sim.reset(obj, touch, object_start(obj), np.random.default_rng(0))
+    ctl = BlendedController(ControllerGains(), digit_motor_map(DIGIT_OF_JOINT, 3), sim.control_dt)
+    for _ in range(100):
+        obs = sim.step(ctl(squeeze, np.zeros(3), obs.theta, np.zeros(3), 0.0))
+    s, _ = contact_signature(obs.taxels, sim.normals)
+    assert np.all(s > 3.0) and not obs.dropped
+    # Thumb force balances the two fingers along x (quasi-static).
+    assert sim.fn[0] == pytest.approx(sim.fn[1] + sim.fn[2], rel=0.15)
