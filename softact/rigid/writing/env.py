@@ -159,16 +159,16 @@ class WritingVecEnv:
             self.targets[e] = x + truth.tip[e, :2]
             self.target_vel[e] = v
             self.shape_names[e] = name
-        frame, est = self._sense(mask)
+        frame, est = self._sense(mask, tare=mask)
         self._frame = frame if self._frame is None else _merge_frame(self._frame, frame, mask)
         self._estimate = est if self._estimate is None else _merge_est(self._estimate, est, mask)
 
-    def _sense(self, mask: np.ndarray | None) -> tuple[TactileFrame, Estimate]:
+    def _sense(self, mask: np.ndarray | None, tare: np.ndarray | None = None) -> tuple[TactileFrame, Estimate]:
         pose = self.sim.pose()
         pos, nrm = self.sim.taxel_world(pose)
         frame = self.proc.process(self.sim.readings, pos, nrm, mask=mask)
         s = self.sim.state
-        est = self.est.update(frame, pose, s.q, s.qd, s.q_target, mask=mask)
+        est = self.est.update(frame, pose, s.q, s.qd, s.q_target, mask=mask, tare=tare)
         return frame, est
 
     def _obs(self) -> np.ndarray:

@@ -13,6 +13,8 @@ torques), finger kinematics, the plane height and nominal pen properties. Per st
    normal force and the tip friction, subject to: each pad force's normal component equals the
    tactile reading, each finger's joint torques ``J_iᵀ F_i = Kp (q* − q) − Kd q̇``, the pen's force
    balance with its nominal weight, and its moment balance about the tip.
+   The raw tip force at grasp time (tip known to be unloaded) is stored as an offset and
+   subtracted afterwards (a tare), which absorbs the unknown pen mass.
 4. **Tip.** ``x_ext = a + ℓ p``; while ``f_ext`` exceeds ``contact_force`` the tip is on the paper,
    so ``ℓ`` is re-estimated from the plane height (the grasp offset along the pen is unknown and
    starts at its nominal value).
@@ -103,6 +105,7 @@ class ExtrinsicEstimator:
         self.kd = np.asarray(hand.kd, float).reshape(3, 2)
         self.p_prev = np.tile([0.0, 0.0, -1.0], (num_envs, 1))
         self.length = np.full(num_envs, cfg.tip_length)
+        self.bias = np.zeros(num_envs)
 
     def reset(self, mask: np.ndarray | None = None, p_prior: np.ndarray | None = None) -> None:
         """Restore the prior ``p_prior`` (default ``[0, 0, −1]``) and nominal tip length where ``mask``."""
@@ -110,11 +113,19 @@ class ExtrinsicEstimator:
         prior = np.array([0.0, 0.0, -1.0]) if p_prior is None else p_prior
         self.p_prev[mask] = prior
         self.length[mask] = self.cfg.tip_length
+        self.bias[mask] = 0.0
 
-    def update(self, frame: TactileFrame, pose: HandPose, q: np.ndarray, qd: np.ndarray, q_target: np.ndarray, mask: np.ndarray | None = None) -> Estimate:
+    def update(
+        self, frame: TactileFrame, pose: HandPose, q: np.ndarray, qd: np.ndarray, q_target: np.ndarray,
+        mask: np.ndarray | None = None, tare: np.ndarray | None = None,
+    ) -> Estimate:
         """One estimate from a tactile frame ``(E, 3)`` pads and the finger state ``(E, 3, 2)``.
 
-        ``mask`` (``(E,)`` bool) limits which environments update their memory.
+        Args:
+            mask: ``(E,)`` bool; only these environments update their memory (default all).
+            tare: ``(E,)`` bool; these environments are known to have no tip force now (the pen
+                was just grasped above or at the paper), so their raw force estimate becomes the
+                offset subtracted from later ones. This absorbs the unknown pen mass.
         """
         cfg, E = self.cfg, self.E
         mag = frame.magnitude
@@ -139,7 +150,10 @@ class ExtrinsicEstimator:
         x_tip = a + self.length[:, None] * p
         M, b = self.force_system(frame, pose, q, qd, q_target, a, p, x_tip)
         sol = np.linalg.solve(M.transpose(0, 2, 1) @ M + 1e-9 * np.eye(M.shape[-1]), (M.transpose(0, 2, 1) @ b[..., None]))[..., 0]
-        f_ext = np.maximum(sol[:, 9], 0.0)
+        raw = sol[:, 9]
+        if tare is not None:
+            self.bias = np.where(tare, raw, self.bias)
+        f_ext = np.maximum(raw - self.bias, 0.0)
         tip_on = f_ext > cfg.contact_force
         new_len = (self.z_plane - a[:, 2]) / np.minimum(p[:, 2], -1e-3)
         upd = tip_on & np.isfinite(new_len)

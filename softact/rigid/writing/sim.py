@@ -79,8 +79,9 @@ class SimConfig:
     """Initial taxel penetration into the pen at the grasp, m."""
     squeeze: float = 0.0006
     """Extra inward pad travel commanded beyond the initial grasp, m (sets the grip force)."""
-    settle_time: float = 0.15
-    """Time simulated after reset with a fixed wrist before the first observation, s."""
+    settle_time: float = 0.5
+    """Time simulated after reset with a fixed wrist before the first observation, s (long enough
+    for the finger transients to die out: the estimator tares its force offset at that moment)."""
     plane_height: float = 0.0
     """Height of the paper, m."""
     plane_stiffness: float = 3000.0

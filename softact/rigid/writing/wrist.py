@@ -30,7 +30,7 @@ class WristConfig:
     """Vertical admittance gain in contact, (m/s)/N (kept small: the grasp and paper are stiff)."""
     v_z_max: float = 0.01
     """Vertical speed limit, m/s."""
-    approach_speed: float = 0.008
+    approach_speed: float = 0.012
     """Descent speed while the measured force is below ``contact_force``, m/s."""
     contact_force: float = 0.05
     """Force below which the tip is taken to be off the paper, N."""
