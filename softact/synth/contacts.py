@@ -88,7 +88,7 @@ def solve_contact_forces(
     and ``c_ik ≥ min_normal_force / 4``, so every normal force is at least the squeeze force.
     The coefficients minimise ``‖A c − w‖² + ρ² ‖c‖²`` (NNLS), torque rows divided by
     ``torque_scale`` so force and torque residuals weigh alike. A small ρ makes the wrench nearly
-    exact (relative error ~ρ²) while spreading the load over the contacts (minimum-norm).
+    exact (relative error ~ρ²) while the penalty picks the minimum-norm, i.e. evenly spread, load.
 
     Args:
         points: ``(k, 3)`` contact points, m.
@@ -118,6 +118,7 @@ def solve_contact_forces(
     target = np.concatenate([w[:3], w[3:] / torque_scale])
     base = np.full(4 * k, min_normal_force / 4.0)
     rhs = target - a @ base
+    # Penalise the coefficients above the squeeze floor (c − base ≥ 0): minimum-norm extra load.
     a_aug = np.concatenate([a, regularisation * np.eye(4 * k)], axis=0)
     rhs_aug = np.concatenate([rhs, np.zeros(4 * k)])
     c, _ = nnls(a_aug, rhs_aug, maxiter=50 * 4 * k)

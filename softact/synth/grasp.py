@@ -3,7 +3,7 @@
 Closing follows the classic "close until contact" rule of grasp planners: all flexion joints of a
 finger move together along a straight path in joint space from the open to the closed angles;
 when a phalanx touches, its joint and the joints proximal to it stop and the distal ones keep
-closing. Each stop is found by bisection on the common path parameter against the object's signed
+closing. Each stop is bracketed by sampling the path and then found by bisection on the common path parameter against the object's signed
 distance (a few µm of tolerance), with a small target penetration so that contacts form patches.
 """
 
@@ -38,6 +38,8 @@ def close_finger(
     *,
     penetration: float = 0.0015,
     tolerance: float = 1e-5,
+    sequential: bool = False,
+    sweep_steps: int = 24,
 ) -> tuple[np.ndarray, list[int]]:
     """Close one finger onto ``obj`` and return its contact angles.
 
@@ -51,6 +53,10 @@ def close_finger(
         hand_position: ``(3,)`` wrist position in the object frame, m.
         penetration: Depth at which a phalanx counts as touching, m.
         tolerance: Bisection tolerance on the path parameter.
+        sequential: Close one joint at a time, proximal first (each until any link distal to it
+            touches) instead of all joints together; gives wrapping power grasps.
+        sweep_steps: Samples of the whole path used to bracket the first touch before bisection
+            (a finger can sweep past a small object between the open and closed poses).
 
     Returns:
         ``angles (5, 4)`` with row ``finger`` at the contact pose, and the list of joints whose
@@ -85,15 +91,43 @@ def close_finger(
         i = int(np.argmin(d))
         return float(d[i]) + penetration, int(seg[moving][i])
 
+    def first_contact(start: float) -> tuple[float, float] | None:
+        """Bracket [lo, hi] of the first touch along the path from ``start`` (sampled sweep)."""
+        grid = np.linspace(start, 1.0, max(2, int(np.ceil((1.0 - start) * sweep_steps)) + 1))
+        for lo, hi in zip(grid[:-1], grid[1:]):
+            if clearance(float(hi))[0] <= 0:
+                return float(lo), float(hi)
+        return None
+
     g0, _ = clearance(0.0)
     if g0 <= 0:
         raise ValueError(f"finger {finger} penetrates the object in the open pose (clearance {g0 - penetration:.4f} m)")
+    if sequential:
+        for dof in (1, 2, 3):
+            active = [dof]
+            g_start, _ = clearance(0.0)
+            if g_start <= 0:
+                continue
+            bracket = first_contact(0.0)
+            if bracket is None:
+                current = pose_at(1.0)
+                continue
+            lo, hi = bracket
+            while hi - lo > tolerance:
+                mid = 0.5 * (lo + hi)
+                if clearance(mid)[0] > 0:
+                    lo = mid
+                else:
+                    hi = mid
+            touched.append(clearance(hi)[1])
+            current = pose_at(hi)
+        return current, touched
     while active:
-        g1, seg1 = clearance(1.0)
-        if g1 > 0:
+        bracket = first_contact(s0)
+        if bracket is None:
             current = pose_at(1.0)
             break
-        lo, hi = s0, 1.0
+        lo, hi = bracket
         while hi - lo > tolerance:
             mid = 0.5 * (lo + hi)
             if clearance(mid)[0] > 0:

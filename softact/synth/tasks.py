@@ -51,6 +51,8 @@ class TaskSpec:
     """Rotation of the object about the world x axis after the lift (in-hand reorientation), rad."""
     penetration: float = 0.0015
     """Finger closing stops at this depth, m."""
+    sequential_closing: tuple[int, ...] = ()
+    """Fingers closed joint by joint, proximal first (wrapping), instead of all joints together."""
     palm_gap: float | None = None
     """If set, the grasp point's hand-frame z is chosen so the palm's closest approach to the
     object is this signed distance (m; negative = palm pressed in); else ``grasp_point[2]`` is used."""
@@ -93,38 +95,41 @@ def task_spec(name: str) -> TaskSpec:
             grasp_point=np.array([-0.02, 0.055, 0.0]), palm_gap=-0.0015,
             angles_open=_deg([[0, -30, 0, 0], [0, 5, 5, 5], [0, 5, 5, 5], [0, 5, 5, 5], [0, 5, 5, 5]]),
             angles_closed=_deg([[20, 70, 60, 70], [0, 110, 100, 70], [0, 110, 100, 70], [0, 110, 100, 70], [0, 110, 100, 70]]),
-            closing_fingers=(0, 1, 2, 3, 4), min_normal_force=0.4,
+            closing_fingers=(0, 1, 2, 3, 4), min_normal_force=0.15, sequential_closing=(1, 2, 3, 4),
         )
     if name == "tripod_pinch_sphere":
         obj = make_object("sphere", radius=0.02, mass=0.05)
-        axes = _axes((0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        axes = _axes((1.0, 0.0, 0.0), (0.0, 0.0, 1.0))
         return TaskSpec(
             name=name, obj=obj, hand_axes=axes,
-            grasp_point=np.array([-0.030, 0.150, -0.045]),
-            angles_open=_deg([[0, 0, 0, 0], [0, 10, 10, 10], [0, 10, 10, 10], [0, 20, 30, 20], [0, 20, 30, 20]]),
-            angles_closed=_deg([[40, 60, 40, 40], [0, 80, 60, 40], [0, 80, 60, 40], [0, 60, 80, 60], [0, 60, 80, 60]]),
-            closing_fingers=(0, 1, 2), min_normal_force=0.5,
+            grasp_point=np.array([-0.030, 0.100, -0.070]),
+            angles_open=_deg([[0, 0, 0, 0], [0, 10, 10, 10], [0, 10, 10, 10], [0, 30, 40, 30], [0, 30, 40, 30]]),
+            angles_closed=_deg([[0, 60, 40, 40], [0, 80, 70, 40], [0, 80, 70, 40], [0, 60, 80, 60], [0, 60, 80, 60]]),
+            closing_fingers=(0, 1, 2), min_normal_force=0.3,
+            angles_idle=_deg([[0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0], [0, 50, 70, 50], [0, 50, 70, 50]]),
         )
     if name == "bulb_twist":
         obj = make_object("bulb", globe_radius=0.03, base_radius=0.013, base_height=0.025, mass=0.04)
-        axes = _axes((0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        axes = _axes((1.0, 0.0, 0.0), (0.0, 0.0, 1.0))
         return TaskSpec(
             name=name, obj=obj, hand_axes=axes,
-            grasp_point=np.array([-0.030, 0.140, -0.055]),
-            angles_open=_deg([[0, 0, 0, 0], [0, 10, 10, 10], [0, 10, 10, 10], [0, 20, 30, 20], [0, 20, 30, 20]]),
-            angles_closed=_deg([[40, 60, 40, 40], [0, 80, 60, 40], [0, 80, 60, 40], [0, 60, 80, 60], [0, 60, 80, 60]]),
-            closing_fingers=(0, 1, 2), min_normal_force=0.6, twist_angle=np.deg2rad(90.0), twist_torque=0.03,
+            grasp_point=np.array([-0.035, 0.095, -0.080]),
+            angles_open=_deg([[0, 0, 0, 0], [0, 10, 10, 10], [0, 10, 10, 10], [0, 30, 40, 30], [0, 30, 40, 30]]),
+            angles_closed=_deg([[0, 60, 40, 40], [0, 80, 70, 40], [0, 80, 70, 40], [0, 60, 80, 60], [0, 60, 80, 60]]),
+            angles_idle=_deg([[0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0], [0, 50, 70, 50], [0, 50, 70, 50]]),
+            closing_fingers=(0, 1, 2), min_normal_force=0.3, twist_angle=np.deg2rad(90.0), twist_torque=0.02,
             lift_height=0.06,
         )
     if name == "box_reorient":
         obj = make_object("box", size=0.06, mass=0.15)
-        axes = _axes((0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        axes = _axes((1.0, 0.0, 0.0), (0.0, 0.0, 1.0))
         return TaskSpec(
             name=name, obj=obj, hand_axes=axes,
-            grasp_point=np.array([-0.030, 0.135, -0.060]),
-            angles_open=_deg([[0, 0, 0, 0], [0, 10, 10, 10], [0, 10, 10, 10], [0, 10, 10, 10], [0, 20, 30, 20]]),
-            angles_closed=_deg([[40, 60, 40, 40], [0, 80, 60, 40], [0, 80, 60, 40], [0, 80, 60, 40], [0, 60, 80, 60]]),
-            closing_fingers=(0, 1, 2, 3), min_normal_force=0.5, reorient_angle=np.deg2rad(60.0),
+            grasp_point=np.array([-0.020, 0.105, -0.075]),
+            angles_open=_deg([[0, 0, 0, 0], [0, 10, 10, 10], [0, 10, 10, 10], [0, 10, 10, 10], [0, 30, 40, 30]]),
+            angles_closed=_deg([[0, 60, 40, 40], [0, 80, 70, 40], [0, 80, 70, 40], [0, 80, 70, 40], [0, 60, 80, 60]]),
+            angles_idle=_deg([[0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0], [0, 50, 70, 50]]),
+            closing_fingers=(0, 1, 2, 3), min_normal_force=0.3, reorient_angle=np.deg2rad(60.0),
         )
     raise InputError(f"unknown task {name!r}: expected one of {', '.join(TASKS)}")
 

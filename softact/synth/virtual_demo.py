@@ -198,7 +198,10 @@ def make_demo(
             continue
         start = angles_contact.copy()
         start[f] = spec.angles_open[f]
-        closed, touched = close_finger(template, obj, f, start, spec.angles_closed, r_oh, p_oh, penetration=spec.penetration)
+        closed, touched = close_finger(
+            template, obj, f, start, spec.angles_closed, r_oh, p_oh,
+            penetration=spec.penetration, sequential=f in spec.sequential_closing,
+        )
         if not touched:
             log.warning("task %s: finger %d closed fully without touching the object", task, f)
         angles_contact[f] = closed[f]
