@@ -113,18 +113,14 @@ def test_calibrated_dead_zone_silences_small_forces() -> None:
 
 
 def test_capsule_in_a_gap_loads_no_taxel_but_on_a_taxel_does() -> None:
-    """A thin rod pressed shallowly between two taxels loads none (dead zone); over a taxel it loads it."""
+    """A thin rod pressed 0.2 mm deep between two taxels loads none (dead zone); over a taxel it loads that one."""
     cfg = TactileConfig(rows=2, cols=1, pitch=0.001, taxel_radius=0.0003, pad_radius=0.01)
     pos, _ = taxel_layout(cfg)
-    mid = pos.mean(axis=0)
-    normal = mid / np.linalg.norm(mid)
-    across = np.array([0.0, 0.0, 1.0])
-    r_rod = 0.0001
-    depth_into_hemisphere_plane = 0.0002  # rod surface 0.2 mm below the hemisphere tops
-    for centre, expect in ((mid, 0), (pos[0], 1)):
+    across = np.array([0.0, 0.0, 1.0])  # rod axis runs across the pad
+    r_rod, depth = 0.0001, 0.0002
+    for centre, expected in ((pos.mean(axis=0), 0), (pos[0], 1)):
         n = centre / np.linalg.norm(centre)
-        c = centre + n * (cfg.taxel_radius + r_rod - depth_into_hemisphere_plane)
-        if expect == 0:
-            c = mid + normal * (np.linalg.norm(pos[0] - mid) * 0 + cfg.taxel_radius + r_rod - depth_into_hemisphere_plane)
-        depth, _ = capsule_penetration(pos[None], (c - 0.002 * across)[None], (c + 0.002 * across)[None], r_rod, cfg.taxel_radius)
-        assert (depth[0] > 0).sum() == expect
+        # Rod axis placed so its surface is `depth` below the top of a hemisphere centred at `centre`.
+        c = centre + n * (cfg.taxel_radius + r_rod - depth)
+        d, _ = capsule_penetration(pos[None], (c - 0.002 * across)[None], (c + 0.002 * across)[None], r_rod, cfg.taxel_radius)
+        assert (d[0] > 0).sum() == expected
