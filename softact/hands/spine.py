@@ -177,7 +177,7 @@ class QuasiStaticSpineHand:
         cx, sx, rxry = _bend_rotations(theta)  # (..., N_f, J), (..., N_f, J, 3, 3)
         batch = tau.shape[:-1]  # (..., N_f)
         # Orientation of the capsule before each joint (the fixed base first) and after the last.
-        rot = np.broadcast_to(self._frames, (*batch, 3, 3))
+        rot = self._frames if len(batch) == 1 else np.broadcast_to(self._frames, (*batch, 3, 3))
         before = []
         for j in range(nj):
             before.append(rot)

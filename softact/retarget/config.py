@@ -67,8 +67,12 @@ class Stage2Config:
     """Jacobian torque-control updates per frame (the quasi-static hand settles at once)."""
     tracking_gain: float = 1.0
     """Fraction of the fingertip error corrected per update (0, 1]."""
-    damping: float = 0.01
+    damping: float = 0.02
     """Damped-least-squares damping μ of (J Jᵀ + μ² I), m/(N·m)."""
+    max_step: float = 0.005
+    """Largest fingertip error corrected in one update (the error is clamped to this norm), m."""
+    max_backtracks: int = 3
+    """Step halvings tried when an update would increase a finger's error."""
     null_space_gain: float = 0.05
     """Pull of redundant torque toward the rest actuation per update, in the null space of J."""
 
@@ -79,6 +83,8 @@ class Stage2Config:
         require(self.tracking_iterations >= 1, "stage2.tracking_iterations", f"must be >= 1, got {self.tracking_iterations}")
         require(0 < self.tracking_gain <= 1, "stage2.tracking_gain", f"must be in (0, 1], got {self.tracking_gain}")
         require(self.damping > 0, "stage2.damping", f"must be > 0, got {self.damping}")
+        require(self.max_step > 0, "stage2.max_step", f"must be > 0 m, got {self.max_step}")
+        require(self.max_backtracks >= 0, "stage2.max_backtracks", f"must be >= 0, got {self.max_backtracks}")
         require(0 <= self.null_space_gain <= 1, "stage2.null_space_gain", f"must be in [0, 1], got {self.null_space_gain}")
 
 

@@ -54,8 +54,10 @@ def clamp_norm(v: np.ndarray, max_norm: float) -> np.ndarray:
 class JacobianTracker:
     """Damped-least-squares torque control of all fingertips toward EE-frame targets.
 
-    Each update: ``Δτ = g Jᵀ (J Jᵀ + μ² I)⁻¹ e + k_n (I − J⁺J)(τ_rest − τ)``, then clipped to the
-    actuation limits. With the quasi-static hand, one update is one settle of the hand; for a
+    Each update: ``Δτ = g Jᵀ (J Jᵀ + μ² I)⁻¹ e + k_n (I − J⁺J)(τ_rest − τ)`` with the error ``e``
+    clamped to ``max_step``, then clipped to the actuation limits; a finger whose error would
+    grow halves its step (up to ``max_backtracks`` times) and otherwise holds still, so the
+    error never increases within a frame. With the quasi-static hand, one update is one settle of the hand; for a
     dynamic simulator the same law runs once per control tick.
 
     Args:
@@ -92,7 +94,7 @@ class JacobianTracker:
         tip, jac = self._state if self._state is not None else self._fk_jac(tau)
         mu2 = c.damping**2
         for _ in range(c.tracking_iterations):
-            err = target - tip
+            err = clamp_norm(target - tip, c.max_step)
             jt = np.swapaxes(jac, 1, 2)
             jjt = jac @ jt + mu2 * self._eye3
             sol = np.linalg.solve(jjt, np.concatenate([err[..., None], jac], axis=2))  # (N_f, 3, 1 + A)
@@ -100,8 +102,20 @@ class JacobianTracker:
             if c.null_space_gain > 0:
                 proj = self._eye_a - jt @ sol[..., 1:]
                 dtau += c.null_space_gain * (proj @ (self.rest - tau)[..., None])[..., 0]
-            tau = np.clip(tau + dtau, self.lower, self.upper)
-            tip, jac = self._fk_jac(tau)
+            old_err = np.linalg.norm(target - tip, axis=1)
+            for _ in range(c.max_backtracks + 1):
+                new_tau = np.clip(tau + dtau, self.lower, self.upper)
+                new_tip, new_jac = self._fk_jac(new_tau)
+                worse = np.linalg.norm(target - new_tip, axis=1) > old_err + 1e-12
+                if not np.any(worse):
+                    break
+                # Backtrack only the fingers whose error grew (the map is strongly nonlinear).
+                dtau[worse] *= 0.5
+            else:
+                # Still worse after every halving: keep those fingers where they were.
+                new_tau[worse] = tau[worse]
+                new_tip, new_jac = self._fk_jac(new_tau)
+            tau, tip, jac = new_tau, new_tip, new_jac
         self.actuation = tau
         self._state = (tip, jac)
         return tau, tip

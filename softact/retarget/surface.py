@@ -82,7 +82,11 @@ class HandSurface:
 
 
 def contact_vertices(demo: Demo) -> np.ndarray:
-    """Nearest hand vertex of every contact, measured in the contact's own frame, ``(K,)``."""
+    """Nearest hand vertex of every contact, measured in the contact's own frame, ``(K,)``.
+
+    Brute force per frame through one matrix product (‖p‖² − 2 p·v + ‖v‖²), which beats a
+    per-frame KD-tree build for the few dozen contacts a frame holds.
+    """
     out = np.empty(demo.contact_frame.shape[0], dtype=np.int64)
     order = np.argsort(demo.contact_frame, kind="stable")
     frames = demo.contact_frame[order]
@@ -92,6 +96,6 @@ def contact_vertices(demo: Demo) -> np.ndarray:
             continue
         verts = demo.hand_vertices[demo.contact_frame[group[0]]]
         pts = demo.contact_point[group]
-        d2 = np.einsum("kd,kd->k", pts, pts)[:, None] - 2.0 * pts @ verts.T + np.einsum("vd,vd->v", verts, verts)[None]
+        d2 = np.einsum("vd,vd->v", verts, verts)[None, :] - 2.0 * pts @ verts.T
         out[group] = np.argmin(d2, axis=1)
     return out
