@@ -80,9 +80,11 @@ def main() -> None:
             continue
         rows.append(bench(Path(path).stem, load_demo(path), args.repeats, cfg))
     if not args.no_large:
-        from softact.synth import make_demo, make_hand
+        import dataclasses
 
-        hand = make_hand(target_vertices=5000)
+        from softact.synth import TEMPLATE_HAND, make_demo, make_hand
+
+        hand = make_hand(dataclasses.replace(TEMPLATE_HAND, num_vertices=5000))
         demo = make_demo("power_grasp_cylinder", hand=hand, fps=60.0, duration=5.0, seed=0)
         rows.append(bench("power_grasp_5k_300f", demo, args.repeats, cfg))
     print(f"device: CPU ({platform.processor() or platform.machine()}, {__import__('os').cpu_count()} cores), "

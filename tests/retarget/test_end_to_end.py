@@ -67,3 +67,26 @@ def test_ee_pose_scales_about_envelope_centre() -> None:
         "tij,tnj->tni", rot_w, centre + res.alignment_scale * (env[:, res.finger_mapping] - centre)
     )
     np.testing.assert_allclose(world_ref, expect, atol=1e-12)
+
+
+def test_small_hand_demo_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A make-demo power grasp on the small hand retargets end to end through the CLI."""
+    from softact.synth import make_demo
+
+    demo = make_demo("power_grasp_cylinder", hand="small", fps=30.0, duration=1.0, seed=0)
+    path = save_demo(demo, tmp_path / "small.npz")
+    out = tmp_path / "small.retarget.npz"
+    assert main(["retarget", str(path), "-o", str(out)]) == 0
+    res = load_result(out)
+    assert res.num_frames == demo.num_frames
+    # The power grasp loads the thumb and the fingers; the thumb is always served.
+    assert res.finger_loads[0] > 0 and res.finger_allocation[0] >= 1
+    assert set(res.finger_mapping.tolist()) <= set(np.flatnonzero(res.finger_allocation).tolist())
+    # Stage 2 moves targets toward contacts only while there are contacts.
+    has_contact = np.isin(np.arange(demo.num_frames), demo.contact_frame)
+    assert np.all(np.abs(res.refinement[~has_contact]) == 0.0)
+    assert np.linalg.norm(res.refinement[has_contact], axis=-1).max() > 1e-3
+    assert np.all(np.isfinite(res.actuation))
+    lo, hi = -0.05, 0.05
+    assert res.actuation.min() >= lo - 1e-12 and res.actuation.max() <= hi + 1e-12
+    assert "RMSE" in capsys.readouterr().out
