@@ -11,7 +11,8 @@ reward is computed from simulator truth; the observation is built from observabl
 and the estimator only (never the true ``p_obj``, ``x_ext`` or ``f_ext``).
 
 Observation (29 values, lengths in cm, forces in N): ``x_fg`` (6, joints normalised to [0, 1]),
-target minus the reference point (2), target velocity (2, cm/s), pad contact positions relative
+next target (the one the next action is scored on) minus the reference point (2), its velocity
+(2, cm/s), pad contact positions relative
 to the wrist (9), pad force magnitudes (3), estimated ``p_obj`` (3), estimated ``x_ext`` relative
 to the wrist (3), estimated ``f_ext`` (1). The reference point is the estimated tip (full
 method) or the wrist axis; variants without extrinsic perception get zeros in the last 7 slots.
@@ -177,7 +178,8 @@ class WritingVecEnv:
         E = self.num_envs
         lo, hi = cfg.hand.lower, cfg.hand.upper
         x_fg = ((s.q - lo) / (hi - lo)).reshape(E, 6)
-        idx = np.minimum(self.t, cfg.episode_steps)
+        # The target the next action will be scored against.
+        idx = np.minimum(self.t + 1, cfg.episode_steps)
         tg = self.targets[np.arange(E), idx]
         vtg = self.target_vel[np.arange(E), idx]
         perceive = cfg.variant == "full"
