@@ -62,6 +62,8 @@ class Episode:
     """``(5,)`` load of each human finger from the demo's contacts (Stage 1), N."""
     demo: str = ""
     """Path of the source demo (may be empty)."""
+    retarget_config: dict[str, Any] | None = None
+    """The retarget config that produced the episode (``config`` key), if recorded."""
 
     @property
     def num_frames(self) -> int:
@@ -148,6 +150,12 @@ def episode_from_arrays(arrays: dict[str, Any], source: str) -> Episode:
             _fail(source, "hand", f"expected a JSON string of the hand config ({exc})")
         if not isinstance(hand, dict):
             _fail(source, "hand", "expected a JSON object of hand config fields")
+    rcfg = None
+    if "config" in arrays:
+        try:
+            rcfg = json.loads(_string(arrays, "config", source))
+        except json.JSONDecodeError as exc:
+            _fail(source, "config", f"expected a JSON string of the retarget config ({exc})")
     mapping = np.asarray(arrays["finger_mapping"]).astype(np.int64) if "finger_mapping" in arrays else None
     if mapping is not None and mapping.shape != (n["N_f"],):
         _fail(source, "finger_mapping", f"expected int array [{n['N_f']}], got shape {list(mapping.shape)}")
@@ -159,6 +167,7 @@ def episode_from_arrays(arrays: dict[str, Any], source: str) -> Episode:
         fingertip_actual=tips["fingertip_actual"], fingertip_reference=tips["fingertip_reference"],
         fingertip_target=tips["fingertip_target"], ee_pose=ee, object_pose=obj, hand=hand,
         finger_mapping=mapping, finger_loads=loads, demo=_string(arrays, "demo", source, default=""),
+        retarget_config=rcfg if isinstance(rcfg, dict) else None,
     )
 
 
@@ -182,16 +191,16 @@ def load_episode(path: str | os.PathLike[str]) -> Episode:
 def episode_from_result(result: Any, name: str) -> Episode:
     """Build an Episode from an in-memory retarget result (attributes named like the file keys)."""
     arrays: dict[str, Any] = {"format": np.array(RETARGET_FORMAT)}
-    for key in ("fps", "task", "demo", "hand", "actuation", "fingertip_actual", "fingertip_reference",
+    for key in ("fps", "task", "demo", "hand", "config", "actuation", "fingertip_actual", "fingertip_reference",
                 "fingertip_target", "ee_pose", "object_pose", "finger_mapping", "finger_loads"):
         value = getattr(result, key, None)
         if value is None:
             continue
-        if key == "hand" and not isinstance(value, str):
+        if key in ("hand", "config") and not isinstance(value, str):
             from softact.config import config_to_dict
 
             value = json.dumps(config_to_dict(value) if hasattr(value, "__dataclass_fields__") else value)
-        arrays[key] = np.array(str(value)) if key in ("task", "demo", "hand") else np.asarray(value)
+        arrays[key] = np.array(str(value)) if key in ("task", "demo", "hand", "config") else np.asarray(value)
     return episode_from_arrays(arrays, name)
 
 

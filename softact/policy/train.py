@@ -97,6 +97,11 @@ def init_distributed(device_name: str, backend: str | None = None) -> DistInfo:
     return DistInfo(rank=rank, world_size=world, local_rank=local)
 
 
+def source_name(ep: Episode) -> str:
+    """The source episode of an augmented copy (its name up to ``#``), else the episode's name."""
+    return ep.name.split("#", 1)[0]
+
+
 def rank_slice(batch_size: int, info: DistInfo) -> slice:
     """This rank's contiguous part of a global batch (the batch size is a multiple of the world size)."""
     per = batch_size // info.world_size
@@ -227,9 +232,12 @@ def train(
     if tc.batch_size % info.world_size:
         raise InputError(f"train.batch_size: {tc.batch_size} is not divisible by the {info.world_size} DDP processes")
     episodes = list(episodes)
-    train_ids, val_ids = split_episodes(len(episodes), tc.val_fraction, tc.seed)
-    train_eps = [episodes[i] for i in train_ids]
-    val_eps = [episodes[i] for i in val_ids]
+    # Split by source: augmented copies ("<source>#augK") stay on the side of their source episode.
+    groups = list(dict.fromkeys(source_name(e) for e in episodes))
+    train_g, val_g = split_episodes(len(groups), tc.val_fraction, tc.seed)
+    val_names = {groups[i] for i in val_g}
+    train_eps = [e for e in episodes if source_name(e) not in val_names]
+    val_eps = [e for e in episodes if source_name(e) in val_names]
     metadata = {
         "hand": train_eps[0].hand, "fps": train_eps[0].fps, "tasks": sorted({e.task for e in episodes}),
         "train_episodes": [e.name for e in train_eps], "val_episodes": [e.name for e in val_eps],

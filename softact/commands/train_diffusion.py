@@ -1,0 +1,33 @@
+"""``softact train-diffusion --data … --out DIR``: train a diffusion policy on retargeted episodes."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``train-diffusion`` subcommand."""
+    p = sub.add_parser(
+        "train-diffusion", help="train a diffusion policy on softact-retarget/1 files",
+        description="Train a ConditionalUnet1D DDPM policy (windows of 16, 2 observation and 8 action steps). "
+        "Runs on CUDA when present, else CPU; under torchrun it uses DistributedDataParallel.",
+    )
+    p.add_argument("--data", nargs="+", required=True, metavar="PATH", help="softact-retarget/1 .npz files or folders of them")
+    p.add_argument("--out", required=True, help="run directory, e.g. policies/NAME (the trained policy is written here)")
+    p.add_argument("--config", help="YAML with DiffusionTrainConfig values (default: built-in defaults = configs/diffusion.yaml)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one config field, e.g. --set train.epochs=100 (repeatable)")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint (same config)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice; on a shared CPU, 1 is often fastest)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Train and report where the policy was written."""
+    if args.threads is not None:
+        import torch
+
+        torch.set_num_threads(max(1, args.threads))
+    from softact.policy.cli import run_train
+
+    return run_train(data=args.data, out=args.out, config=args.config, overrides=args.overrides, resume=args.resume)

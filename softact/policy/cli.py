@@ -1,0 +1,156 @@
+"""Library side of ``softact train-diffusion`` and ``softact eval`` (the command modules only parse)."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from softact.config import config_to_dict, load_config
+from softact.errors import InputError
+from softact.hands.base import SoftHandModel
+from softact.policy.config import DiffusionTrainConfig
+from softact.policy.data import Episode, expand_data_paths, load_episode
+
+log = logging.getLogger(__name__)
+
+
+def hand_from_description(desc: dict[str, Any] | None, kind: str = "quasi-static") -> SoftHandModel:
+    """The hand an episode or policy was made for (``hand`` JSON: SpineHandConfig fields + ``model``).
+
+    Args:
+        desc: Hand description; None gives the default spine hand.
+        kind: 'quasi-static' (:class:`QuasiStaticSpineHand`) or 'sim' (the Newton simulator, when installed).
+
+    Raises:
+        InputError: An unknown hand model or field, or an unavailable simulator.
+    """
+    from softact.config import config_from_dict
+    from softact.hands.spine import QuasiStaticSpineHand, SpineHandConfig
+
+    desc = dict(desc or {})
+    model = desc.pop("model", "QuasiStaticSpineHand")
+    fields = {f.name for f in dataclasses.fields(SpineHandConfig)}
+    if model not in ("QuasiStaticSpineHand", "SimSoftHand") and not fields >= set(desc) - {"actuation_dim"}:
+        raise InputError(f"hand: model {model!r} is not a spine hand; cannot rebuild it for evaluation")
+    cfg = config_from_dict(SpineHandConfig, {k: v for k, v in desc.items() if k in fields}, source="hand")
+    if kind == "quasi-static":
+        return QuasiStaticSpineHand(cfg)
+    if kind == "sim":
+        try:
+            from softact.sim import SimSoftHand  # heavy: warp, newton
+        except ImportError as exc:
+            raise InputError(f"--hand sim: the Newton simulator backend is not available ({exc})") from exc
+        return SimSoftHand.from_spine_config(cfg)
+    raise InputError(f"--hand: expected 'quasi-static' or 'sim', got {kind!r}")
+
+
+def load_episodes(paths: Sequence[str | Path]) -> tuple[list[Path], list[Episode]]:
+    """Expand folders and read every ``softact-retarget/1`` file."""
+    files = expand_data_paths(paths)
+    return files, [load_episode(f) for f in files]
+
+
+def run_train(*, data: Sequence[str], out: str, config: str | None, overrides: Sequence[str], resume: bool) -> int:
+    """Load the config and data, augment, train; print where the policy went."""
+    from softact.policy.augment import augment_episodes
+    from softact.policy.train import train
+
+    run_dir = Path(out)
+    if resume and config is None and (run_dir / "train_config.json").is_file():
+        import json
+
+        saved = json.loads((run_dir / "train_config.json").read_text(encoding="utf-8"))["config"]
+        from softact.config import _merge, config_from_dict, parse_overrides
+
+        cfg = config_from_dict(DiffusionTrainConfig, _merge(saved, parse_overrides(overrides)), source=str(run_dir / "train_config.json"))
+    else:
+        cfg = load_config(DiffusionTrainConfig, config, overrides)
+    files, episodes = load_episodes(data)
+    extra = augment_episodes(episodes, cfg.augment)
+    log.info("%d episodes from %d files (+%d augmented)", len(episodes), len(files), len(extra))
+    result = train(cfg, episodes + extra, run_dir, resume=resume, data_files=[str(f) for f in files])
+    print(f"trained {result.epochs} epochs ({result.steps} steps); final loss "
+          f"{result.train_loss[-1] if result.train_loss else float('nan'):.4f}")
+    if result.val_loss:
+        print(f"validation loss (EMA) {result.val_loss[-1][1]:.4f} at epoch {result.val_loss[-1][0]}")
+    print(f"wrote {run_dir} (config.json, model.safetensors, normalizer.safetensors, metrics.json, loss.png)")
+    return 0
+
+
+def _policy_episodes(policy: Any, policy_dir: Path) -> list[Path]:
+    """Reference episode files recorded with the policy: validation ones first, else training ones."""
+    meta = policy.metadata
+    for key in ("val_episodes", "train_episodes"):
+        found = []
+        for name in meta.get(key, []):
+            for cand in (Path(name), policy_dir / Path(name).name, policy_dir / "episodes" / Path(name).name):
+                if "#" not in name and cand.is_file():
+                    found.append(cand)
+                    break
+        if found:
+            return found
+    return []
+
+
+def run_eval(*, policy_dir: str | None, data: Sequence[str], task: str | None, episodes: int, out: str | None,
+             baseline: str | None, sampler: str | None, steps: int | None, seed: int, hand_kind: str,
+             tolerance: float, device: str, animate: bool) -> int:
+    """Evaluate a policy or a baseline; write metrics, config and plots; print the summary."""
+    from softact.policy.evaluate import (
+        EvalConfig, PolicyController, QuasiStaticPlant, ReplayController, evaluate, kinematic_trajectory, write_report,
+    )
+    from softact.policy.data import resolve_features
+
+    if policy_dir is None and baseline is None:
+        raise InputError("--policy: needed unless --baseline replay|kinematic is given")
+    cfg = EvalConfig(episodes=episodes, seed=seed, success_tolerance=tolerance, sampler=sampler, inference_steps=steps)
+    policy = None
+    if policy_dir is not None:
+        from softact.policy.policy import DiffusionPolicy
+        from softact.policy.train import resolve_device
+
+        policy = DiffusionPolicy.from_pretrained(policy_dir, device=resolve_device(device))
+        if sampler or steps:
+            policy.set_sampler(sampler or policy.config.inference_scheduler, steps)
+    if data:
+        files, eps = load_episodes(data)
+    else:
+        if policy is None:
+            raise InputError("--data: needed for a baseline without --policy")
+        files = _policy_episodes(policy, Path(policy_dir))  # type: ignore[arg-type]
+        if not files:
+            raise InputError(f"--data: the policy at {policy_dir} records no readable episode files; pass --data FILES")
+        eps = [load_episode(f) for f in files]
+    if task:
+        eps = [e for e in eps if e.task == task]
+        if not eps:
+            raise InputError(f"--task {task!r}: no episode has this task")
+    hand = hand_from_description(policy.metadata.get("hand") if policy is not None else eps[0].hand, hand_kind)
+    plant = QuasiStaticPlant(hand)
+    if baseline is None:
+        controller: Any = PolicyController(policy)
+        layout = policy.obs_layout  # type: ignore[union-attr]
+    elif baseline == "replay":
+        controller = ReplayController("replay")
+        layout = resolve_features(("actuation",), eps)
+    elif baseline == "kinematic":
+        controller = ReplayController("kinematic", lambda ep: kinematic_trajectory(ep, hand))
+        layout = resolve_features(("actuation",), eps)
+    else:
+        raise InputError(f"--baseline: expected 'replay' or 'kinematic', got {baseline!r}")
+    rollouts, metrics = evaluate(controller, plant, eps, layout, cfg)
+    name = Path(policy_dir).name if policy_dir else "baseline"
+    out_dir = Path(out) if out else Path("eval") / (f"{name}-{baseline}" if baseline else name)
+    extra = {"policy": policy_dir, "baseline": baseline, "data_files": [str(f) for f in files], "task": task,
+             "hand": hand_kind, "hand_config": config_to_dict(getattr(hand, "config", None)) if hasattr(hand, "config") else None,
+             "sampler": None if policy is None else {"kind": type(policy.model.sampler).__name__, "steps": len(policy.model.sampler.timesteps)}}
+    write_report(out_dir, rollouts, metrics, cfg, extra, animate=animate)
+    s = metrics["summary"]
+    print(f"{metrics['controller']}: {s['rollouts']} rollouts, success {s['success_rate']:.0%} "
+          f"(tolerance {1e3 * tolerance:.1f} mm), fingertip RMSE vs reference {1e3 * s['rmse_reference_mean']:.2f} mm "
+          f"(variance {1e6 * s['rmse_reference_var']:.3f} mm²), vs target {1e3 * s['rmse_target_mean']:.2f} mm")
+    print(f"wrote {out_dir}")
+    return 0

@@ -1,0 +1,342 @@
+"""Closed-loop evaluation of a policy (or a baseline) on a soft-hand model, receding horizon.
+
+The loop talks to a :class:`HandPlant` (execute an actuation command, report the fingertips).
+:class:`QuasiStaticPlant` wraps any :class:`~softact.hands.base.SoftHandModel` (the hand settles
+to its static equilibrium each frame); a simulator-backed plant with the same two methods slots in.
+
+Per frame ``t`` of a reference episode: the observation is built exactly as in training (the
+hand's current actuation state and fingertips, the episode's EE pose and object pose of frame
+``t``), the controller returns a command, the plant executes it, and the reached fingertips are
+compared with the episode's ``fingertip_reference`` and ``fingertip_target``.
+
+Controllers: the diffusion policy (predict ``H`` = 16, execute ``Ta`` = 8, via ``select_action``),
+``replay`` (the retargeted actuation, open loop) and ``kinematic`` (the kinematic retargeting
+baseline, :func:`softact.retarget.retarget` with ``method="kinematic"`` on the source demo,
+replayed open loop).
+
+Task success (quasi-static model): during the hold phase, at least ``success_fraction`` of the
+frames have every *loaded* robot finger (one whose human finger carries contact load in Stage 1;
+all fingers if the file has no loads) no more than ``success_tolerance`` farther from its contact
+target (``fingertip_target``) than the retargeted trajectory itself was (the refined targets can
+lie inside the object or outside the workspace, where no command reaches them; open-loop replay
+on the same model therefore succeeds by construction, and the kinematic baseline is judged
+against the force-aware targets). ``absolute_on_target_fraction`` (within the tolerance of the
+target itself) is reported beside it. The hold phase is the span from the first to the last contact frame of
+the source demo when that demo file can be read, otherwise the whole episode (recorded per
+episode as ``hold_source``). No forces or object motion are simulated by this model, so success
+here means "the fingertips are where the retargeted grasp puts them", not "the object is held".
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from softact.config import require
+from softact.errors import InputError
+from softact.hands.base import SoftHandModel
+from softact.policy.data import Episode
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(kw_only=True, frozen=True)
+class EvalConfig:
+    """Settings of one evaluation run."""
+
+    episodes: int = 10
+    """Rollouts; reference episodes are cycled, each rollout with its own seed."""
+    seed: int = 0
+    """Seed of the initial-state noise and the diffusion sampling."""
+    init_noise: float = 0.002
+    """Half-range of the uniform noise on the initial actuation (around the reference's first command), N·m."""
+    success_tolerance: float = 0.005
+    """Largest fingertip-to-contact-target distance that counts as on target, m."""
+    success_fraction: float = 0.9
+    """Fraction of hold-phase frames that must be on target for a success."""
+    sampler: str | None = None
+    """Override the policy's inference sampler ('ddpm' or 'ddim'); None keeps the checkpoint's."""
+    inference_steps: int | None = None
+    """Override the number of denoising steps."""
+
+    def __post_init__(self) -> None:
+        require(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")
+        require(self.init_noise >= 0, "init_noise", f"must be >= 0 N·m, got {self.init_noise}")
+        require(self.success_tolerance > 0, "success_tolerance", f"must be > 0 m, got {self.success_tolerance}")
+        require(0 < self.success_fraction <= 1, "success_fraction", f"must be in (0, 1], got {self.success_fraction}")
+        require(self.sampler in (None, "ddpm", "ddim"), "sampler", f"expected 'ddpm' or 'ddim', got {self.sampler!r}")
+
+
+class HandPlant(Protocol):
+    """A (batched) hand that executes actuation commands: what the evaluation loop drives."""
+
+    hand: SoftHandModel
+
+    def reset(self, actuation: np.ndarray) -> np.ndarray:
+        """Start ``B`` hands at ``actuation (B, N_f, A)``; return fingertips ``(B, N_f, 3)``, m."""
+        ...
+
+    def step(self, actuation: np.ndarray) -> np.ndarray:
+        """Execute one frame's command ``(B, N_f, A)``; return the fingertips ``(B, N_f, 3)``, m."""
+        ...
+
+
+class QuasiStaticPlant:
+    """A batch of hands that settle to static equilibrium every frame (commands clipped to the limits)."""
+
+    def __init__(self, hand: SoftHandModel) -> None:
+        self.hand = hand
+        self.lower, self.upper = hand.actuation_limits()
+        self.actuation: np.ndarray | None = None
+
+    def reset(self, actuation: np.ndarray) -> np.ndarray:
+        """Set the state; return fingertips."""
+        return self.step(actuation)
+
+    def step(self, actuation: np.ndarray) -> np.ndarray:
+        """Clip, apply, settle; return fingertips."""
+        self.actuation = np.clip(np.asarray(actuation, dtype=float), self.lower, self.upper)
+        return self.hand.fingertip_positions(self.actuation)
+
+
+class Controller(Protocol):
+    """Maps the batch of current observations to commands, one frame at a time."""
+
+    name: str
+
+    def reset(self, episodes: Sequence[Episode], seed: int) -> None:
+        """Start new rollouts of ``episodes`` (one per batch row)."""
+        ...
+
+    def act(self, t: int, obs: np.ndarray) -> np.ndarray:
+        """Commands ``(B, N_f, A)`` for frame ``t`` from observations ``(B, Do)``."""
+        ...
+
+
+class PolicyController:
+    """The diffusion policy, receding horizon through :meth:`DiffusionPolicy.select_action`."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+        self.name = "policy"
+        self.generator: Any = None
+
+    def reset(self, episodes: Sequence[Episode], seed: int) -> None:
+        """Clear the policy queues and seed the sampling noise."""
+        import torch
+
+        self.policy.reset()
+        self.generator = torch.Generator(device=self.policy.device).manual_seed(seed)
+
+    def act(self, t: int, obs: np.ndarray) -> np.ndarray:
+        """One queued (or freshly predicted) action per batch row."""
+        a = self.policy.select_action(obs, generator=self.generator).cpu().numpy().astype(np.float64)
+        return a.reshape(a.shape[0], *self.policy.action_shape)
+
+
+class ReplayController:
+    """Open-loop replay of a per-episode actuation trajectory.
+
+    Args:
+        name: Label in reports ('replay', 'kinematic').
+        trajectory_of: Maps a reference episode to its ``(T, N_f, A)`` command trajectory
+            (default: the episode's retargeted actuation); computed once per episode.
+    """
+
+    def __init__(self, name: str = "replay", trajectory_of: Callable[[Episode], np.ndarray] | None = None) -> None:
+        self.name = name
+        self.trajectory_of = trajectory_of or (lambda ep: ep.actuation)
+        self._cache: dict[int, np.ndarray] = {}
+        self.trajs: list[np.ndarray] = []
+
+    def reset(self, episodes: Sequence[Episode], seed: int) -> None:
+        """Look up (or compute) each episode's trajectory."""
+        for ep in episodes:
+            if id(ep) not in self._cache:
+                self._cache[id(ep)] = self.trajectory_of(ep)
+        self.trajs = [self._cache[id(ep)] for ep in episodes]
+
+    def act(self, t: int, obs: np.ndarray) -> np.ndarray:
+        """Frame ``t`` of each trajectory (its last frame past the end)."""
+        return np.stack([tr[min(t, len(tr) - 1)] for tr in self.trajs])
+
+
+def kinematic_trajectory(ep: Episode, hand: SoftHandModel) -> np.ndarray:
+    """Actuation of the kinematic retargeting baseline for the episode's source demo, ``(T, N_f, A)``.
+
+    Raises:
+        InputError: The episode names no readable demo, or its frames differ from the episode's.
+    """
+    from softact.config import config_from_dict
+    from softact.demo import load_demo
+    from softact.retarget import RetargetConfig, retarget
+
+    if not ep.demo or not Path(ep.demo).is_file():
+        raise InputError(f"{ep.name}: key 'demo': --baseline kinematic needs the source demo, {ep.demo!r} is not a file")
+    cfg_dict = dict(ep.retarget_config or {})
+    cfg_dict["method"] = "kinematic"
+    cfg = config_from_dict(RetargetConfig, cfg_dict, source=f"{ep.name}: key 'config'")
+    result = retarget(load_demo(ep.demo), hand, cfg, demo_path=ep.demo)
+    if result.actuation.shape != ep.actuation.shape:
+        raise InputError(f"{ep.name}: kinematic baseline gave {result.actuation.shape}, the episode has {ep.actuation.shape}")
+    return result.actuation
+
+
+def frame_observations(layout: Sequence[tuple[str, int]], actuation: np.ndarray, tips: np.ndarray,
+                       ee_pose: np.ndarray, object_pose: np.ndarray | None) -> np.ndarray:
+    """Observation rows ``(B, Do)`` from the hand state ``(B, N_f, A)``, ``(B, N_f, 3)`` and poses ``(B, 7)``."""
+    b = actuation.shape[0]
+    parts = []
+    for name, _ in layout:
+        if name == "actuation":
+            parts.append(actuation.reshape(b, -1))
+        elif name == "fingertip_actual":
+            parts.append(tips.reshape(b, -1))
+        elif name == "ee_pose":
+            parts.append(ee_pose)
+        elif name == "object_pose":
+            if object_pose is None:
+                raise InputError("object_pose: the policy observes the object pose but the evaluation episode has none")
+            parts.append(object_pose)
+    return np.concatenate(parts, axis=1)
+
+
+def hold_phase(ep: Episode) -> tuple[np.ndarray, str]:
+    """Boolean hold-phase mask ``(T,)`` and where it came from ('demo contacts' or 'whole episode')."""
+    mask = np.ones(ep.num_frames, dtype=bool)
+    if ep.demo and Path(ep.demo).is_file():
+        from softact.demo import load_demo
+
+        demo = load_demo(ep.demo)
+        if demo.contact_frame.size and demo.num_frames == ep.num_frames:
+            mask[:] = False
+            mask[demo.contact_frame.min() : demo.contact_frame.max() + 1] = True
+            return mask, "demo contacts"
+    return mask, "whole episode"
+
+
+def loaded_fingers(ep: Episode) -> np.ndarray:
+    """Robot fingers whose human finger carries Stage-1 load (all when unknown), int indices."""
+    if ep.finger_loads is None or ep.finger_mapping is None or not np.any(ep.finger_loads > 0):
+        return np.arange(ep.num_fingers)
+    return np.flatnonzero(ep.finger_loads[ep.finger_mapping] > 0)
+
+
+@dataclass
+class Rollout:
+    """One evaluated rollout."""
+
+    episode: Episode
+    actuation: np.ndarray
+    """``(T, N_f, A)`` executed (clipped) commands, N·m."""
+    fingertips: np.ndarray
+    """``(T, N_f, 3)`` reached fingertips, m."""
+    seed: int
+
+    def metrics(self, cfg: EvalConfig) -> dict[str, Any]:
+        """RMSE against reference and target (m), per finger, and task success."""
+        ep = self.episode
+        err_ref = np.linalg.norm(self.fingertips - ep.fingertip_reference, axis=-1)  # (T, N_f)
+        err_tgt = np.linalg.norm(self.fingertips - ep.fingertip_target, axis=-1)
+        hold, source = hold_phase(ep)
+        fingers = loaded_fingers(ep)
+        # The retargeted solution itself misses targets the hand cannot reach (e.g. inside the object):
+        # a frame is on target when every loaded finger is no more than the tolerance farther from
+        # its target than the retargeted trajectory was.
+        achievable = np.linalg.norm(ep.fingertip_actual - ep.fingertip_target, axis=-1)
+        on_target = np.all(err_tgt[:, fingers] - achievable[:, fingers] <= cfg.success_tolerance, axis=1)
+        frac = float(on_target[hold].mean())
+        absolute = np.all(err_tgt[:, fingers] <= cfg.success_tolerance, axis=1)
+        return {
+            "episode": ep.name, "task": ep.task, "seed": self.seed, "frames": ep.num_frames,
+            "rmse_reference": float(np.sqrt(np.mean(err_ref**2))), "rmse_target": float(np.sqrt(np.mean(err_tgt**2))),
+            "rmse_reference_per_finger": np.sqrt(np.mean(err_ref**2, axis=0)).tolist(),
+            "hold_source": source, "hold_frames": int(hold.sum()), "loaded_fingers": fingers.tolist(),
+            "on_target_fraction": frac, "success": bool(frac >= cfg.success_fraction),
+            "absolute_on_target_fraction": float(absolute[hold].mean()),
+        }
+
+
+def rollout(controller: Controller, plant: HandPlant, episodes: Sequence[Episode], layout: Sequence[tuple[str, int]],
+            seeds: Sequence[int], init_noise: float) -> list[Rollout]:
+    """Run ``len(episodes)`` rollouts as one batch (each to its own length)."""
+    rngs = [np.random.default_rng(s) for s in seeds]
+    start = np.stack([ep.actuation[0] + r.uniform(-init_noise, init_noise, ep.actuation[0].shape) for ep, r in zip(episodes, rngs)])
+    state = plant.reset(start)
+    act_state = np.clip(start, *plant.hand.actuation_limits())
+    tmax = max(ep.num_frames for ep in episodes)
+    b = len(episodes)
+    nf, a = act_state.shape[1:]
+    acts, tips = np.zeros((b, tmax, nf, a)), np.zeros((b, tmax, nf, 3))
+    controller.reset(episodes, int(seeds[0]))
+    has_obj = all(ep.object_pose is not None for ep in episodes)
+    for t in range(tmax):
+        idx = [min(t, ep.num_frames - 1) for ep in episodes]
+        ee = np.stack([ep.ee_pose[i] for ep, i in zip(episodes, idx)])
+        obj = np.stack([ep.object_pose[i] for ep, i in zip(episodes, idx)]) if has_obj else None  # type: ignore[index]
+        obs = frame_observations(layout, act_state, state, ee, obj)
+        cmd = controller.act(t, obs)
+        state = plant.step(cmd)
+        act_state = np.clip(cmd, *plant.hand.actuation_limits())
+        acts[:, t], tips[:, t] = act_state, state
+    return [Rollout(ep, acts[i, : ep.num_frames], tips[i, : ep.num_frames], int(s)) for i, (ep, s) in enumerate(zip(episodes, seeds))]
+
+
+def summarize(per_episode: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Success rate, mean and variance (ddof=1 when > 1 rollout) of the RMSEs over rollouts."""
+    r = np.array([m["rmse_reference"] for m in per_episode])
+    g = np.array([m["rmse_target"] for m in per_episode])
+    ddof = 1 if len(r) > 1 else 0
+    return {
+        "rollouts": len(per_episode), "success_rate": float(np.mean([m["success"] for m in per_episode])),
+        "rmse_reference_mean": float(r.mean()), "rmse_reference_var": float(r.var(ddof=ddof)), "rmse_reference_std": float(r.std(ddof=ddof)),
+        "rmse_target_mean": float(g.mean()), "rmse_target_var": float(g.var(ddof=ddof)),
+        "on_target_fraction_mean": float(np.mean([m["on_target_fraction"] for m in per_episode])),
+    }
+
+
+def evaluate(controller: Controller, plant: HandPlant, episodes: Sequence[Episode], layout: Sequence[tuple[str, int]],
+             cfg: EvalConfig, batch_size: int = 64) -> tuple[list[Rollout], dict[str, Any]]:
+    """Run ``cfg.episodes`` rollouts cycling through ``episodes``; return them and the metrics.
+
+    Raises:
+        InputError: No episodes, or an episode of another hand layout than the plant's.
+    """
+    if not episodes:
+        raise InputError("evaluation: no reference episodes (pass --data or --task matching the policy's episodes)")
+    h = plant.hand
+    for ep in episodes:
+        if (ep.num_fingers, ep.actuation_dim) != (h.num_fingers, h.actuation_dim):
+            raise InputError(f"{ep.name}: key 'actuation': (N_f, A) = {(ep.num_fingers, ep.actuation_dim)} does not match the hand's {(h.num_fingers, h.actuation_dim)}")
+    chosen = [episodes[i % len(episodes)] for i in range(cfg.episodes)]
+    seeds = [cfg.seed + i for i in range(cfg.episodes)]
+    rollouts: list[Rollout] = []
+    from tqdm import tqdm
+
+    for start in tqdm(range(0, len(chosen), batch_size), desc=f"eval {controller.name}", unit="batch", disable=len(chosen) <= batch_size):
+        rollouts += rollout(controller, plant, chosen[start : start + batch_size], layout, seeds[start : start + batch_size], cfg.init_noise)
+    per = [r.metrics(cfg) for r in rollouts]
+    return rollouts, {"controller": controller.name, "summary": summarize(per), "per_episode": per}
+
+
+def write_report(out: Path, rollouts: Sequence[Rollout], metrics: dict[str, Any], cfg: EvalConfig, extra: dict[str, Any],
+                 animate: bool = True) -> None:
+    """``metrics.json``, ``eval_config.json``, ``tracking.png``, ``rmse.png``, ``fingertips.png`` and ``rollout.gif``."""
+    from softact.config import config_to_dict
+    from softact.fileio import write_json_atomic
+    from softact.policy import plots
+
+    write_json_atomic(out / "eval_config.json", {"eval": config_to_dict(cfg), **extra})
+    write_json_atomic(out / "metrics.json", metrics)
+    plots.plot_tracking_errors(out / "tracking.png", rollouts, cfg.success_tolerance, metrics["controller"])
+    plots.plot_rmse(out / "rmse.png", metrics["per_episode"], metrics["controller"])
+    plots.plot_fingertips(out / "fingertips.png", rollouts[0], metrics["controller"])
+    if animate:
+        plots.animate_rollout(out / "rollout.gif", rollouts[0], metrics["controller"])
+    log.info("evaluation written to %s: %s", out, json.dumps(metrics["summary"]))

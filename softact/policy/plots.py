@@ -1,0 +1,124 @@
+"""Evaluation plots and the rollout animation (matplotlib, Agg backend, atomic writes)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from softact.fileio import atomic_path
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: Path) -> None:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100)
+    _plt().close(fig)
+
+
+def plot_tracking_errors(path: Path, rollouts: Sequence[Any], tolerance: float, label: str, max_rollouts: int = 4) -> None:
+    """Per-finger distance to the contact target over time (mm), hold phase shaded, tolerance dashed."""
+    from softact.policy.evaluate import hold_phase
+
+    plt = _plt()
+    shown = list(rollouts[:max_rollouts])
+    fig, axes = plt.subplots(len(shown), 1, figsize=(7, 2.2 * len(shown)), squeeze=False, sharex=False)
+    for ax, r in zip(axes[:, 0], shown):
+        ep = r.episode
+        t = np.arange(ep.num_frames) / ep.fps
+        err = 1e3 * np.linalg.norm(r.fingertips - ep.fingertip_target, axis=-1)
+        hold, _ = hold_phase(ep)
+        if not hold.all():
+            ax.fill_between(t, 0, 1, where=hold, transform=ax.get_xaxis_transform(), color="0.9", label="hold phase")
+        for f in range(err.shape[1]):
+            ax.plot(t, err[:, f], label=f"finger {f}")
+        ax.axhline(1e3 * tolerance, ls="--", c="k", lw=0.8, label="tolerance")
+        ax.set_ylabel("|tip − target| (mm)")
+        ax.set_title(f"{label}: {Path(ep.name).name} (seed {r.seed})", fontsize=9)
+    axes[-1, 0].set_xlabel("time (s)")
+    axes[0, 0].legend(fontsize=7, ncol=3)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_rmse(path: Path, per_episode: Sequence[dict[str, Any]], label: str) -> None:
+    """RMSE against the reference and the target for every rollout (mm), successes marked."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(max(4, 0.35 * len(per_episode) + 2), 3.5))
+    x = np.arange(len(per_episode))
+    ref = [1e3 * m["rmse_reference"] for m in per_episode]
+    tgt = [1e3 * m["rmse_target"] for m in per_episode]
+    ax.bar(x - 0.2, ref, 0.4, label="vs reference")
+    ax.bar(x + 0.2, tgt, 0.4, label="vs target")
+    for i, m in enumerate(per_episode):
+        ax.text(i, max(ref[i], tgt[i]), "✓" if m["success"] else "✗", ha="center", va="bottom", fontsize=8)
+    ax.set_xlabel("rollout")
+    ax.set_ylabel("fingertip RMSE (mm)")
+    ax.set_title(f"{label}: success {np.mean([m['success'] for m in per_episode]):.0%}")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_fingertips(path: Path, r: Any, label: str) -> None:
+    """3-D fingertip paths of one rollout against the reference and target (EE frame, mm)."""
+    plt = _plt()
+    fig = plt.figure(figsize=(5.5, 5))
+    ax = fig.add_subplot(projection="3d")
+    ep = r.episode
+    for f in range(ep.num_fingers):
+        for arr, style, name in ((ep.fingertip_reference, ":", "reference"), (ep.fingertip_target, "--", "target"), (r.fingertips, "-", label)):
+            p = 1e3 * arr[:, f]
+            ax.plot(p[:, 0], p[:, 1], p[:, 2], style, color=f"C{f}", label=f"{name}" if f == 0 else None)
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+    ax.set_title(f"{label}: {Path(ep.name).name}", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def animate_rollout(path: Path, r: Any, label: str, max_frames: int = 60) -> None:
+    """GIF of the fingertips (dots) following their targets (crosses), base circle drawn, EE frame."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    plt = _plt()
+    ep = r.episode
+    frames = np.unique(np.linspace(0, ep.num_frames - 1, min(max_frames, ep.num_frames)).astype(int))
+    fig = plt.figure(figsize=(4.5, 4.5))
+    ax = fig.add_subplot(projection="3d")
+    allp = 1e3 * np.concatenate([r.fingertips.reshape(-1, 3), ep.fingertip_target.reshape(-1, 3)])
+    lo, hi = allp.min(0) - 5, allp.max(0) + 5
+    tips = ax.scatter([], [], [], c="C0", s=30, label=label)
+    tgts = ax.scatter([], [], [], c="C3", marker="x", s=30, label="target")
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+    ax.legend(fontsize=8, loc="upper left")
+    title = ax.set_title("")
+
+    def update(i: int) -> tuple[Any, ...]:
+        p, q = 1e3 * r.fingertips[i], 1e3 * ep.fingertip_target[i]
+        tips._offsets3d = (p[:, 0], p[:, 1], p[:, 2])
+        tgts._offsets3d = (q[:, 0], q[:, 1], q[:, 2])
+        title.set_text(f"t = {i / ep.fps:.2f} s")
+        return tips, tgts, title
+
+    anim = FuncAnimation(fig, update, frames=frames, blit=False)
+    with atomic_path(path) as tmp:
+        anim.save(tmp, writer=PillowWriter(fps=10))
+    plt.close(fig)

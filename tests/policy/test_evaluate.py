@@ -1,0 +1,122 @@
+"""Closed-loop evaluation: plant, observations, metrics, success, baselines and the CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from softact.cli import main
+from softact.demo import save_demo
+from softact.policy.data import episode_observations, load_episode, resolve_features
+from softact.policy.evaluate import (
+    EvalConfig, PolicyController, QuasiStaticPlant, ReplayController, evaluate, hold_phase, rollout,
+)
+from softact.policy.train import build_policy
+from tests.meshes import tiny_demo
+
+from .helpers import episodes, small_hand, tiny_run, write_episodes
+
+
+class _Recorder(ReplayController):
+    def __init__(self) -> None:
+        super().__init__("replay")
+        self.obs: list[np.ndarray] = []
+
+    def act(self, t: int, obs: np.ndarray) -> np.ndarray:
+        self.obs.append(obs.copy())
+        return super().act(t, obs)
+
+
+def test_replay_reproduces_retargeted_fingertips_and_training_observations() -> None:
+    """Noise-free replay reaches fingertip_actual exactly, sees the training observations, and succeeds."""
+    eps = episodes(2)
+    layout = resolve_features(("actuation", "fingertip_actual", "ee_pose", "object_pose"), eps)
+    ctrl = _Recorder()
+    rolls = rollout(ctrl, QuasiStaticPlant(small_hand()), eps, layout, [0, 1], init_noise=0.0)
+    for i, (r, ep) in enumerate(zip(rolls, eps)):
+        np.testing.assert_allclose(r.fingertips, ep.fingertip_actual, atol=1e-12)
+        seen = np.stack([o[i] for o in ctrl.obs])
+        np.testing.assert_allclose(seen, episode_observations(ep, layout), atol=1e-12)
+        m = r.metrics(EvalConfig())
+        assert m["success"] and m["on_target_fraction"] == 1.0
+        err = np.linalg.norm(ep.fingertip_actual - ep.fingertip_target, axis=-1)
+        assert m["rmse_target"] == pytest.approx(float(np.sqrt(np.mean(err**2))))
+
+
+def test_offset_commands_fail_the_success_criterion() -> None:
+    """A controller that stays at rest while the reference grasps is scored as a failure with larger RMSE."""
+    eps = episodes(1)
+    layout = resolve_features(("actuation",), eps)
+    rest = ReplayController("rest", lambda ep: np.zeros_like(ep.actuation))
+    _, bad = evaluate(rest, QuasiStaticPlant(small_hand()), eps, layout, EvalConfig(episodes=1, init_noise=0.0))
+    _, good = evaluate(ReplayController(), QuasiStaticPlant(small_hand()), eps, layout, EvalConfig(episodes=1, init_noise=0.0))
+    assert not bad["per_episode"][0]["success"] and good["per_episode"][0]["success"]
+    assert bad["summary"]["rmse_reference_mean"] > 2 * good["summary"]["rmse_reference_mean"]
+
+
+def test_policy_rollouts_replan_every_ta_frames() -> None:
+    """The policy controller runs batched receding-horizon rollouts: ceil(T / Ta) predictions each."""
+    policy, _ = build_policy(tiny_run(), episodes(2), {})
+    calls = []
+    orig = policy.predict_action_chunk
+    policy.predict_action_chunk = lambda obs, **kw: calls.append(obs.shape[0]) or orig(obs, **kw)  # type: ignore[method-assign]
+    eps = episodes(2, frames=10)
+    rolls, metrics = evaluate(PolicyController(policy), QuasiStaticPlant(small_hand()), eps, policy.obs_layout, EvalConfig(episodes=3))
+    assert calls == [3, 3, 3]  # 10 frames, Ta = 4, one batch of 3 rollouts
+    assert [r.fingertips.shape for r in rolls] == [(10, 2, 3)] * 3
+    s = metrics["summary"]
+    assert s["rollouts"] == 3 and s["rmse_reference_var"] >= 0 and 0 <= s["success_rate"] <= 1
+
+
+def test_hold_phase_from_demo_contacts(tmp_path: Path) -> None:
+    """The hold phase spans the demo's first to last contact frame; without a demo, the whole episode."""
+    demo = tiny_demo(frames=12)
+    path = save_demo(demo, tmp_path / "d.npz")
+    ep = episodes(1, frames=12)[0]
+    assert hold_phase(ep)[1] == "whole episode"
+    ep.demo = str(path)
+    mask, source = hold_phase(ep)
+    assert source == "demo contacts"
+    assert mask.tolist() == [t >= demo.contact_frame.min() for t in range(12)]
+
+
+def test_cli_train_then_eval_and_baselines(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """train-diffusion then eval (policy, replay, kinematic) write their outputs; bad input exits 2."""
+    from softact.hands.spine import QuasiStaticSpineHand, SpineHandConfig
+    from softact.retarget import RetargetConfig, retarget
+
+    demo_path = save_demo(tiny_demo(frames=12), tmp_path / "demo.npz")
+    hand_cfg = SpineHandConfig(num_fingers=2, num_capsules=3, capsule_length=0.02)
+    result = retarget(tiny_demo(frames=12), QuasiStaticSpineHand(hand_cfg), RetargetConfig(hand=hand_cfg), demo_path=str(demo_path))
+    result.save(tmp_path / "data" / "tiny.retarget.npz")
+    write_episodes(tmp_path / "data", episodes(2, frames=12))
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(
+        "policy: {horizon: 8, n_obs_steps: 2, n_action_steps: 4, diffusion_step_embed_dim: 16, down_dims: [16, 32], "
+        "n_groups: 4, kernel_size: 3, num_train_timesteps: 10, obs_features: [actuation, fingertip_actual, ee_pose]}\n"
+        "train: {epochs: 2, batch_size: 32, warmup_steps: 1, device: cpu, val_fraction: 0.3}\n"
+    )
+    run = tmp_path / "run"
+    assert main(["train-diffusion", "--data", str(tmp_path / "data"), "--out", str(run), "--config", str(cfg)]) == 0
+    assert main(["eval", "--policy", str(run), "--episodes", "2", "--out", str(tmp_path / "ev"), "--no-animation"]) == 0
+    metrics = json.loads((tmp_path / "ev" / "metrics.json").read_text())
+    assert metrics["controller"] == "policy" and metrics["summary"]["rollouts"] == 2
+    assert {"tracking.png", "rmse.png", "fingertips.png", "eval_config.json"} <= {p.name for p in (tmp_path / "ev").iterdir()}
+    tiny = str(tmp_path / "data" / "tiny.retarget.npz")
+    for baseline in ("replay", "kinematic"):
+        out = tmp_path / f"ev-{baseline}"
+        assert main(["eval", "--baseline", baseline, "--data", tiny, "--episodes", "1", "--out", str(out), "--no-animation"]) == 0
+        m = json.loads((out / "metrics.json").read_text())
+        assert m["controller"] == baseline and m["per_episode"][0]["hold_source"] == "demo contacts"
+    replay = json.loads((tmp_path / "ev-replay" / "metrics.json").read_text())["per_episode"][0]
+    assert replay["success"]
+    capsys.readouterr()
+    assert main(["eval", "--policy", str(tmp_path / "nope")]) == 2
+    assert "not a policy checkpoint" in capsys.readouterr().err
+    assert main(["eval", "--policy", str(run), "--task", "no-such-task", "--no-animation"]) == 2
+    assert "no episode has this task" in capsys.readouterr().err
+    assert main(["train-diffusion", "--data", str(tmp_path / "missing"), "--out", str(run)]) == 2
+    assert load_episode(tiny).task == "tiny"
