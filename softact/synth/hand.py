@@ -343,12 +343,16 @@ def _primitive_neighbours(num_primitives: int) -> list[set[int]]:
     return nb
 
 
-def skinning_weights(shape: HandShape, vertices: np.ndarray, sigma: float = 0.0025) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def skinning_weights(
+    shape: HandShape, vertices: np.ndarray, sigma: float = 0.002, cutoff: float = 0.01
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Finger labels, owning segment joint and LBS weights for rest vertices.
 
     Each vertex belongs to its nearest primitive; weights are ``exp(−(d_i − d_min)/σ)`` over that
     primitive and its kinematic neighbours (palm ↔ thenar ↔ thumb metacarpal, palm ↔ each
-    proximal phalanx, consecutive phalanges), truncated below 1e-3 and normalised.
+    proximal phalanx, consecutive phalanges), truncated below ``cutoff`` and normalised, so the
+    blend zone around a joint is about ``2 σ ln(1/cutoff)`` ≈ 2 cm wide and vertices away from
+    the joints move rigidly with their bone.
 
     Returns:
         ``vertex_finger (V,)``, ``vertex_segment (V,)`` and ``weights (V, 21)``.
@@ -365,7 +369,7 @@ def skinning_weights(shape: HandShape, vertices: np.ndarray, sigma: float = 0.00
         for q in nb[p]:
             allowed[rows, q] = True
     w = np.where(allowed, np.exp(-(d - d.min(axis=1, keepdims=True)) / sigma), 0.0)
-    w[w < 1e-3] = 0.0
+    w[w < cutoff] = 0.0
     w /= w.sum(axis=1, keepdims=True)
     weights = np.zeros((len(vertices), NUM_JOINTS))
     for p in range(d.shape[1]):
@@ -430,6 +434,11 @@ def make_hand(cfg: HandShapeConfig | None = None) -> HandTemplate:
     )
 
 
+def _normalised(w: np.ndarray) -> np.ndarray:
+    """Rows rescaled to sum to exactly 1 (float32 storage leaves ~1e-8 errors)."""
+    return w / w.sum(axis=1, keepdims=True)
+
+
 def load_hand(path: str | os.PathLike[str]) -> HandTemplate:
     """Read a ``softact-hand/1`` file written by :meth:`HandTemplate.save`.
 
@@ -463,6 +472,12 @@ def load_hand(path: str | os.PathLike[str]) -> HandTemplate:
     for key in ("vertex_finger", "vertex_segment", "skin_weights"):
         if len(arrays[key]) != nv:
             raise InputError(f"{p}: key '{key}': expected {nv} rows (one per vertex), got {len(arrays[key])}")
+    w = arrays["skin_weights"].astype(np.float64)
+    if not np.all(np.isfinite(w)) or w.min() < 0 or np.any(w.sum(axis=1) <= 0):
+        raise InputError(f"{p}: key 'skin_weights': expected finite non-negative weights with positive row sums")
+    vf = arrays["vertex_finger"].astype(np.int64)
+    if vf.size and (vf.min() < -1 or vf.max() > 4):
+        raise InputError(f"{p}: key 'vertex_finger': expected labels in [-1, 4] (−1 palm, 0 thumb .. 4 little)")
     faces = arrays["faces"].astype(np.int64)
     if faces.size and (faces.min() < 0 or faces.max() >= nv):
         raise InputError(f"{p}: key 'faces': vertex index out of range [0, {nv - 1}]")
@@ -471,7 +486,7 @@ def load_hand(path: str | os.PathLike[str]) -> HandTemplate:
         faces=faces,
         vertex_finger=arrays["vertex_finger"].astype(np.int64),
         vertex_segment=arrays["vertex_segment"].astype(np.int64),
-        skin_weights=arrays["skin_weights"].astype(np.float64),
+        skin_weights=_normalised(arrays["skin_weights"].astype(np.float64)),
         joints=arrays["joints"].astype(np.float64),
         joint_frames=arrays["joint_frames"].astype(np.float64),
         joint_parents=arrays["joint_parents"].astype(np.int64),

@@ -92,7 +92,7 @@ def task_spec(name: str) -> TaskSpec:
         axes = _axes((0.0, 0.0, -1.0), (0.0, -1.0, 0.0))
         return TaskSpec(
             name=name, obj=obj, hand_axes=axes,
-            grasp_point=np.array([-0.02, 0.055, 0.0]), palm_gap=-0.0015,
+            grasp_point=np.array([-0.012, 0.055, 0.0]), palm_gap=-0.0015,
             angles_open=_deg([[0, -30, 0, 0], [0, 5, 5, 5], [0, 5, 5, 5], [0, 5, 5, 5], [0, 5, 5, 5]]),
             angles_closed=_deg([[20, 70, 60, 70], [0, 110, 100, 70], [0, 110, 100, 70], [0, 110, 100, 70], [0, 110, 100, 70]]),
             closing_fingers=(0, 1, 2, 3, 4), min_normal_force=0.15, sequential_closing=(1, 2, 3, 4),

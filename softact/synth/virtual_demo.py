@@ -104,6 +104,75 @@ def _place_object(spec: TaskSpec, template: HandTemplate) -> np.ndarray:
     return np.array([spec.grasp_point[0], spec.grasp_point[1], lo])
 
 
+def _close_all(spec: TaskSpec, template: HandTemplate, grasp_point: np.ndarray) -> np.ndarray | None:
+    """Contact angles ``(5, 4)`` of every closing finger at ``grasp_point``; None if one penetrates."""
+    r_oh = spec.hand_axes
+    p_oh = -r_oh @ grasp_point
+    angles = (spec.angles_idle if spec.angles_idle is not None else spec.angles_closed).copy()
+    for f in spec.closing_fingers:
+        start = angles.copy()
+        start[f] = spec.angles_open[f]
+        try:
+            closed, touched = close_finger(
+                template, spec.obj, f, start, spec.angles_closed, r_oh, p_oh,
+                penetration=spec.penetration, sequential=f in spec.sequential_closing,
+            )
+        except ValueError:
+            return None
+        if not touched:
+            log.debug("task %s: finger %d closed fully without touching the object", spec.name, f)
+        angles[f] = closed[f]
+    return angles
+
+
+def _hold_quality(spec: TaskSpec, template: HandTemplate, grasp_point: np.ndarray, angles: np.ndarray,
+                  gravity_obj: np.ndarray) -> tuple[float, float]:
+    """(wrench residual N, total normal force N) of holding the object still against gravity."""
+    r_oh = spec.hand_axes
+    _, verts = pose_hand(template, angles, r_oh, -r_oh @ grasp_point)
+    ids = select_contacts(verts, template.vertex_segment, spec.obj.sdf(verts))
+    weight = spec.obj.mass * float(np.linalg.norm(gravity_obj))
+    if ids.size == 0:
+        return weight, 0.0
+    normals = spec.obj.normal(verts[ids])
+    forces, residual = solve_contact_forces(
+        verts[ids], normals, np.zeros(3), np.concatenate([-spec.obj.mass * gravity_obj, np.zeros(3)]),
+        friction=spec.friction, min_normal_force=spec.min_normal_force,
+    )
+    return residual, float(-np.einsum("ij,ij->", forces, normals))
+
+
+def _choose_grasp(spec: TaskSpec, template: HandTemplate, gravity_obj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Grasp point and contact angles: the task's nominal grasp if it can hold the object still,
+    else the candidate within ±8 mm (3×3×3 grid) that can, with the least total normal force.
+
+    Raises:
+        InputError: If no candidate grasp of this hand can hold the object.
+    """
+    nominal = _place_object(spec, template)
+    weight = spec.obj.mass * float(np.linalg.norm(gravity_obj))
+    angles = _close_all(spec, template, nominal)
+    if angles is not None and _hold_quality(spec, template, nominal, angles, gravity_obj)[0] < 0.005 * weight:
+        return nominal, angles
+    best: tuple[float, np.ndarray, np.ndarray] | None = None
+    steps = (-0.008, 0.0, 0.008)
+    for dx in steps:
+        for dy in steps:
+            for dz in steps:
+                cand = nominal + np.array([dx, dy, dz])
+                a = _close_all(spec, template, cand)
+                if a is None:
+                    continue
+                residual, total = _hold_quality(spec, template, cand, a, gravity_obj)
+                if residual < 0.005 * weight and (best is None or total < best[0]):
+                    best = (total, cand, a)
+    if best is None:
+        raise InputError(f"task {spec.name}: this hand cannot hold the {spec.obj.kind} in any candidate grasp "
+                         "(try the template or small hand)")
+    log.info("task %s: nominal grasp cannot hold the object; using grasp point %s", spec.name, np.round(best[1], 4))
+    return best[1], best[2]
+
+
 def _timeline(spec: TaskSpec, n: int, fps: float) -> _Trajectory:
     key = "twist" if spec.twist_angle else ("reorient" if spec.reorient_angle else "default")
     segments = _TIMELINES[key]
@@ -188,24 +257,11 @@ def make_demo(
     rng = np.random.default_rng(seed)
     n = max(int(round(fps * duration)), 2)
     obj = spec.obj
-    grasp_point = _place_object(spec, template)
+    traj = _timeline(spec, n, fps)
+    gravity_obj = traj.obj_rot[-1].T @ GRAVITY  # gravity in the object frame on the final hold
+    grasp_point, angles_contact = _choose_grasp(spec, template, gravity_obj)
     r_oh = spec.hand_axes
     p_oh = -r_oh @ grasp_point
-    # Close the fingers one at a time against the object (object frame).
-    angles_contact = (spec.angles_idle if spec.angles_idle is not None else spec.angles_closed).copy()
-    for f in range(5):
-        if f not in spec.closing_fingers:
-            continue
-        start = angles_contact.copy()
-        start[f] = spec.angles_open[f]
-        closed, touched = close_finger(
-            template, obj, f, start, spec.angles_closed, r_oh, p_oh,
-            penetration=spec.penetration, sequential=f in spec.sequential_closing,
-        )
-        if not touched:
-            log.warning("task %s: finger %d closed fully without touching the object", task, f)
-        angles_contact[f] = closed[f]
-    traj = _timeline(spec, n, fps)
     jitter = rng.uniform(-0.005, 0.005, size=3)
     approach = (spec.approach_offset + jitter) if spec.approach_offset.any() else jitter
     # Hand pose per frame, in the world: object pose ∘ grasp, plus the approach offset.
