@@ -41,12 +41,17 @@ class HandSimBuilder:
         self.num_worlds = int(num_worlds)
 
     def build(self):  # -> tuple[newton.ModelBuilder, WorldLayout]
-        """Return the (uncoloured) multi-world ``ModelBuilder`` and the per-world layout."""
+        """Return the multi-world ``ModelBuilder`` and the per-world layout.
+
+        The world is graph-coloured once (VBD needs it) and replicated; ``replicate`` merges the
+        per-world colour groups, so the big builder is never re-coloured.
+        """
         import newton
 
         cfg = self.config
         world = newton.ModelBuilder(gravity=tuple(cfg.gravity))
         layout = add_hand(world, cfg)
+        world.color()
         builder = newton.ModelBuilder(gravity=tuple(cfg.gravity))
         builder.replicate(world, self.num_worlds)
         return builder, layout
@@ -54,7 +59,6 @@ class HandSimBuilder:
     def finalize(self, device: str | None = None) -> "HandSim":
         """Colour the graph for VBD, finalize on ``device`` and return the runtime."""
         builder, layout = self.build()
-        builder.color()
         model = builder.finalize(device=device)
         return HandSim(self.config, model, layout, self.num_worlds)
 

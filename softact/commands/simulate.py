@@ -1,0 +1,108 @@
+"""``softact simulate`` (run a scene, write an animation and a final-state PNG) and
+``softact sim-controller`` (record low-level controller data, fit the inverse model)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``simulate`` and ``sim-controller`` commands."""
+    p = subparsers.add_parser(
+        "simulate",
+        help="run a soft-hand scene and render it (GIF + PNG)",
+        description="Run a soft-hand scene on the Newton/VBD simulator and write an animation (GIF), a PNG of the "
+        "final state, the observations (NPZ) and the config (JSON) to --out.",
+    )
+    p.add_argument("--scene", default="grasp", help="built-in scene (grasp, curl, drop) or a YAML scene file (default grasp)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time, s (default: the scene's)")
+    p.add_argument("--out", type=Path, default=Path("runs/simulate"), help="output folder (default runs/simulate)")
+    p.add_argument("--fps", type=float, default=25.0, help="animation frames per simulated second (default 25)")
+    p.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scene field, e.g. --set hand.friction=0.0 (repeatable)")
+    p.set_defaults(func=_simulate)
+
+    c = subparsers.add_parser(
+        "sim-controller",
+        help="record random-actuation fingertip data and fit the low-level inverse model",
+        description="Low-level controller (appendix G): settle one simulated finger under random actuations, plot "
+        "the displacement cloud, train an inverse model (displacement -> actuation) and report its held-out error "
+        "in mm. Writes dataset.npz, dataset.png, inverse_model.pt, metrics.json and config.json to --out.",
+    )
+    c.add_argument("--out", type=Path, default=Path("runs/sim_controller"), help="output folder")
+    c.add_argument("--config", type=Path, default=None, help="YAML of HandSimConfig fields (e.g. configs/sim.yaml)")
+    c.add_argument("--samples", type=int, default=None, help="random actuations to record (default 4096)")
+    c.add_argument("--dataset", type=Path, default=None, help="reuse a recorded dataset.npz instead of recording")
+    c.add_argument("--verify", type=int, default=0, help="held-out targets to re-simulate under the inverse model")
+    c.add_argument("--no-plot", action="store_true", help="skip the PNG (no matplotlib on the machine)")
+    c.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0")
+    c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a ControllerConfig field, e.g. --set epochs=200")
+    c.set_defaults(func=_controller)
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from softact.sim.scenes import run_scene_command
+
+    return run_scene_command(args.scene, args.duration, args.out, args.fps, args.device, args.overrides)
+
+
+def _controller(args: argparse.Namespace) -> int:
+    import json
+    import logging
+
+    import numpy as np
+
+    from softact.config import config_from_dict, config_to_dict, load_config, parse_overrides
+    from softact.errors import InputError
+    from softact.fileio import save_npz_atomic, write_json_atomic
+    from softact.sim import controller as ctl
+    from softact.sim.config import HandSimConfig
+    from softact.sim.warp_setup import init_warp
+
+    log = logging.getLogger("softact.sim_controller")
+    hand_cfg = load_config(HandSimConfig, args.config) if args.config else HandSimConfig()
+    over = parse_overrides(args.overrides)
+    if args.samples is not None:
+        over["samples"] = args.samples
+    ctrl = config_from_dict(ctl.ControllerConfig, over, source="--set")
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(args.out / "config.json", {"hand": config_to_dict(hand_cfg), "controller": config_to_dict(ctrl),
+                                                 "device": args.device})
+    if args.dataset:
+        try:
+            data = dict(np.load(args.dataset))
+        except OSError as exc:
+            raise InputError(f"{args.dataset}: cannot read dataset ({exc})") from exc
+        for key, width in (("actuation", hand_cfg.actuation_dim), ("displacement", 3)):
+            if key not in data or data[key].ndim != 2 or data[key].shape[1] != width:
+                raise InputError(f"{args.dataset}: key '{key}' must be an (n, {width}) array (N·m / m)")
+    else:
+        init_warp()
+        data = ctl.record_dataset(hand_cfg, ctrl, device=args.device)
+        save_npz_atomic(args.out / "dataset.npz", data)
+        log.info("recorded %d samples", len(data["actuation"]))
+    if not args.no_plot:
+        ctl.plot_dataset(data["displacement"], str(args.out / "dataset.png"), seed=ctrl.seed)
+    model = ctl.fit_inverse_model(data["actuation"], data["displacement"], hand_cfg.finger.torque_limit, ctrl)
+    metrics = dict(model.metrics)
+    if args.verify > 0:
+        init_warp()
+        _, test = ctl.split_indices(len(data["actuation"]), ctrl.test_fraction, ctrl.seed)
+        targets = data["displacement"][test[: args.verify]]
+        err = ctl.verify_in_sim(model, targets, hand_cfg, ctrl, device=args.device)
+        metrics.update({"inverse_sim_heldout_mm_mean": float(err.mean()), "inverse_sim_heldout_mm_p95":
+                        float(np.percentile(err, 95)), "n_verify": int(len(err))})
+    import torch
+
+    from softact.fileio import atomic_path
+
+    with atomic_path(args.out / "inverse_model.pt") as tmp:
+        torch.save({"forward": model.forward.state_dict(), "inverse": model.inverse.state_dict(),
+                    "torque_limit": model.torque_limit, "disp_scale": model.disp_scale,
+                    "hidden": ctrl.hidden, "actuation_dim": hand_cfg.actuation_dim}, tmp)
+    write_json_atomic(args.out / "metrics.json", metrics)
+    print(json.dumps(metrics, indent=2))
+    return 0
