@@ -172,9 +172,11 @@ class PerturbTeacher:
         force: Sweep force amplitude, N.
         torque: Pitch torque amplitude, N·m.
         rng: Random source.
+        pitch_axis: Axis of the pitching torque (palm frame).
     """
 
-    def __init__(self, steps: int, control_dt: float, modes: tuple[str, ...], force: float, torque: float, rng: np.random.Generator) -> None:
+    def __init__(self, steps: int, control_dt: float, modes: tuple[str, ...], force: float, torque: float, rng: np.random.Generator,
+                 pitch_axis: tuple[float, float, float] = (0.0, 1.0, 0.0)) -> None:
         t = np.arange(steps) * control_dt
         sig = smooth_signal(rng, t, 2, 0.2, 0.7)
         self.force = np.zeros((steps, 3))
@@ -182,7 +184,8 @@ class PerturbTeacher:
         if "sweep" in modes:
             self.force[:, 1] = force * sig[:, 0]
         if "pitch" in modes:
-            self.torque[:, 1] = torque * sig[:, 1]
+            axis = np.asarray(pitch_axis, dtype=float)
+            self.torque = torque * sig[:, 1:2] * (axis / np.linalg.norm(axis))[None, :]
 
     def __call__(self, step: int, obs: Observation) -> TeacherInput:
         i = min(step, self.force.shape[0] - 1)
@@ -274,7 +277,9 @@ def run_episode(
         contact_level: Pressure above which a fingertip counts as touching, sensor units.
         fc_friction: Friction coefficient assumed by the force-closure test.
         rng: Random source of the simulator noise and of corrupted taxels.
-        corrupt: ``(finger, mean, std)``: replace that fingertip's taxels by N(mean, std) noise.
+        corrupt: ``(finger, mean, std)``: the controller sees that fingertip's taxels replaced by
+            N(mean, std) noise (clipped at 0); the recorded trace keeps the intact readings, so the
+            metrics measure the physical grasp.
         pre_grasp: ``(θ_target rad, seconds)``: close the hand by position control toward
             ``θ_target`` before the recorded trial starts (the teleoperated grasp acquisition).
 
@@ -292,22 +297,24 @@ def run_episode(
     every = max(1, int(round(sample_dt / sim.control_dt)))
     rec: dict[str, list] = {k: [] for k in ("theta", "s", "phi", "theta_hat", "s_hat", "lam", "in_contact", "closed", "dropped")}
     for k in range(steps):
-        taxels = obs.taxels
+        s_true, phi_true = contact_signature(obs.taxels, normals)
+        s, phi = s_true, phi_true
         if corrupt is not None:
-            taxels = taxels.copy()
+            taxels = obs.taxels.copy()
             taxels[corrupt[0]] = np.maximum(rng.normal(corrupt[1], corrupt[2], size=taxels.shape[1]), 0.0)
-        s, phi = contact_signature(taxels, normals)
+            s, phi = contact_signature(taxels, normals)
         th_hat, s_hat, lam = policy(k, obs.theta, s, phi)
         if k % every == 0:
+            # The controller sees (s, φ); the recorded trace and its metrics use the intact sensors.
             rec["theta"].append(obs.theta)
-            rec["s"].append(s)
-            rec["phi"].append(phi)
+            rec["s"].append(s_true)
+            rec["phi"].append(phi_true)
             rec["theta_hat"].append(th_hat)
             rec["s_hat"].append(s_hat)
             rec["lam"].append(lam)
-            touching = s > contact_level
+            touching = s_true > contact_level
             rec["in_contact"].append(touching)
-            rec["closed"].append(bool(touching.all()) and sensed_force_closure(hand, obs.tip_pos, obs.tip_frames, phi, fc_friction))
+            rec["closed"].append(bool(touching.all()) and sensed_force_closure(hand, obs.tip_pos, obs.tip_frames, phi_true, fc_friction))
             rec["dropped"].append(obs.dropped)
         u = ctl(th_hat, s_hat, obs.theta, s, lam)
         obs = sim.step(u, teacher(k, obs))

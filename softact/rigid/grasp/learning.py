@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -34,6 +35,8 @@ class LearningConfig:
 
     sim: SimConfig = field(default_factory=SimConfig)
     """Simulator parameters."""
+    simulator: Literal["numpy", "newton"] = "numpy"
+    """Backend: the NumPy penalty simulator (fast, used by the study) or Newton/Featherstone."""
     gains: ControllerGains = field(default_factory=ControllerGains)
     """Controller gains (Eq. 9)."""
     sample_dt: float = 0.02
@@ -76,9 +79,9 @@ class LearningConfig:
     """Membership threshold in standard deviations (η = exp(-½β²))."""
     k_max: int = 6
     """Largest K tried by BIC."""
-    corrupt_mean: float = 0.4
+    corrupt_mean: float = 0.1
     """Mean of the corrupted fingertip's taxel noise, sensor units."""
-    corrupt_std: float = 0.4
+    corrupt_std: float = 0.3
     """Standard deviation of the corrupted fingertip's taxel noise, sensor units."""
 
     def __post_init__(self) -> None:
@@ -108,7 +111,12 @@ class GraspLab:
         self.obj = obj
         self.cfg = config
         self.hand = ThreeDigitHand()
-        self.sim = PenaltyGraspSim(config.sim, self.hand)
+        if config.simulator == "newton":
+            from softact.rigid.grasp.newton_sim import NewtonGraspSim
+
+            self.sim = NewtonGraspSim(config.sim, self.hand)
+        else:
+            self.sim = PenaltyGraspSim(config.sim, self.hand)
         self.rng = np.random.default_rng(seed)
         self.seed = seed
         self.theta_squeeze, self.theta_touch = nominal_pose(self.hand, obj, config.squeeze)
@@ -179,7 +187,8 @@ class GraspLab:
             ``shakiness`` (deg/s), ``kept`` (fraction of samples within the model) and ``dropped``.
         """
         c = self.cfg
-        teacher = PerturbTeacher(self._steps(c.eval_duration), self.sim.control_dt, self.obj.perturbations, c.perturb_force, c.perturb_torque, self.rng)
+        teacher = PerturbTeacher(self._steps(c.eval_duration), self.sim.control_dt, self.obj.perturbations, c.perturb_force,
+                                 c.perturb_torque * self.obj.pitch_scale, self.rng, pitch_axis=self.obj.pitch_axis)
         corrupt = None if corrupt_finger is None else (corrupt_finger, c.corrupt_mean, c.corrupt_std)
         tr = self._run(ModelPolicy(model, augmented=augmented, sigma_floor=np.deg2rad(c.lambda_sigma_floor_deg), hold_steps=self._hold), teacher, c.eval_duration, corrupt=corrupt)
         return trace_metrics(tr, c.beta)

@@ -28,6 +28,10 @@ class GraspObject:
     """Mass, kg."""
     perturbations: tuple[str, ...]
     """Perturbation modes of the teacher: ``"sweep"`` (side to side, along palm y) and/or ``"pitch"``."""
+    pitch_axis: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    """Axis of the pitching torque in the palm frame (cans and box: forward/backward about y)."""
+    pitch_scale: float = 1.0
+    """Multiplier on the study's pitching torque amplitude for this object."""
 
     def inertia(self) -> np.ndarray:
         """Principal moments of inertia in the local frame, kg·m² (solid shape)."""
@@ -80,10 +84,11 @@ OBJECTS: dict[str, GraspObject] = {
     "small_can": GraspObject(name="small_can", kind="cylinder", size=(0.0285, 0.0285, 0.146), mass=0.04, perturbations=("sweep", "pitch")),
     "big_can": GraspObject(name="big_can", kind="cylinder", size=(0.0325, 0.0325, 0.117), mass=0.045, perturbations=("sweep", "pitch")),
     "box": GraspObject(name="box", kind="box", size=(0.03, 0.06, 0.06), mass=0.03, perturbations=("sweep", "pitch")),
-    "ruler": GraspObject(name="ruler", kind="box", size=(0.014, 0.03, 0.316), mass=0.03, perturbations=("pitch",)),
+    "ruler": GraspObject(name="ruler", kind="box", size=(0.014, 0.03, 0.316), mass=0.08, perturbations=("pitch",), pitch_axis=(1.0, 0.0, 0.0), pitch_scale=0.4),
 }
 """The paper's four objects. The box is held across its 3 cm side; the ruler (1.4 × 31.6 cm,
-3 cm wide assumed) is held vertically across its 1.4 cm side."""
+3 cm wide assumed) is held vertically across its 1.4 cm side and pitched to either side (about the
+grip axis x, resisted by the index–middle pair), with a smaller torque than the cans."""
 
 
 def get_object(name: str) -> GraspObject:
