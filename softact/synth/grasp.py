@@ -10,6 +10,7 @@ distance (a few µm of tolerance), with a small target penetration so that conta
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 
 import numpy as np
 
@@ -27,6 +28,42 @@ def finger_vertices(template: HandTemplate, finger: int) -> np.ndarray:
     return np.flatnonzero(np.isin(template.vertex_segment, [base, base + 1, base + 2]))
 
 
+def segment_radii(template: HandTemplate) -> np.ndarray:
+    """Approximate radius (m) of the bone segment starting at each joint ``(21,)`` (0 where none).
+
+    The median distance from the bone axis of the vertices skinned (weight > 0.9) to that segment.
+    """
+    radii = np.zeros(len(template.joints))
+    for f, base in enumerate(BASE_JOINTS):
+        for j in range(base, base + 3):
+            own = np.flatnonzero((template.vertex_segment == j) & (template.skin_weights[:, j] > 0.9))
+            if own.size:
+                radii[j] = float(np.median(_segment_distance(template.vertices[own], template.joints[j], template.joints[j + 1])))
+    return radii
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ab = b - a
+    t = np.clip(((p - a) @ ab) / max(float(ab @ ab), 1e-18), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+
+
+def finger_obstacle(
+    template: HandTemplate, joints: np.ndarray, fingers: tuple[int, ...], radii: np.ndarray | None = None
+) -> Callable[[np.ndarray], np.ndarray]:
+    """Signed distance (m) to the capsules of ``fingers`` posed at ``joints (21, 3)``.
+
+    Used to stop the thumb on the fingers it wraps over (a capsule model of the other fingers).
+    """
+    r = segment_radii(template) if radii is None else radii
+    caps = [(joints[j].copy(), joints[j + 1].copy(), r[j]) for f in fingers for j in range(BASE_JOINTS[f], BASE_JOINTS[f] + 3)]
+
+    def sdf(points: np.ndarray) -> np.ndarray:
+        return np.min(np.stack([_segment_distance(points, a, b) - rad for a, b, rad in caps], axis=1), axis=1)
+
+    return sdf
+
+
 def close_finger(
     template: HandTemplate,
     obj: RigidObject,
@@ -40,6 +77,7 @@ def close_finger(
     tolerance: float = 1e-5,
     sequential: bool = False,
     sweep_steps: int = 24,
+    obstacle: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, list[int]]:
     """Close one finger onto ``obj`` and return its contact angles.
 
@@ -57,6 +95,8 @@ def close_finger(
             touches) instead of all joints together; gives wrapping power grasps.
         sweep_steps: Samples of the whole path used to bracket the first touch before bisection
             (a finger can sweep past a small object between the open and closed poses).
+        obstacle: Optional signed distance (object frame, m) of other hand parts; the finger also
+            stops where it touches them (no penetration target).
 
     Returns:
         ``angles (5, 4)`` with row ``finger`` at the contact pose, and the list of joints whose
@@ -87,9 +127,11 @@ def close_finger(
         first = base + active[0] - 1
         moving = seg >= first
         _, v = pose_hand(template, pose_at(s), hand_rotation, hand_position, vertex_subset=verts[moving])
-        d = obj.sdf(v)
+        d = obj.sdf(v) + penetration
+        if obstacle is not None:
+            d = np.minimum(d, obstacle(v))
         i = int(np.argmin(d))
-        return float(d[i]) + penetration, int(seg[moving][i])
+        return float(d[i]), int(seg[moving][i])
 
     def first_contact(start: float) -> tuple[float, float] | None:
         """Bracket [lo, hi] of the first touch along the path from ``start`` (sampled sweep)."""
@@ -101,7 +143,7 @@ def close_finger(
 
     g0, _ = clearance(0.0)
     if g0 <= 0:
-        raise ValueError(f"finger {finger} penetrates the object in the open pose (clearance {g0 - penetration:.4f} m)")
+        raise ValueError(f"finger {finger} penetrates the object or an obstacle in the open pose (clearance {g0:.4f} m)")
     if sequential:
         for dof in (1, 2, 3):
             active = [dof]

@@ -76,6 +76,11 @@ def _axes(x: tuple[float, float, float], z: tuple[float, float, float]) -> np.nd
     return np.stack([xa, np.cross(za, xa), za], axis=1)
 
 
+def _rot_z(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def _deg(a: list[list[float]]) -> np.ndarray:
     return np.deg2rad(np.asarray(a, dtype=np.float64))
 
@@ -88,13 +93,15 @@ def task_spec(name: str) -> TaskSpec:
     """
     if name == "power_grasp_cylinder":
         obj = make_object("cylinder", radius=0.03, height=0.15, mass=0.3)
-        # Hand x (toward the little finger) points down the cylinder axis, palm faces +y_obj.
-        axes = _axes((0.0, 0.0, -1.0), (0.0, -1.0, 0.0))
+        # Hand x (toward the little finger) points down the cylinder axis, palm faces +y_obj; the
+        # hand is turned 20° about its palm normal so the axis runs obliquely across the palm
+        # (hypothenar to the index base), as in a natural power grasp.
+        axes = _axes((0.0, 0.0, -1.0), (0.0, -1.0, 0.0)) @ _rot_z(np.deg2rad(20.0))
         return TaskSpec(
             name=name, obj=obj, hand_axes=axes,
-            grasp_point=np.array([-0.012, 0.055, 0.0]), palm_gap=-0.0015,
+            grasp_point=np.array([-0.012, 0.055, 0.0]), palm_gap=-0.0008,
             angles_open=_deg([[0, -30, 0, 0], [0, 5, 5, 5], [0, 5, 5, 5], [0, 5, 5, 5], [0, 5, 5, 5]]),
-            angles_closed=_deg([[20, 70, 60, 70], [0, 110, 100, 70], [0, 110, 100, 70], [0, 110, 100, 70], [0, 110, 100, 70]]),
+            angles_closed=_deg([[0, 80, 60, 70], [0, 110, 100, 70], [0, 110, 100, 70], [0, 110, 100, 70], [0, 110, 100, 70]]),
             closing_fingers=(0, 1, 2, 3, 4), min_normal_force=0.15, sequential_closing=(1, 2, 3, 4),
         )
     if name == "tripod_pinch_sphere":

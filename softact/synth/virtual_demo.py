@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 from softact.demo import Demo
 from softact.errors import InputError
 from softact.synth.contacts import GRAVITY, select_contacts, solve_contact_forces
-from softact.synth.grasp import close_finger
+from softact.synth.grasp import close_finger, finger_obstacle
 from softact.synth.hand import SMALL_HAND, TEMPLATE_HAND, HandTemplate, load_hand, make_hand
 from softact.synth.posing import pose_hand
 from softact.synth.tasks import TaskSpec, task_spec
@@ -79,12 +79,13 @@ class _Trajectory:
     ang_acc: np.ndarray
 
 
-def _place_object(spec: TaskSpec, template: HandTemplate) -> np.ndarray:
-    """Grasp point (object origin in the hand frame): x, y from the spec, z from the palm gap."""
+def _place_object(spec: TaskSpec, template: HandTemplate, angles: np.ndarray | None = None) -> np.ndarray:
+    """Grasp point (object origin in the hand frame): x, y from the spec, z from the palm gap
+    measured with the hand in pose ``angles`` (the open pre-shape if None)."""
     if spec.palm_gap is None:
         return np.asarray(spec.grasp_point, dtype=np.float64)
     palm = np.flatnonzero(template.vertex_segment == 0)
-    _, rest = pose_hand(template, spec.angles_open, vertex_subset=palm)
+    _, rest = pose_hand(template, spec.angles_open if angles is None else angles, vertex_subset=palm)
     axes = spec.hand_axes
 
     def clearance(z: float) -> float:
@@ -109,13 +110,19 @@ def _close_all(spec: TaskSpec, template: HandTemplate, grasp_point: np.ndarray) 
     r_oh = spec.hand_axes
     p_oh = -r_oh @ grasp_point
     angles = (spec.angles_idle if spec.angles_idle is not None else spec.angles_closed).copy()
-    for f in spec.closing_fingers:
+    # The thumb closes last and also stops on the (already closed) fingers it wraps over.
+    order = [f for f in spec.closing_fingers if f != 0] + [0] * (0 in spec.closing_fingers)
+    for f in order:
         start = angles.copy()
         start[f] = spec.angles_open[f]
+        obstacle = None
+        if f == 0:
+            joints, _ = pose_hand(template, start, r_oh, p_oh, vertex_subset=np.zeros(0, dtype=np.int64))
+            obstacle = finger_obstacle(template, joints, (1, 2, 3, 4))
         try:
             closed, touched = close_finger(
                 template, spec.obj, f, start, spec.angles_closed, r_oh, p_oh,
-                penetration=spec.penetration, sequential=f in spec.sequential_closing,
+                penetration=spec.penetration, sequential=f in spec.sequential_closing, obstacle=obstacle,
             )
         except ValueError:
             return None
@@ -152,6 +159,10 @@ def _choose_grasp(spec: TaskSpec, template: HandTemplate, gravity_obj: np.ndarra
     nominal = _place_object(spec, template)
     weight = spec.obj.mass * float(np.linalg.norm(gravity_obj))
     angles = _close_all(spec, template, nominal)
+    if angles is not None and spec.palm_gap is not None:
+        # The palm skin near the thumb moves with the thumb: re-place against the closed hand.
+        nominal = _place_object(spec, template, angles)
+        angles = _close_all(spec, template, nominal)
     if angles is not None and _hold_quality(spec, template, nominal, angles, gravity_obj)[0] < 0.005 * weight:
         return nominal, angles
     best: tuple[float, np.ndarray, np.ndarray] | None = None

@@ -6,9 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from softact.demo import load_demo
 from softact.synth.contacts import GRAVITY
+from softact.synth.tasks import task_spec
 
 DEMOS = Path(__file__).resolve().parents[2] / "demos"
 NAMES = ("power_grasp_cylinder", "tripod_pinch_sphere", "bulb_twist", "box_reorient")
@@ -36,3 +38,9 @@ def test_shipped_demo(name):
     # No contact during the first part of the approach; the hand never goes through the table.
     assert demo.contact_frame.min() > 0.15 * demo.num_frames
     assert demo.hand_vertices[..., 2].min() > -1e-3
+    # No deep hand–object penetration on any frame (closing stops at 1.5 mm).
+    obj = task_spec(name).obj
+    for t in range(0, demo.num_frames, 6):
+        pose = demo.object_pose[t]
+        rot = Rotation.from_quat([pose[4], pose[5], pose[6], pose[3]]).as_matrix()
+        assert obj.sdf((demo.hand_vertices[t] - pose[:3]) @ rot).min() > -2.5e-3
