@@ -1,14 +1,18 @@
-# Small diffusion policy trained on the 2-core CPU for the shipped policy (policies/spine3-small).
-# Same windows (16 / 2 / 8), noise schedule and optimiser as configs/diffusion.yaml; a narrower
-# UNet (1.3 M parameters instead of 67 M), a shorter schedule, 4 re-retargeted copies per demo,
-# and no validation split (4 demos of 4 different tasks: holding one out would drop a task).
+# Small diffusion policy trained on the shared 2-core CPU for the shipped policy
+# (policies/spine3-small). Same windows (16 / 2 / 8), noise schedule (DDPM-100, squaredcos_cap_v2,
+# clipping, epsilon) and AdamW betas / weight decay / EMA as configs/diffusion.yaml. Differences,
+# all for the CPU budget: a narrower UNet (48, 96, 192; 2.6 M parameters instead of 67 M — the
+# decoder only sees the encoder's half-resolution skip, so the second stage needs at least
+# 16 × Da / 8 = 84 channels), batch 64 with lr 3e-4 (more updates per CPU-second), a 200-epoch
+# schedule, 6 re-retargeted copies per demo, and no validation split (4 demos of 4 different
+# tasks: holding one out would remove a task from training).
 policy:
   n_obs_steps: 2
   horizon: 16
   n_action_steps: 8
   obs_features: [actuation, fingertip_actual, ee_pose, object_pose]
   diffusion_step_embed_dim: 64
-  down_dims: [32, 64, 128]
+  down_dims: [48, 96, 192]
   kernel_size: 5
   n_groups: 8
   num_train_timesteps: 100
@@ -17,9 +21,9 @@ policy:
   clip_sample: true
   prediction_type: epsilon
 train:
-  epochs: 150
-  batch_size: 256
-  lr: 1.0e-4
+  epochs: 200
+  batch_size: 64
+  lr: 3.0e-4
   betas: [0.95, 0.999]
   weight_decay: 1.0e-6
   warmup_steps: 300
@@ -31,5 +35,5 @@ train:
   checkpoint_every_epochs: 10
   val_every_epochs: 10
 augment:
-  copies: 4
+  copies: 6
   seed: 0

@@ -320,6 +320,7 @@ def train(
         bar.set_postfix(loss=f"{result.train_loss[-1]:.4f}", lr=f"{scheduler.get_last_lr()[0]:.2e}")
         if epoch % tc.checkpoint_every_epochs == 0 and epoch < tc.epochs and info.is_main:
             _save_state(out, config, policy, optimizer, scheduler, ema, noise_gen, result, epoch, 0)
+            policy.save_pretrained(out, state_dict=_ema_state_dict(policy, ema, params))  # latest usable policy
         if tc.max_steps is not None and result.steps >= tc.max_steps:
             break
     bar.close()

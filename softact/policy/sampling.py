@@ -1,0 +1,106 @@
+"""Graph-friendly denoising loop with the same arithmetic as the diffusers DDPM/DDIM ``step``.
+
+diffusers' ``scheduler.step`` does Python-side timestep look-ups per call, which is fine eagerly
+but cannot be captured in a CUDA graph as one unit. :class:`UnrolledSampler` precomputes every
+step's coefficients from the scheduler (as float32 0-d tensors, exactly as ``step`` computes
+them) so the whole loop is a fixed sequence of tensor operations: capturable with
+``torch.cuda.CUDAGraph`` and compilable with ``torch.compile``. Tested against
+``scheduler.step`` in ``tests/policy/test_sampling.py``.
+
+Supported: ``prediction_type`` epsilon or sample, DDPM ``variance_type="fixed_small"``, DDIM with
+``eta = 0``, optional clipping of the predicted clean sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from diffusers import DDIMScheduler, DDPMScheduler
+from torch import nn
+
+from softact.errors import InputError
+
+
+@dataclass
+class _Step:
+    t: int
+    sqrt_alpha: torch.Tensor
+    sqrt_beta: torch.Tensor
+    coef_x0: torch.Tensor
+    coef_xt: torch.Tensor
+    std: torch.Tensor | None
+
+
+class UnrolledSampler:
+    """Precomputed denoising steps of a DDPM or DDIM scheduler (its timesteps already set).
+
+    Args:
+        scheduler: ``DDPMScheduler`` (fixed_small variance) or ``DDIMScheduler`` (eta 0).
+        prediction_type: 'epsilon' or 'sample'.
+        clip: Clip the predicted clean sample to ``±clip_range``.
+        clip_range: Clip bound.
+    """
+
+    def __init__(self, scheduler: DDPMScheduler | DDIMScheduler, prediction_type: str, clip: bool, clip_range: float) -> None:
+        if prediction_type not in ("epsilon", "sample"):
+            raise InputError(f"prediction_type: unrolled sampling supports 'epsilon' or 'sample', got {prediction_type!r}")
+        self.kind = "ddim" if isinstance(scheduler, DDIMScheduler) else "ddpm"
+        if self.kind == "ddpm" and scheduler.config.variance_type != "fixed_small":
+            raise InputError(f"variance_type: unrolled DDPM supports 'fixed_small', got {scheduler.config.variance_type!r}")
+        self.prediction_type, self.clip, self.clip_range = prediction_type, clip, clip_range
+        ac = scheduler.alphas_cumprod
+        ts = [int(t) for t in scheduler.timesteps]
+        one = torch.tensor(1.0)
+        self.steps: list[_Step] = []
+        for i, t in enumerate(ts):
+            a_t = ac[t]
+            if self.kind == "ddpm":
+                prev = ts[i + 1] if i + 1 < len(ts) else -1
+                a_prev = ac[prev] if prev >= 0 else one
+                cur_alpha = a_t / a_prev
+                cur_beta = 1 - cur_alpha
+                coef_x0 = (a_prev ** (0.5) * cur_beta) / (1 - a_t)
+                coef_xt = cur_alpha ** (0.5) * (1 - a_prev) / (1 - a_t)
+                var = torch.clamp((1 - a_prev) / (1 - a_t) * cur_beta, min=1e-20)
+                std = var ** 0.5 if t > 0 else None
+            else:
+                prev = t - scheduler.config.num_train_timesteps // scheduler.num_inference_steps
+                a_prev = ac[prev] if prev >= 0 else scheduler.final_alpha_cumprod
+                coef_x0, coef_xt, std = a_prev ** (0.5), (1 - a_prev) ** (0.5), None
+            self.steps.append(_Step(t, a_t ** (0.5), (1 - a_t) ** (0.5), coef_x0, coef_xt, std))
+
+    @property
+    def timesteps(self) -> list[int]:
+        """Diffusion steps visited, in order."""
+        return [s.t for s in self.steps]
+
+    def sample(self, unet: nn.Module, cond: torch.Tensor, x: torch.Tensor, *, generator: torch.Generator | None = None,
+               timestep_tensors: list[torch.Tensor] | None = None) -> torch.Tensor:
+        """Denoise ``x`` (initial Gaussian noise ``(B, H, D)``) conditioned on ``cond`` ``(B, C)``.
+
+        Args:
+            unet: The denoiser ``unet(x, t, cond)``.
+            cond: Global condition.
+            x: Initial noise (drawn by the caller, so the loop has no hidden allocation of it).
+            generator: Source of the DDPM step noise (drawn in the same order as diffusers).
+            timestep_tensors: Preallocated ``()`` int tensors on the device, one per step (for graphs).
+        """
+        for i, s in enumerate(self.steps):
+            t = timestep_tensors[i] if timestep_tensors is not None else torch.tensor(s.t, device=x.device)
+            out = unet(x, t, cond)
+            if self.prediction_type == "epsilon":
+                x0 = (x - s.sqrt_beta * out) / s.sqrt_alpha
+                eps = out
+            else:
+                x0 = out
+                eps = (x - s.sqrt_alpha * x0) / s.sqrt_beta
+            if self.clip:
+                x0 = x0.clamp(-self.clip_range, self.clip_range)
+            if self.kind == "ddpm":
+                x = s.coef_x0 * x0 + s.coef_xt * x
+                if s.std is not None:
+                    x = x + s.std * torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
+            else:
+                x = s.coef_x0 * x0 + s.coef_xt * eps
+        return x
