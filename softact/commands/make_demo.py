@@ -19,7 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--fps", type=float, default=60.0, help="frame rate, 1/s (default 60)")
     p.add_argument("--duration", type=float, default=3.0, help="length, s (default 3)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--preview", default=None, help="also write a PNG of a hold frame here")
+    p.add_argument("--preview", default=None, help="also write a PNG of the middle hold frame here")
     p.set_defaults(func=run)
 
 
@@ -44,8 +44,9 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.preview:
         from softact.synth.preview import render_frame
+        from softact.synth.virtual_demo import hold_frame
 
-        render_frame(demo, demo.num_frames - 1, args.preview)
+        render_frame(demo, hold_frame(demo), args.preview)
     log.info("wrote %s", out)
     print(f"{out}: task {args.task}, {demo.num_frames} frames at {demo.fps:g} fps, {demo.num_vertices} hand vertices, "
           f"{len(demo.contact_frame)} contacts")

@@ -2,7 +2,8 @@
 
 A demo is approach (no contact) → close the fingers until they touch (see
 :mod:`softact.synth.grasp`) → squeeze while the object still rests on its support → task motion
-(twist in a socket, lift, in-hand reorientation) → hold. After the squeeze the object moves rigidly
+(twist in a socket, lift, reorientation by the wrist) → hold → for the pick tasks, place the
+object back on the table and release it (fingers open, hand retreats). After the squeeze the object moves rigidly
 with the hand. Per frame, contacts are hand vertices touching the object (a few per phalanx) and
 their forces solve a friction-pyramid NNLS (:func:`softact.synth.contacts.solve_contact_forces`) so
 that, while the hand carries the object, the contact forces plus gravity equal m·a and the torques
@@ -31,11 +32,14 @@ from softact.synth.tasks import TaskSpec, task_spec
 
 log = logging.getLogger(__name__)
 
-PHASES = ("approach", "close", "squeeze", "twist", "lift", "reorient", "hold")
+PHASES = ("approach", "close", "squeeze", "twist", "lift", "reorient", "hold", "place", "release")
 """Phase names; the demo's ``phase`` extra holds indices into this tuple."""
 
 _TIMELINES: dict[str, tuple[tuple[str, float], ...]] = {
-    "default": (("approach", 0.25), ("close", 0.17), ("squeeze", 0.08), ("lift", 0.25), ("hold", 0.25)),
+    "default": (
+        ("approach", 0.2), ("close", 0.14), ("squeeze", 0.06), ("lift", 0.2), ("hold", 0.15), ("place", 0.13),
+        ("release", 0.12),
+    ),
     "twist": (("approach", 0.2), ("close", 0.13), ("squeeze", 0.07), ("twist", 0.25), ("lift", 0.17), ("hold", 0.18)),
     "reorient": (("approach", 0.2), ("close", 0.13), ("squeeze", 0.07), ("lift", 0.17), ("reorient", 0.23), ("hold", 0.2)),
 }
@@ -214,9 +218,10 @@ def _timeline(spec: TaskSpec, n: int, fps: float) -> _Trajectory:
             rot = Rotation.from_rotvec(up[None] * ang[:, None]).as_matrix() @ rot
             ang_vel += np.where(inside[:, None], up * spec.twist_angle * ds[:, None] / seg_t, 0.0)
             ang_acc += np.where(inside[:, None], up * spec.twist_angle * dds[:, None] / seg_t**2, 0.0)
-        elif name == "lift":
-            pos += up * spec.lift_height * s[:, None]
-            lin_acc += np.where(inside[:, None], up * spec.lift_height * dds[:, None] / seg_t**2, 0.0)
+        elif name in ("lift", "place"):
+            height = spec.lift_height if name == "lift" else -spec.lift_height
+            pos += up * height * s[:, None]
+            lin_acc += np.where(inside[:, None], up * height * dds[:, None] / seg_t**2, 0.0)
         elif name == "reorient":
             ang = spec.reorient_angle * s
             rot = Rotation.from_rotvec(ex[None] * ang[:, None]).as_matrix() @ rot
@@ -229,6 +234,15 @@ def _quat_wxyz(rot: np.ndarray) -> np.ndarray:
     q = Rotation.from_matrix(rot).as_quat()  # x, y, z, w
     q = np.concatenate([q[:, 3:], q[:, :3]], axis=1)
     return q * np.where(q[:, :1] < 0, -1.0, 1.0)
+
+
+def hold_frame(demo: Demo) -> int:
+    """Index of the middle frame of the demo's ``hold`` phase (the last frame if it has none)."""
+    if "phase" not in demo.extras or "phase_names" not in demo.extras:
+        return demo.num_frames - 1
+    names = str(demo.extras["phase_names"]).split(",")
+    hold = np.flatnonzero(np.asarray(demo.extras["phase"]) == names.index("hold")) if "hold" in names else []
+    return int(hold[len(hold) // 2]) if len(hold) else demo.num_frames - 1
 
 
 def make_demo(
@@ -278,15 +292,20 @@ def make_demo(
     # Hand pose per frame, in the world: object pose ∘ grasp, plus the approach offset.
     phase_name = np.array(PHASES)[traj.phase]
     s_app, _, _ = _min_jerk(np.where(phase_name == "approach", traj.progress, 1.0))
-    offset_h = approach[None] * (1.0 - s_app)[:, None]
+    s_ret, _, _ = _min_jerk(np.where(phase_name == "release", traj.progress, 0.0))
+    offset_h = approach[None] * (1.0 - s_app + s_ret)[:, None]
     hand_rot = traj.obj_rot @ r_oh
     hand_pos = traj.obj_pos + np.einsum("tij,j->ti", traj.obj_rot, p_oh) + np.einsum("tij,tj->ti", hand_rot, offset_h)
-    s_close, _, _ = _min_jerk(np.where(phase_name == "approach", 0.0, np.where(phase_name == "close", traj.progress, 1.0)))
+    s_close, _, _ = _min_jerk(np.select(
+        [phase_name == "approach", phase_name == "close", phase_name == "release"],
+        [0.0, traj.progress, 1.0 - traj.progress], 1.0,
+    ))
     angles = spec.angles_open[None] + s_close[:, None, None] * (angles_contact - spec.angles_open)[None]
     joints, verts = pose_hand(template, angles, hand_rot, hand_pos)
-    supported = np.isin(phase_name, ["approach", "close", "squeeze", "twist"])
-    squeeze = spec.min_normal_force * np.where(
-        phase_name == "squeeze", 0.2 + 0.8 * traj.progress, np.where(np.isin(phase_name, ["approach", "close"]), 0.2, 1.0)
+    supported = np.isin(phase_name, ["approach", "close", "squeeze", "twist", "release"])
+    squeeze = spec.min_normal_force * np.select(
+        [phase_name == "squeeze", np.isin(phase_name, ["approach", "close"]), phase_name == "release"],
+        [0.2 + 0.8 * traj.progress, 0.2, 1.0 - 0.8 * traj.progress], 1.0,
     )
     frames, points, forces, normals, vids = [], [], [], [], []
     inertia = obj.inertia

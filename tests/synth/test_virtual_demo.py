@@ -16,7 +16,7 @@ from softact.synth.tasks import task_spec
 @pytest.fixture(scope="module")
 def power_demo():
     """A short power grasp with the small hand."""
-    return make_demo("power_grasp_cylinder", hand="small", fps=30.0, duration=2.0, seed=0)
+    return make_demo("power_grasp_cylinder", hand="small", fps=60.0, duration=3.0, seed=0)
 
 
 def _held_static_frames(demo) -> np.ndarray:
@@ -38,10 +38,10 @@ def test_demo_round_trips_through_the_loader(power_demo, tmp_path):
     save_demo(power_demo, path)
     back = load_demo(path)
     assert back.task == "power_grasp_cylinder"
-    assert back.hand_vertices.shape == (60, power_demo.num_vertices, 3)
+    assert back.hand_vertices.shape == (180, power_demo.num_vertices, 3)
     assert float(back.extras["object_mass"]) == pytest.approx(0.3)
     assert str(back.extras["object_kind"]) == "cylinder"
-    assert back.object_pose.shape == (60, 7)
+    assert back.object_pose.shape == (180, 7)
 
 
 def test_static_hold_balances_weight(power_demo):
@@ -57,17 +57,21 @@ def test_static_hold_balances_weight(power_demo):
 
 
 def test_forces_obey_newton_during_lift(power_demo):
-    """While lifting, Σf + m·g equals m·a from finite differences of the object path."""
+    """While the hand carries the object (lift, hold, place), Σf + m·g = m·a (finite differences)."""
     m = float(power_demo.extras["object_mass"])
     dt = 1.0 / power_demo.fps
     z = power_demo.object_pose[:, :3]
     acc = np.zeros_like(z)
     acc[1:-1] = (z[2:] - 2 * z[1:-1] + z[:-2]) / dt**2
     supported = np.asarray(power_demo.extras["object_supported"]).astype(bool)
-    held = np.flatnonzero(~supported)[1:-1]
+    phase = np.asarray(power_demo.extras["phase"])
+    same = np.zeros_like(supported)
+    same[1:-1] = (phase[:-2] == phase[1:-1]) & (phase[2:] == phase[1:-1])  # FD stencil inside one phase
+    held = np.flatnonzero(~supported & same)
+    assert np.abs(acc[held]).max() > 1.0  # the check sees real accelerations
     for t in held:
         force, _ = _wrench_on_object(power_demo, t)
-        assert np.linalg.norm(force + m * GRAVITY - m * acc[t]) < 0.05 * m * 9.81 + 0.05 * m * np.linalg.norm(acc[t])
+        assert np.linalg.norm(force + m * GRAVITY - m * acc[t]) < 0.02 * m * 9.81 + 0.03 * m * np.linalg.norm(acc[t])
 
 
 def test_forces_inside_friction_cones(power_demo):
@@ -94,9 +98,10 @@ def test_contacts_on_hand_and_object_surfaces(power_demo):
         assert np.all(np.abs(spec.obj.sdf(local)) < 3e-3)
 
 
-def test_approach_has_no_contacts(power_demo):
-    """The first frames (approach) have no contacts; the hold has contacts on ≥3 fingers and the palm."""
-    assert power_demo.contact_frame.min() > 5
+def test_approach_and_release_have_no_contacts(power_demo):
+    """Approach and the end of the release have no contacts; the hold has contacts on ≥4 labels."""
+    assert power_demo.contact_frame.min() > 20
+    assert power_demo.contact_frame.max() < power_demo.num_frames - 5
     t = _held_static_frames(power_demo)[-1]
     vid = np.asarray(power_demo.extras["contact_vertex"])[power_demo.contact_frame == t]
     assert len(set(power_demo.vertex_finger[vid].tolist())) >= 4
@@ -104,11 +109,12 @@ def test_approach_has_no_contacts(power_demo):
 
 def test_make_demo_is_deterministic(power_demo):
     """The same seed gives identical arrays; another seed changes the approach only."""
-    again = make_demo("power_grasp_cylinder", hand="small", fps=30.0, duration=2.0, seed=0)
+    again = make_demo("power_grasp_cylinder", hand="small", fps=60.0, duration=3.0, seed=0)
     assert np.array_equal(again.hand_vertices, power_demo.hand_vertices)
     assert np.array_equal(again.contact_force, power_demo.contact_force)
-    other = make_demo("power_grasp_cylinder", hand="small", fps=30.0, duration=2.0, seed=1)
-    assert not np.array_equal(other.hand_vertices[0], power_demo.hand_vertices[0])
+    other = make_demo("power_grasp_cylinder", hand="small", fps=30.0, duration=3.0, seed=1)
+    first = make_demo("power_grasp_cylinder", hand="small", fps=30.0, duration=3.0, seed=0)
+    assert not np.array_equal(other.hand_vertices[0], first.hand_vertices[0])
 
 
 def test_bad_arguments():
@@ -146,3 +152,19 @@ def test_solver_forces_in_cone_on_random_problems(rng):
         fn = -np.einsum("ij,ij->i", f, nrm)
         ft = np.linalg.norm(f + fn[:, None] * nrm, axis=1)
         assert np.all(fn >= 0.2 - 1e-9) and np.all(ft <= 0.8 * fn + 1e-9)
+
+
+@pytest.mark.slow
+def test_jittered_hands_make_balanced_demos():
+    """Seeded, jittered and rescaled hands give balanced holds for every task."""
+    from softact.synth import HandShapeConfig, make_hand
+    from softact.synth.tasks import TASKS
+
+    for seed in range(3):
+        hand = make_hand(HandShapeConfig(num_vertices=800, jitter=0.04, seed=seed, scale=0.9 + 0.1 * seed))
+        for task in TASKS:
+            demo = make_demo(task, hand=hand, fps=30.0, duration=2.0)
+            m = float(demo.extras["object_mass"])
+            for t in _held_static_frames(demo):
+                force, _ = _wrench_on_object(demo, t)
+                assert np.linalg.norm(force + m * GRAVITY) < 0.02 * m * 9.81
