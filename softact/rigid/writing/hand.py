@@ -48,8 +48,10 @@ class HandConfig:
     """Lower limits of (MPP, DIP), rad (same for every finger)."""
     q_upper: tuple[float, float] = (1.2, 0.8)
     """Upper limits of (MPP, DIP), rad."""
-    v_max: float = 1.0
-    """Maximum joint target velocity, rad/s (action ±1 moves the target by ``v_max·dt``)."""
+    v_max: float = 0.25
+    """Maximum joint target velocity, rad/s (action ±1 moves the target by ``v_max·dt``). The paper
+    gives no value; at 1 rad/s random exploration ejected the pen within ~9 policy steps (the
+    pads' PD stiffness is ~10 kN/m), at 0.25 rad/s typical episodes last tens of steps."""
     kp: tuple[float, float, float, float, float, float] = (26.27, 24.27, 49.32, 25.25, 49.92, 24.51)
     """PD position gains per joint (F0_MPP, F0_DIP, F1_MPP, F1_DIP, F2_MPP, F2_DIP), N·m/rad (Table C2)."""
     kd: tuple[float, float, float, float, float, float] = (2.37, 2.00, 3.96, 2.00, 3.59, 1.87)

@@ -29,6 +29,9 @@ from softact.rigid.writing.joints import pd_joint_step
 from softact.rigid.writing.tactile import TactileConfig, TaxelSensors, capsule_penetration, taxel_layout
 
 GRAVITY = 9.81
+_PARAM_FIELDS = ("mass", "radius", "grasp_offset", "tip_height", "mu_static", "mu_sliding", "mu_tip")
+_STATE_FIELDS = ("wrist", "wrist_vel", "q", "qd", "q_target", "pen_c", "pen_R", "pen_v", "pen_w", "time")
+_TRUTH_FIELDS = ("pen_axis", "tip", "tip_force", "pen_centre", "finger_force", "finger_normal", "finger_point")
 
 
 
@@ -98,7 +101,8 @@ class SimConfig:
     def __post_init__(self) -> None:
         for n in ("dt", "pen_length", "tip_radius", "nominal_grasp_length", "plane_stiffness", "friction_stiffness", "axial_inertia_factor"):
             require(getattr(self, n) > 0, n, f"must be > 0, got {getattr(self, n)}")
-        for n in ("cone_length", "initial_penetration", "squeeze", "settle_time", "plane_damping", "friction_damping"):
+        require(self.settle_time >= self.dt, "settle_time", f"must be at least one physics step ({self.dt} s), got {self.settle_time}")
+        for n in ("cone_length", "initial_penetration", "squeeze", "plane_damping", "friction_damping"):
             require(getattr(self, n) >= 0, n, f"must be >= 0, got {getattr(self, n)}")
         require(self.nominal_grasp_length > self.cone_length + 0.01, "nominal_grasp_length", "must exceed cone_length + 10 mm (pads need room above the tip cone)")
 
@@ -218,6 +222,9 @@ class WritingSim:
 
     def __init__(self, num_envs: int, hand: HandConfig, tactile: TactileConfig, sim: SimConfig, randomisation: RandomisationConfig) -> None:
         require(num_envs >= 1, "num_envs", f"must be >= 1, got {num_envs}")
+        self._setup(num_envs, hand, tactile, sim, randomisation, PenParams.sample(np.random.default_rng(0), num_envs, randomisation))
+
+    def _setup(self, num_envs: int, hand: HandConfig, tactile: TactileConfig, sim: SimConfig, randomisation: RandomisationConfig, params: PenParams) -> None:
         self.E = num_envs
         self.hand, self.tac, self.cfg, self.dr = hand, tactile, sim, randomisation
         self.taxel_local, self.taxel_normal_local = taxel_layout(tactile)
@@ -226,12 +233,12 @@ class WritingSim:
         self.kd = np.asarray(hand.kd, float).reshape(3, 2)
         self.sensors = TaxelSensors(tactile, (num_envs, 3, tactile.num_taxels), sim.dt)
         self.readings = np.zeros((num_envs, 3, tactile.num_taxels))
-        self.params = PenParams.sample(np.random.default_rng(0), num_envs, randomisation)
-        self.state = self._initial_state(np.ones(num_envs, bool), None)
+        self.params = params
+        self.state = self._initial_state()
         self.truth: GroundTruth | None = None
 
     # ----------------------------------------------------------------- reset
-    def _initial_state(self, mask: np.ndarray, old: SimState | None) -> SimState:
+    def _initial_state(self) -> SimState:
         E, cfg, p = self.E, self.cfg, self.params
         rt = self.tac.taxel_radius
         q0 = np.zeros((E, 3, 2))
@@ -249,41 +256,43 @@ class WritingSim:
             wrist[e] = [0.0, 0.0, grasp_z + drop]
             pen_c[e] = [0.0, 0.0, tip_z + cfg.pen_length / 2]
         R = np.tile(np.diag([1.0, -1.0, -1.0]), (E, 1, 1))  # pen axis (local z) points down: p_obj = [0, 0, -1]
-        new = SimState(
+        return SimState(
             wrist=wrist, wrist_vel=np.zeros((E, 3)), q=q0, qd=np.zeros((E, 3, 2)), q_target=qt, pen_c=pen_c, pen_R=R,
             pen_v=np.zeros((E, 3)), pen_w=np.zeros((E, 3)),
             fingers=_Anchor(np.zeros((E, 3), bool), np.zeros((E, 3, 3)), np.zeros((E, 3, 3))),
             tip=_Anchor(np.zeros(E, bool), np.zeros((E, 3)), np.zeros((E, 3))), time=np.zeros(E),
         )
-        if old is None:
-            return new
-        for name in ("wrist", "wrist_vel", "q", "qd", "q_target", "pen_c", "pen_R", "pen_v", "pen_w", "time"):
-            arr = getattr(old, name)
-            arr[mask] = getattr(new, name)[mask]
-        for anc in ("fingers", "tip"):
-            o, n = getattr(old, anc), getattr(new, anc)
-            for f in ("active", "pen_local", "other_local"):
-                getattr(o, f)[mask] = getattr(n, f)[mask]
-        return old
 
     def reset(self, rng: np.random.Generator, mask: np.ndarray | None = None) -> None:
         """Re-draw parameters and reset the environments where ``mask`` (``(E,)`` bool) is true, then settle.
 
-        The settle phase runs ``settle_time`` with the wrist still and the fingers at their
-        squeeze targets, but only for the reset environments (others are not advanced).
+        The settle phase (``settle_time`` with the wrist still and the fingers at their squeeze
+        targets) runs in a scratch simulator holding only the reset environments, so its cost
+        scales with their number; the others are not advanced.
         """
         mask = np.ones(self.E, bool) if mask is None else np.asarray(mask, bool)
-        if not mask.any():
+        idx = np.flatnonzero(mask)
+        if idx.size == 0:
             return
-        fresh = PenParams.sample(rng, self.E, self.dr)
-        for f in ("mass", "radius", "grasp_offset", "tip_height", "mu_static", "mu_sliding", "mu_tip"):
-            getattr(self.params, f)[mask] = getattr(fresh, f)[mask]
-        self.state = self._initial_state(mask, self.state)
-        self.sensors.reset(mask)
-        self.readings[mask] = 0.0
-        steps = int(round(self.cfg.settle_time / self.cfg.dt))
-        for _ in range(steps):
-            self._substep(mask)
+        fresh = PenParams.sample(rng, idx.size, self.dr)
+        sub = WritingSim.__new__(WritingSim)
+        sub._setup(idx.size, self.hand, self.tac, self.cfg, self.dr, fresh)
+        for _ in range(int(round(self.cfg.settle_time / self.cfg.dt))):
+            sub._substep()
+        for f in _PARAM_FIELDS:
+            getattr(self.params, f)[idx] = getattr(fresh, f)
+        for name in _STATE_FIELDS:
+            getattr(self.state, name)[idx] = getattr(sub.state, name)
+        for anc in ("fingers", "tip"):
+            for f in ("active", "pen_local", "other_local"):
+                getattr(getattr(self.state, anc), f)[idx] = getattr(getattr(sub.state, anc), f)
+        self.sensors.state[idx] = sub.sensors.state
+        self.readings[idx] = sub.readings
+        assert sub.truth is not None
+        if self.truth is None:
+            self.truth = GroundTruth(**{f: np.zeros((self.E, *getattr(sub.truth, f).shape[1:])) for f in _TRUTH_FIELDS})
+        for f in _TRUTH_FIELDS:
+            getattr(self.truth, f)[idx] = getattr(sub.truth, f)
 
     # ------------------------------------------------------------- commands
     def set_targets(self, q_target: np.ndarray) -> None:
@@ -297,7 +306,7 @@ class WritingSim:
     def advance(self, duration: float) -> None:
         """Simulate ``duration`` seconds (rounded to whole physics steps) for every environment."""
         for _ in range(max(1, int(round(duration / self.cfg.dt)))):
-            self._substep(None)
+            self._substep()
 
     # -------------------------------------------------------------- queries
     def pose(self) -> HandPose:
@@ -322,13 +331,10 @@ class WritingSim:
         return self.state.pen_R[:, :, 2]
 
     # ---------------------------------------------------------------- physics
-    def _substep(self, mask: np.ndarray | None) -> None:
+    def _substep(self) -> None:
         s, cfg, tac, p = self.state, self.cfg, self.tac, self.params
         dt = cfg.dt
         E = self.E
-        saved = None
-        if mask is not None:
-            saved = [a.copy() for a in (s.fingers.active, s.fingers.pen_local, s.fingers.other_local, s.tip.active, s.tip.pen_local, s.tip.other_local, self.sensors.state)]
         pose = self.pose()
         X, Nt = self.taxel_world(pose)  # (E,3,T,3)
         axis = s.pen_R[:, :, 2]
@@ -337,7 +343,7 @@ class WritingSim:
         seg_b = s.pen_c + (half - cfg.cone_length) * axis
         Xf = X.reshape(E, -1, 3)
         depth, direc = capsule_penetration(Xf, seg_a, seg_b, p.radius, tac.taxel_radius)
-        wrist_vel = s.wrist_vel if mask is None else np.where(mask[:, None], 0.0, s.wrist_vel)
+        wrist_vel = s.wrist_vel
         # Only taxels in contact take part; per-env and per-pad sums are one-hot matrix products.
         T = tac.num_taxels
         ei, ki = np.nonzero(depth > 0)
@@ -463,9 +469,6 @@ class WritingSim:
         rhs = dt * (wrench - dt * (Kg @ u[..., None])[..., 0])
         du = np.linalg.solve(A, rhs[..., None])[..., 0]
         unew = u + du
-        if mask is not None:
-            keep = ~mask
-            unew[keep] = u[keep]
         # Finger joints: PD implicit, contact torque explicit.
         tau = joint_torques(pose, fvec - ft, pad_moment - cross(pf, ft))
         qn, qdn = pd_joint_step(s.q, s.qd, s.q_target, self.kp, self.kd, self.hand.joint_inertia, dt, tau)
@@ -474,22 +477,14 @@ class WritingSim:
         qn = np.clip(qn, lo, hi)
         qdn = np.where(at_lim, 0.0, qdn)
         readings = self.sensors.step(sensor_in)
-        if mask is not None and saved is not None:
-            keep = ~mask
-            qn[keep], qdn[keep] = s.q[keep], s.qd[keep]
-            for arr, old in zip((s.fingers.active, s.fingers.pen_local, s.fingers.other_local, s.tip.active, s.tip.pen_local, s.tip.other_local, self.sensors.state), saved):
-                arr[keep] = old[keep]
         # Commit.
-        active_env = np.ones(E, bool) if mask is None else mask
-        s.pen_v = np.where(active_env[:, None], unew[:, :3], s.pen_v)
-        s.pen_w = np.where(active_env[:, None], unew[:, 3:], s.pen_w)
-        s.pen_c = np.where(active_env[:, None], s.pen_c + dt * s.pen_v, s.pen_c)
-        rot = _orthonormalise(_rodrigues(dt * s.pen_w) @ s.pen_R)
-        s.pen_R = np.where(active_env[:, None, None], rot, s.pen_R)
+        s.pen_v, s.pen_w = unew[:, :3], unew[:, 3:]
+        s.pen_c = s.pen_c + dt * s.pen_v
+        s.pen_R = _orthonormalise(_rodrigues(dt * s.pen_w) @ s.pen_R)
         s.q, s.qd = qn, qdn
         s.wrist = s.wrist + dt * wrist_vel
-        s.time = s.time + dt * active_env
-        self.readings = np.where(active_env[:, None, None], readings, self.readings)
+        s.time = s.time + dt
+        self.readings = readings
         self.truth = GroundTruth(
             pen_axis=s.pen_R[:, :, 2].copy(), tip=tip_pt, tip_force=ftip_n, pen_centre=s.pen_c.copy(),
             finger_force=-fvec + ft, finger_normal=nmag, finger_point=centroid,

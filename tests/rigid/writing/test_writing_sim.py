@@ -17,10 +17,12 @@ def _sim(n: int, dr: RandomisationConfig | None = None, settle: float = 0.1) -> 
 
 def test_free_fall_matches_semi_implicit_euler() -> None:
     """With the hand moved away and no paper below, the pen falls as z_n = z_0 − g·dt²·n(n+1)/2."""
-    sim = _sim(1, settle=0.0)
+    sim = _sim(1, settle=0.002)
     sim.reset(np.random.default_rng(0))
     sim.state.wrist[:, 0] += 1.0  # hand 1 m away: no contacts
     sim.state.pen_c[:, 2] += 1.0  # paper far below
+    sim.state.pen_v[:] = 0.0
+    sim.state.pen_w[:] = 0.0
     z0 = sim.state.pen_c[0, 2]
     n = 50
     sim.advance(n * sim.cfg.dt)
