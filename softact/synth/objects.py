@@ -78,7 +78,7 @@ def make_object(kind: str, **params: float) -> RigidObject:
 
     Args:
         kind: One of ``"cylinder"`` (radius, height, mass), ``"sphere"`` (radius, mass),
-            ``"box"`` (size, mass; a cube with 3 mm rounded edges), ``"bulb"`` (globe_radius,
+            ``"box"`` (size, mass; a sharp-edged cube), ``"bulb"`` (globe_radius,
             base_radius, base_height, mass; a sphere on a short coaxial cylinder, base down).
 
     Raises:
@@ -98,7 +98,7 @@ def make_object(kind: str, **params: float) -> RigidObject:
     if kind == "box":
         a = params["size"]
         half = np.full(3, a / 2)
-        return RigidObject(kind, {"half_extents": half.tolist(), "rounding": 0.003}, m, np.eye(3) * m * a * a / 6, a / 2)
+        return RigidObject(kind, {"half_extents": half.tolist(), "rounding": 0.0}, m, np.eye(3) * m * a * a / 6, a / 2)
     if kind == "bulb":
         rg, rb, hb = params["globe_radius"], params["base_radius"], params["base_height"]
         # Uniform density; z of the globe centre and base centre chosen so the COM is the origin.
