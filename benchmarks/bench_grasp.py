@@ -3,7 +3,8 @@
 Rows: ReliableGMR.predict per query (plain GMR and with projection) against the ``gmr`` package's
 ``GMM.condition`` + mean on the same model (baseline); the force-closure LP against Ferrari–Canny
 (qhull); one simulator control period (10 ms of physics) and one recorded second of a model-run
-trial.
+trial; the Newton backend's control period with and without Warp graph capture (ratios against
+the NumPy simulator's period).
 
 Run: ``python benchmarks/bench_grasp.py [--repeats 7]``.
 """
@@ -71,6 +72,20 @@ def main() -> None:
     sim.reset(lab.obj, lab.theta_squeeze, lab.x0, rng)
     t_step = _median_time(lambda: sim.step(np.zeros(7)), args.repeats, 50)
     rows.append((f"PenaltyGraspSim.step ({sim.config.control_dt * 1e3:.0f} ms of physics, baseline)", t_step, 1.0))
+    try:
+        import warp as wp
+
+        wp.config.quiet = True
+        from softact.rigid.grasp.newton_sim import NewtonGraspSim
+
+        for graph in (False, True):
+            nsim = NewtonGraspSim(cfg.sim, lab.hand, graph_capture=graph)
+            nsim.reset(lab.obj, lab.theta_squeeze, lab.x0, rng)
+            nsim.step(np.zeros(7))  # capture / warm-up
+            t = _median_time(lambda: nsim.step(np.zeros(7)), args.repeats, 10 if not graph else 50)
+            rows.append((f"NewtonGraspSim.step, Featherstone, graph={graph}", t, t / t_step))
+    except ImportError as exc:  # pragma: no cover - newton is a core dependency
+        print(f"newton unavailable: {exc}")
     t_trial = _median_time(lambda: lab._run(ModelPolicy(model, sigma_floor=np.deg2rad(5.0)), NoTeacher(), 1.0, pre_grasp=False), max(3, args.repeats // 2), 1)
     rows.append(("model-run trial, per simulated second", t_trial, t_trial / (t_step * 100)))
     print(f"device: CPU ({platform.processor() or platform.machine()}), numpy {np.__version__}")

@@ -48,9 +48,16 @@ class NewtonGraspSim:
         hand: Hand kinematics; default geometry if None.
         armature: Rotor inertia added to every hand joint, kg·m².
         device: Warp device (``"cpu"`` or ``"cuda"``).
+        friction_damping: Newton's ``kf`` (N·s/m): friction is viscous up to the Coulomb bound
+            ``μ f_n`` in Newton's penalty model, so a held object creeps under a steady load.
+        graph_capture: Record one control period (collisions and substeps) as a Warp graph and
+            replay it (``wp.ScopedCapture``), which removes the per-launch Python overhead.
     """
 
-    def __init__(self, config: SimConfig | None = None, hand: ThreeDigitHand | None = None, *, armature: float = 2e-4, device: str = "cpu") -> None:
+    def __init__(
+        self, config: SimConfig | None = None, hand: ThreeDigitHand | None = None, *, armature: float = 2e-4,
+        device: str = "cpu", graph_capture: bool = True, friction_damping: float = 100.0,
+    ) -> None:
         self.config = config or SimConfig()
         self.hand = hand or ThreeDigitHand()
         self.control_dt = self.config.control_dt
@@ -61,6 +68,9 @@ class NewtonGraspSim:
         self._w0 = float(np.exp(self.config.taxel_kernel * (self.normals @ axis - 1.0)).sum())
         self._substeps = int(round(self.config.control_dt / self.config.dt))
         self._built_for: str | None = None
+        self._use_graph = graph_capture
+        self.friction_damping = friction_damping
+        self._graph = None
 
     # ------------------------------------------------------------------ model
     def _build(self, obj: GraspObject, object_pos: np.ndarray) -> None:
@@ -71,7 +81,7 @@ class NewtonGraspSim:
         hc = self.hand.config
         l1, l2 = hc.link_lengths
         b = newton.ModelBuilder(gravity=tuple(float(g) for g in c.gravity))
-        shape_cfg = newton.ModelBuilder.ShapeConfig(density=0.0, ke=c.contact_stiffness, kd=c.contact_damping, kf=c.tangential_damping * 50.0, mu=c.friction)
+        shape_cfg = newton.ModelBuilder.ShapeConfig(density=0.0, ke=c.contact_stiffness, kd=c.contact_damping, kf=self.friction_damping, mu=c.friction)
         link_mass = 0.01
         link_inertia = wp.mat33(np.eye(3) * 2e-6)
 
@@ -119,6 +129,7 @@ class NewtonGraspSim:
         self.contacts = self.pipeline.contacts()
         self.state_0, self.state_1 = self.model.state(), self.model.state()
         self.ctrl = self.model.control()
+        self._graph = None
         self._built_for = obj.name
 
     def reset(self, obj: GraspObject, theta: np.ndarray, object_pos: np.ndarray, rng: np.random.Generator) -> Observation:
@@ -140,6 +151,8 @@ class NewtonGraspSim:
             newton.eval_fk(self.model, st.joint_q, st.joint_qd, st)
         self.x0 = np.asarray(object_pos, dtype=float).copy()
         self.dropped = False
+        self._blown = False
+        self._last_q = q.copy()
         return self._observe(TeacherInput())
 
     def step(self, u: np.ndarray, teacher: TeacherInput | None = None) -> Observation:
@@ -154,15 +167,41 @@ class NewtonGraspSim:
         f[7:10] = t_in.object_force
         f[10:13] = t_in.object_torque
         self.ctrl.joint_f.assign(f)
+        if self._use_graph:
+            import warp as wp
+
+            if self._graph is None:
+                with wp.ScopedCapture(device=self.model.device) as capture:
+                    self._period()
+                self._graph = capture.graph
+            wp.capture_launch(self._graph)
+        else:
+            self._period()
+        q = self.state_0.joint_q.numpy()
+        if not np.all(np.isfinite(q)):
+            # A blown-up step (the object thrown out of the grasp): report it as dropped, hand and
+            # object frozen at the last finite state.
+            self.dropped = True
+            self.state_0.joint_q.assign(self._last_q)
+            self.state_0.joint_qd.assign(np.zeros(self.model.joint_dof_count))
+            self.state_1.assign(self.state_0)
+            self._blown = True
+        else:
+            self._last_q = q.copy()
+            if np.linalg.norm(q[7:10] - self.x0) > c.drop_distance:
+                self.dropped = True
+        return self._observe(t_in)
+
+    def _period(self) -> None:
+        """One control period of substeps; the result always ends in the same ``state_0`` buffer."""
         for _ in range(self._substeps):
             self.pipeline.collide(self.state_0, self.contacts)
             self.state_0.clear_forces()
-            self.solver.step(self.state_0, self.state_1, self.ctrl, self.contacts, c.dt)
+            self.solver.step(self.state_0, self.state_1, self.ctrl, self.contacts, self.config.dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
-        x = self.state_0.joint_q.numpy()[7:10]
-        if np.linalg.norm(x - self.x0) > c.drop_distance or not np.all(np.isfinite(x)):
-            self.dropped = True
-        return self._observe(t_in)
+        if self._substeps % 2 == 1:
+            self.state_1.assign(self.state_0)
+            self.state_0, self.state_1 = self.state_1, self.state_0
 
     def _observe(self, t_in: TeacherInput) -> Observation:
         c = self.config
@@ -174,7 +213,7 @@ class NewtonGraspSim:
         sdf, n_local = self.obj.closest((pos - x) @ rot)
         n = n_local @ rot.T
         pen = self.hand.config.tip_radius - sdf
-        fn = np.where(pen > 0, c.contact_stiffness * pen, 0.0)
+        fn = np.where((pen > 0) & ~self._blown, c.contact_stiffness * pen, 0.0)
         cdir = np.einsum("jkl,jk->jl", frames, -n)
         k = c.taxel_kernel
         resp = np.exp(k * (cdir @ self.normals.T - 1.0)) / self._w0
