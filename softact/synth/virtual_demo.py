@@ -14,6 +14,7 @@ the socket's resisting torque.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 from dataclasses import dataclass
@@ -267,8 +268,9 @@ def make_demo(
         A validated-ready :class:`~softact.demo.Demo` (float32 large arrays) with extras
         ``object_mass`` (kg), ``object_kind``, ``object_inertia`` (kg·m²), ``contact_normal``
         (object outward normals), ``contact_vertex`` (hand vertex index of each contact),
-        ``phase`` (index into ``phase_names`` per frame), ``phase_names`` and ``object_supported``
-        (1 where a table or socket carries the object).
+        ``phase`` (index into ``phase_names`` per frame), ``phase_names``, ``object_supported``
+        (1 where a table or socket carries the object), ``seed`` and ``synth_config`` (JSON of the
+        task, hand config, object, friction, squeeze force, grasp point and contact angles).
 
     Raises:
         InputError: Unknown task, bad fps/duration, or an unreadable hand file.
@@ -370,5 +372,11 @@ def make_demo(
             "phase_names": np.array(",".join(PHASES)),
             "object_supported": supported.astype(np.int8),
             "seed": np.array(int(seed)),
+            "synth_config": np.array(json.dumps({
+                "generator": "softact.synth.make_demo", "task": task, "fps": float(fps), "duration": float(duration),
+                "seed": int(seed), "hand": template.config, "object": {"kind": obj.kind, "mass": obj.mass, **obj.params},
+                "friction": spec.friction, "min_normal_force": spec.min_normal_force,
+                "grasp_point": grasp_point.tolist(), "contact_angles_deg": np.rad2deg(angles_contact).round(3).tolist(),
+            }, sort_keys=True, default=float)),
         },
     )
