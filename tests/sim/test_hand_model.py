@@ -28,15 +28,21 @@ def test_bare_spine_jacobian_matches_analytic(rng) -> None:
 
 
 def test_soft_body_reduces_bend() -> None:
-    """The soft body shrinks the bend for the same torque; the bend goes the commanded way; rest is straight."""
+    """The soft body shrinks the bend; bends go the commanded way, grow with torque; rest is straight."""
     cfg = HandSimConfig(num_fingers=1, gravity=(0.0, 0.0, 0.0), finger=FingerConfig(cell=0.008))
     hand = SimSoftHand(cfg, device="cpu", settle_tol=1e-6)
     qs = QuasiStaticSpineHand(SpineHandConfig(num_fingers=1))
-    tau = np.zeros((1, 14))
-    tau[0, 0::2] = 0.01
-    tips = hand.fingertip_positions(np.stack([np.zeros_like(tau), tau]))
-    bend_sim = np.linalg.norm(tips[1] - tips[0])
-    bend_qs = np.linalg.norm(qs.fingertip_positions(tau) - qs.fingertip_positions(0 * tau))
-    assert 0.3 < bend_sim / bend_qs < 0.98
-    assert tips[1, 0, 0] < tips[0, 0, 0] - 1e-3  # +τx curls finger 0 (at +x) toward the hand axis
-    np.testing.assert_allclose(tips[0], qs.fingertip_positions(0 * tau), atol=2e-4)
+    tau = np.zeros((4, 1, 14))
+    tau[1, 0, 0::2] = 0.005
+    tau[2, 0, 0::2] = 0.01
+    tau[3, 0, 1::2] = 0.01
+    tips = hand.fingertip_positions(tau)
+    disp = tips[:, 0] - tips[0, 0]
+    frame = hand.finger_frames[0]  # columns: x flexion axis, y radial, z finger axis
+    local = disp @ frame
+    # +τx curls toward the hand axis (−y local), +τy bends toward +x local; magnitude grows with torque.
+    assert local[1, 1] < -1e-3 and local[2, 1] < 1.5 * local[1, 1]
+    assert local[3, 0] > 5e-3 and abs(local[3, 1]) < 0.1 * local[3, 0]
+    bend_qs = np.linalg.norm(qs.fingertip_positions(tau[2]) - qs.fingertip_positions(tau[0]))
+    assert 0.3 < np.linalg.norm(disp[2]) / bend_qs < 0.98
+    np.testing.assert_allclose(tips[0], qs.fingertip_positions(tau[0]), atol=2e-4)
