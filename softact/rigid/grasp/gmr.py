@@ -24,6 +24,7 @@ import logging
 from collections.abc import Sequence
 
 import numpy as np
+from sklearn.base import BaseEstimator
 
 from softact.errors import InputError
 
@@ -62,8 +63,9 @@ def reliability(s: np.ndarray, s_min: float, s_max: float) -> np.ndarray:
     return np.clip((s - s_min) / (s_max - s_min), 0.0, 1.0)
 
 
-class ReliableGMR:
-    """GMM/GMR over ``[θ, s, φ]`` with reliability-augmented inputs (scikit-learn style).
+class ReliableGMR(BaseEstimator):
+    """GMM/GMR over ``[θ, s, φ]`` with reliability-augmented inputs (a scikit-learn estimator:
+    ``get_params``/``set_params``/``clone`` work; fitted attributes end in ``_``).
 
     Args:
         n_components: Fixed number of Gaussians, or None to choose by BIC over ``k_range``.

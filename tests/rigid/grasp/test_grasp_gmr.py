@@ -144,3 +144,16 @@ def test_bad_shapes_raise() -> None:
     model = ReliableGMR().set_params_from(np.ones(1), np.zeros((1, D)), np.eye(D)[None])
     with pytest.raises(InputError, match="phi"):
         model.predict(np.zeros(4))
+
+
+def test_sklearn_estimator_protocol() -> None:
+    """get_params/clone round-trip the constructor arguments; an unfitted model refuses to predict."""
+    from sklearn.base import clone
+
+    model = ReliableGMR(n_components=2, s_min=1.0, s_max=4.0, beta=1.5)
+    params = model.get_params()
+    assert params["n_components"] == 2 and params["beta"] == 1.5
+    twin = clone(model)
+    assert twin.get_params() == params
+    with pytest.raises(InputError, match="fit"):
+        twin.predict(np.zeros(9))
