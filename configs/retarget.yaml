@@ -29,5 +29,8 @@ stage2:
   epsilon: 1.0e-09
   tracking_iterations: 3
   tracking_gain: 1.0
-  damping: 0.01
+  damping: 0.02
+  max_step: 0.005
+  max_backtracks: 2
+  tolerance: 1.0e-05
   null_space_gain: 0.05

@@ -28,11 +28,19 @@ def build_hand(kind: str, cfg: RetargetConfig) -> SoftHandModel:
     if kind == "quasi-static":
         return QuasiStaticSpineHand(cfg.hand)
     if kind == "sim":
-        try:
-            from softact.sim import SimSoftHand  # noqa: PLC0415 - heavy (warp, newton)
-        except ImportError as exc:
-            raise InputError(f"--hand sim: the Newton simulator backend is not available ({exc})") from exc
-        return SimSoftHand.from_spine_config(cfg.hand)
+        import dataclasses
+
+        from softact.sim.config import FingerConfig, HandSimConfig
+        from softact.sim.hand_model import SimSoftHand
+
+        h = cfg.hand
+        finger = dataclasses.replace(
+            FingerConfig(), num_capsules=h.num_capsules, capsule_length=h.capsule_length, tip_offset=h.tip_offset,
+            joint_stiffness=h.joint_stiffness, torque_limit=h.torque_limit,
+            length=h.num_capsules * h.capsule_length + h.tip_offset,
+        )
+        log.warning("--hand sim: every tracking update settles the FEM hand; expect minutes per second of demo on a CPU")
+        return SimSoftHand(HandSimConfig(num_fingers=h.num_fingers, base_radius=h.base_radius, finger=finger))
     raise InputError(f"--hand: expected 'quasi-static' or 'sim', got {kind!r}")
 
 

@@ -71,8 +71,10 @@ class Stage2Config:
     """Damped-least-squares damping μ of (J Jᵀ + μ² I), m/(N·m)."""
     max_step: float = 0.005
     """Largest fingertip error corrected in one update (the error is clamped to this norm), m."""
-    max_backtracks: int = 3
+    max_backtracks: int = 2
     """Step halvings tried when an update would increase a finger's error."""
+    tolerance: float = 1e-5
+    """Fingertip error below which a finger needs no further update this frame, m."""
     null_space_gain: float = 0.05
     """Pull of redundant torque toward the rest actuation per update, in the null space of J."""
 
@@ -84,6 +86,7 @@ class Stage2Config:
         require(0 < self.tracking_gain <= 1, "stage2.tracking_gain", f"must be in (0, 1], got {self.tracking_gain}")
         require(self.damping > 0, "stage2.damping", f"must be > 0, got {self.damping}")
         require(self.max_step > 0, "stage2.max_step", f"must be > 0 m, got {self.max_step}")
+        require(self.tolerance >= 0, "stage2.tolerance", f"must be >= 0 m, got {self.tolerance}")
         require(self.max_backtracks >= 0, "stage2.max_backtracks", f"must be >= 0, got {self.max_backtracks}")
         require(0 <= self.null_space_gain <= 1, "stage2.null_space_gain", f"must be in [0, 1], got {self.null_space_gain}")
 

@@ -56,8 +56,9 @@ class JacobianTracker:
 
     Each update: ``Δτ = g Jᵀ (J Jᵀ + μ² I)⁻¹ e + k_n (I − J⁺J)(τ_rest − τ)`` with the error ``e``
     clamped to ``max_step``, then clipped to the actuation limits; a finger whose error would
-    grow halves its step (up to ``max_backtracks`` times) and otherwise holds still, so the
-    error never increases within a frame. With the quasi-static hand, one update is one settle of the hand; for a
+    grow halves its step (up to ``max_backtracks`` times) and otherwise holds still for the rest of
+    the frame, so the error never increases within a frame. Updates stop early once every finger
+    is within ``tolerance`` or holding. With the quasi-static hand, one update is one settle of the hand; for a
     dynamic simulator the same law runs once per control tick.
 
     Args:
@@ -77,6 +78,18 @@ class JacobianTracker:
         fast = getattr(hand, "fingertip_positions_and_jacobian", None)
         self._fk_jac = fast if fast is not None else (lambda a: (hand.fingertip_positions(a), hand.fingertip_jacobian(a)))
 
+    def _dls_step(self, jac: np.ndarray, err: np.ndarray, tau: np.ndarray, mu2: float) -> np.ndarray:
+        """``g Jᵀ(JJᵀ + μ²I)⁻¹ e + k_n (I − J⁺J)(τ_rest − τ)`` for every finger, ``(N_f, A)``."""
+        c = self.config
+        jt = np.swapaxes(jac, 1, 2)
+        jjt = jac @ jt + mu2 * self._eye3
+        sol = np.linalg.solve(jjt, np.concatenate([err[..., None], jac], axis=2))  # (N_f, 3, 1 + A)
+        dtau = c.tracking_gain * (jt @ sol[..., :1])[..., 0]
+        if c.null_space_gain > 0:
+            proj = self._eye_a - jt @ sol[..., 1:]
+            dtau += c.null_space_gain * (proj @ (self.rest - tau)[..., None])[..., 0]
+        return dtau
+
     def reset(self, actuation: np.ndarray | None = None) -> None:
         """Restart from ``actuation`` (default: the rest actuation), ``(N_f, A)``."""
         self.actuation = (self.rest if actuation is None else np.asarray(actuation, dtype=float)).copy()
@@ -93,16 +106,21 @@ class JacobianTracker:
         # Fingertips and Jacobian at the current actuation, kept from the previous call.
         tip, jac = self._state if self._state is not None else self._fk_jac(tau)
         mu2 = c.damping**2
+        stalled = np.zeros(tau.shape[0], dtype=bool)
         for _ in range(c.tracking_iterations):
-            err = clamp_norm(target - tip, c.max_step)
-            jt = np.swapaxes(jac, 1, 2)
-            jjt = jac @ jt + mu2 * self._eye3
-            sol = np.linalg.solve(jjt, np.concatenate([err[..., None], jac], axis=2))  # (N_f, 3, 1 + A)
-            dtau = c.tracking_gain * (jt @ sol[..., :1])[..., 0]
-            if c.null_space_gain > 0:
-                proj = self._eye_a - jt @ sol[..., 1:]
-                dtau += c.null_space_gain * (proj @ (self.rest - tau)[..., None])[..., 0]
             old_err = np.linalg.norm(target - tip, axis=1)
+            active = ~stalled & (old_err > c.tolerance)
+            if not np.any(active):
+                break
+            err = clamp_norm(target - tip, c.max_step)
+            dtau = self._dls_step(jac, err, tau, mu2)
+            # Torques saturated at a limit and pushed further by the step cannot help: drop their
+            # Jacobian columns and solve again, so the step is a descent direction at the limits.
+            blocked = ((tau >= self.upper) & (dtau > 0)) | ((tau <= self.lower) & (dtau < 0))
+            if np.any(blocked):
+                dtau = self._dls_step(np.where(blocked[:, None, :], 0.0, jac), err, tau, mu2)
+                dtau[blocked] = 0.0
+            dtau[~active] = 0.0
             for _ in range(c.max_backtracks + 1):
                 new_tau = np.clip(tau + dtau, self.lower, self.upper)
                 new_tip, new_jac = self._fk_jac(new_tau)
@@ -112,9 +130,12 @@ class JacobianTracker:
                 # Backtrack only the fingers whose error grew (the map is strongly nonlinear).
                 dtau[worse] *= 0.5
             else:
-                # Still worse after every halving: keep those fingers where they were.
+                # No step helps (a local minimum, typically at the torque limits): hold those
+                # fingers for the rest of this frame. A finger's tip depends on its own torques only.
                 new_tau[worse] = tau[worse]
-                new_tip, new_jac = self._fk_jac(new_tau)
+                new_tip[worse] = tip[worse]
+                new_jac[worse] = jac[worse]
+                stalled |= worse
             tau, tip, jac = new_tau, new_tip, new_jac
         self.actuation = tau
         self._state = (tip, jac)
