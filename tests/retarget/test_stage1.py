@@ -6,7 +6,6 @@ import networkx as nx
 import numpy as np
 
 from softact.geometry import mesh_edges
-from softact.hands import QuasiStaticSpineHand
 from softact.retarget.stage1 import align_and_match, finger_loads, heat_values
 from softact.retarget.surface import HandSurface, labels_from_bones
 from tests.meshes import tiny_demo
