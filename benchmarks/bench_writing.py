@@ -56,14 +56,14 @@ def main() -> None:
     print(f"device: CPU {_cpu_name()} ({torch.get_num_threads()} torch thread); numpy {np.__version__}, torch {torch.__version__}")
     print(f"{'case':44s} {'median s':>10s} {'per transition ms':>18s} {'transitions/s':>14s} {'ratio':>7s}")
     rng = np.random.default_rng(0)
-    base_rate = None
+    base_rate: float | None = None
     for E in (1, 4, 12):
         env = WritingVecEnv(WritingEnvConfig(num_envs=E))
         env.reset(seed=0)
 
         def run(env: WritingVecEnv = env, E: int = E) -> None:
             for _ in range(args.steps):
-                env.step(rng.uniform(-1, 1, (E, ACT_DIM)))
+                env.step(np.zeros((E, ACT_DIM)))  # hold action: steady stepping, no resets
 
         t = _median(run, args.repeats)
         rate = E * args.steps / t
@@ -77,6 +77,10 @@ def main() -> None:
     print(f"{'physics substep (12 scenes, 384 taxels each)':44s} {t:10.5f} {1000 * t / 12:18.3f} {'':>14s} {'':>7s}")
     t = _median(lambda: env._sense(None), args.repeats * 4)
     print(f"{'tactile processing + estimator (12 scenes)':44s} {t:10.5f} {1000 * t / 12:18.3f} {'':>14s} {'':>7s}")
+    one = np.zeros(12, bool)
+    one[0] = True
+    t = _median(lambda: env.sim.reset(rng, one), args.repeats)
+    print(f"{'reset + 0.5 s settle of 1 of 12 scenes':44s} {t:10.4f} {'':>18s} {'':>14s} {'':>7s}")
 
     agent = Agent(OBS_DIM, ACT_DIM, hidden=256)
     opt = torch.optim.Adam(agent.parameters(), lr=3e-4)

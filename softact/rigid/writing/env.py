@@ -210,8 +210,9 @@ class WritingVecEnv:
 
         Returns:
             ``(obs (E, 29), reward (E,), terminated (E,), truncated (E,), info)``; ``info`` holds
-            ``terms`` (reward terms), ``final_obs`` (``(E, 29)``, valid where an episode ended)
-            and ``record`` (a :class:`StepRecord` of this step before any reset).
+            ``terms`` (reward terms), ``drop_penalty`` (``(E,)``, the unplayed steps charged
+            to a dropped pen, included in ``reward``), ``final_obs`` (``(E, 29)``, valid where an
+            episode ended) and ``record`` (a :class:`StepRecord` of this step before any reset).
         """
         cfg, sim = self.cfg, self.sim
         E = self.num_envs
@@ -248,11 +249,17 @@ class WritingVecEnv:
         bad = ~np.isfinite(s.pen_c).all(-1) | ~np.isfinite(reward)
         terminated = (self.no_contact >= cfg.drop_steps) | far | bad
         truncated = (self.t >= cfg.episode_steps) & ~terminated
-        reward = np.where(np.isfinite(reward), reward, -1.0)
+        # Every step's reward is negative (even perfect tracking scores −0.954 + 0.5), so ending
+        # early would pay. A dropped pen is therefore charged the steps it leaves unplayed at the
+        # reward of the dropped state (r_con = −0.5, no tip force, the current position terms).
+        absorbing = terms["pos"] + terms["height"] + terms["time"] - 0.5 + 0.08 * -cfg.wrist.force_target
+        absorbing = np.where(np.isfinite(absorbing), absorbing, -2.0)
+        drop_penalty = np.where(terminated, absorbing * (cfg.episode_steps - self.t), 0.0)
+        reward = np.where(np.isfinite(reward), reward, -2.0) + drop_penalty
         self.last = StepRecord(tip_true=truth.tip.copy(), tip_force_true=truth.tip_force.copy(), axis_true=truth.pen_axis.copy(), estimate=est,
                                target=tg.copy(), wrist=s.wrist.copy(), frame=frame, terms=terms)
         obs = self._obs()
-        info: dict[str, Any] = {"terms": terms, "record": self.last, "final_obs": obs.copy()}
+        info: dict[str, Any] = {"terms": terms, "drop_penalty": drop_penalty, "record": self.last, "final_obs": obs.copy()}
         done = terminated | truncated
         if bad.any():
             log.warning("resetting %d scene(s) with a non-finite state", int(bad.sum()))

@@ -115,3 +115,21 @@ def test_actions_move_targets_by_vmax_dt_within_limits() -> None:
     for _ in range(3):
         env.step(np.full((1, 6), 50.0))
     assert np.all(env.sim.state.q_target <= cfg.hand.upper + 1e-12)
+
+
+def test_dropped_pen_is_charged_the_unplayed_steps() -> None:
+    """When the pen is lost the episode ends with the remaining steps charged at the dropped-state reward."""
+    cfg = WritingEnvConfig(num_envs=1, episode_steps=40, drop_steps=3, sim=SimConfig(settle_time=0.02))
+    env = WritingVecEnv(cfg)
+    env.reset(seed=0)
+    env.sim.state.wrist[:, 0] += 0.05  # pull the hand away from the pen
+    for t in range(1, 30):
+        _, r, term, trunc, info = env.step(np.zeros((1, 6)))
+        if term[0]:
+            break
+    assert term[0] and not trunc[0]
+    terms = info["terms"]
+    per_step = terms["pos"] + terms["height"] + terms["time"] - 0.5 - 0.08 * cfg.wrist.force_target
+    np.testing.assert_allclose(info["drop_penalty"], per_step * (40 - t), rtol=1e-6)
+    np.testing.assert_allclose(r, total_reward(terms) + info["drop_penalty"], rtol=1e-5)
+    assert info["drop_penalty"][0] < -10
