@@ -73,6 +73,8 @@ class Observation:
         fingertip_vel: ``(W, N_f, 3)``, m/s.
         joint_angles: ``(W, N_f, J, 3)`` D6 coordinates (x bend, y bend, twist) of each spine joint, rad.
         object_pose: ``(W, O, 7)`` position (m) and quaternion (x, y, z, w) of each object.
+        contact_force: ``(W, N_f, 3)`` normal contact force on each finger's FEM nodes from objects
+            and the ground, N (see :meth:`HandSim.contact_forces`).
     """
 
     time: float
@@ -80,6 +82,7 @@ class Observation:
     fingertip_vel: np.ndarray
     joint_angles: np.ndarray
     object_pose: np.ndarray
+    contact_force: np.ndarray
 
 
 def relative_d6_angles(r_parent: np.ndarray, r_child: np.ndarray) -> np.ndarray:
@@ -131,6 +134,9 @@ class HandSim:
         self._obj_bodies = layout.object_bodies[None] + (w * layout.bodies_per_world)[:, None]
         self._fixed = layout.fixed_particles[None] + (w * layout.particles_per_world)[:, None]
         self._finger_particles = layout.finger_particles[None] + (w * layout.particles_per_world)[:, None, None]
+        self._particle_finger = np.full(layout.particles_per_world, -1, dtype=np.int64)
+        for k, idx in enumerate(layout.finger_particles):
+            self._particle_finger[idx] = k
         self._stiffness = fc.joint_stiffness
         self._limit = fc.torque_limit
         self.actuation = np.zeros((num_worlds, config.num_fingers, fc.actuation_dim))
@@ -250,7 +256,50 @@ class HandSim:
         rs = quat_to_matrix(bq[self._spine_bodies][..., 3:])  # (W, N_f, C, 3, 3)
         angles = relative_d6_angles(rs[:, :, :-1], rs[:, :, 1:])
         obj = bq[self._obj_bodies] if self._obj_bodies.size else np.zeros((self.num_worlds, 0, 7))
-        return Observation(self.time, tips, tip_vel, angles, obj)
+        return Observation(self.time, tips, tip_vel, angles, obj, self.contact_forces())
+
+    def contact_forces(self) -> np.ndarray:
+        """Normal contact force on each finger's FEM nodes, ``(W, N_f, 3)``, N, world frame.
+
+        Recomputed from the last step's particle–shape contacts with the solver's own per-contact
+        penalty stiffness ``k`` (VBD ramps it per contact up to the material stiffness):
+        ``f = k · max(0, r + margin − d) · n`` with ``d`` the node's distance along the contact
+        normal ``n``. Friction forces are not included. Spine-vs-object contacts are not counted
+        (the spine sits inside the soft body).
+        """
+        out = np.zeros((self.num_worlds, self.config.num_fingers, 3))
+        c = self.contacts
+        if c.soft_contact_max == 0 or self.model.particle_count == 0:
+            return out
+        n = min(int(c.soft_contact_count.numpy()[0]), c.soft_contact_max)
+        k_all = getattr(self.solver, "body_particle_contact_penalty_k", None)
+        if n == 0 or k_all is None or k_all.shape[0] < n:
+            return out
+        part = c.soft_contact_particle.numpy()[:n]
+        shape = c.soft_contact_shape.numpy()[:n]
+        bpos = c.soft_contact_body_pos.numpy()[:n]
+        normal = c.soft_contact_normal.numpy()[:n]
+        k = k_all.numpy()[:n]
+        body = self.model.shape_body.numpy()[shape]
+        margin = self.model.shape_margin.numpy()[shape]
+        radius = self.model.particle_radius.numpy()[part]
+        bq = self.state_0.body_q.numpy()
+        x = self.state_0.particle_q.numpy()[part]
+        world_pt = bpos.copy()
+        dyn = body >= 0
+        if dyn.any():
+            q = bq[body[dyn]]
+            world_pt[dyn] = q[:, :3] + np.einsum("nab,nb->na", quat_to_matrix(q[:, 3:]), bpos[dyn])
+        dist = np.einsum("ij,ij->i", normal, x - world_pt)
+        pen = np.maximum(0.0, radius + margin - dist)
+        force = (k * pen)[:, None] * normal
+        ppw = self.layout.particles_per_world
+        w = part // ppw
+        local = part % ppw
+        finger = self._particle_finger[local]
+        ok = finger >= 0
+        np.add.at(out, (w[ok], finger[ok]), force[ok])
+        return out
 
     def is_finite(self) -> bool:
         """True when every particle and body coordinate is finite."""

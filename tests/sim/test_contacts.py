@@ -59,3 +59,26 @@ def test_objects_touch_spines_and_ground_but_spines_ignore_particles() -> None:
     n_soft = int(sim.contacts.soft_contact_count.numpy()[0])
     shapes = sim.contacts.soft_contact_shape.numpy()[:n_soft]
     assert n_soft > 0 and set(shapes.tolist()) <= {i for i in range(sim.model.shape_count) if i not in spine_shapes}
+
+
+def test_contact_forces_carry_a_resting_box() -> None:
+    """A box resting on three upright fingertips pushes them down with its weight, shared by all three."""
+    # Tips of the upright (EE at identity) 88 mm fingers are at z = 0.288 m.
+    box = ObjectConfig(kind="box", size=(0.05, 0.05, 0.005), position=(0.0, 0.0, 0.2942), density=500.0)
+    cfg = HandSimConfig(num_fingers=3, ground=False, finger=FingerConfig(cell=0.008), objects=(box,))
+    sim = HandSimBuilder(cfg).finalize(device="cpu")
+    sim.step(100)
+    # The box bobs on the soft tips; over whole bobs its momentum does not change, so the time
+    # average of the contact force equals its weight.
+    forces = []
+    for _ in range(200):
+        sim.step(1)
+        forces.append(sim.contact_forces()[0])
+    obs = sim.observe()
+    weight = 500.0 * 0.1 * 0.1 * 0.01 * 9.81
+    per_finger = np.mean(forces, axis=0)
+    total = per_finger.sum(axis=0)
+    assert abs(obs.object_pose[0, 0, 2] - 0.2942) < 0.003  # still on the fingers
+    assert total[2] == pytest.approx(-weight, rel=0.1)  # the force on the fingers points down
+    assert np.abs(total[:2]).max() < 0.1 * weight
+    assert np.all(per_finger[:, 2] < -0.2 * weight)  # every finger carries part of it
