@@ -10,11 +10,12 @@ the learning loop :class:`GraspLab` / study :class:`Study`.
 from softact.rigid.grasp.controller import BlendedController, ControllerGains, blend_factor, digit_motor_map
 from softact.rigid.grasp.force_closure import ferrari_canny, force_closure_lp, primitive_wrenches
 from softact.rigid.grasp.gmr import ReliableGMR, reliability
+from softact.rigid.grasp.hand import ThreeDigitHand, force_motor_map
 from softact.rigid.grasp.sensing import contact_signature, taxel_normals
 from softact.rigid.grasp.sim import GraspSimulator, PenaltyGraspSim, SimConfig
 
 __all__ = [
     "BlendedController", "ControllerGains", "GraspSimulator", "PenaltyGraspSim", "ReliableGMR", "SimConfig",
     "blend_factor", "contact_signature", "digit_motor_map", "ferrari_canny", "force_closure_lp",
-    "primitive_wrenches", "reliability", "taxel_normals",
+    "force_motor_map", "primitive_wrenches", "reliability", "taxel_normals", "ThreeDigitHand",
 ]

@@ -13,10 +13,10 @@ from typing import Protocol
 
 import numpy as np
 
-from softact.rigid.grasp.controller import BlendedController, ControllerGains, blend_factor, digit_motor_map
+from softact.rigid.grasp.controller import BlendedController, ControllerGains, blend_factor
 from softact.rigid.grasp.force_closure import force_closure_lp
 from softact.rigid.grasp.gmr import ReliableGMR
-from softact.rigid.grasp.hand import DIGIT_OF_JOINT, ThreeDigitHand
+from softact.rigid.grasp.hand import ThreeDigitHand, force_motor_map
 from softact.rigid.grasp.objects import GraspObject
 from softact.rigid.grasp.sensing import contact_signature
 from softact.rigid.grasp.sim import GraspSimulator, Observation, TeacherInput
@@ -287,7 +287,7 @@ def run_episode(
         The recorded :class:`Trace`.
     """
     obs = sim.reset(obj, theta0, object_pos, rng)
-    ctl = BlendedController(gains, digit_motor_map(DIGIT_OF_JOINT, 3), sim.control_dt)
+    ctl = BlendedController(gains, force_motor_map(), sim.control_dt)
     if pre_grasp is not None:
         for _ in range(int(round(pre_grasp[1] / sim.control_dt))):
             obs = sim.step(ctl(pre_grasp[0], np.zeros(3), obs.theta, np.zeros(3), 0.0))

@@ -28,6 +28,24 @@ FLEX_JOINTS = ((1, 2), (3, 4), (5, 6))
 """Indices of (proximal, distal) flexion joints of each digit."""
 
 
+def force_motor_map(include_opposition: bool = False) -> np.ndarray:
+    """``M`` of Eq. 9 for this hand: each fingertip sensor drives its own digit's flexion motors.
+
+    The paper's M also maps the thumb sensor to the opposition motor. On the iCub, opposition
+    swings the thumb toward the fingers, which adds squeeze. On this hand ψ moves the thumb tip
+    tangentially to the grasp, so a force command on it only pushes the object sideways (it yawed
+    the objects and unloaded the middle finger). It is therefore left out unless
+    ``include_opposition``.
+
+    Returns:
+        ``(7, 3)`` 0/1 matrix.
+    """
+    m = (DIGIT_OF_JOINT[:, None] == np.arange(3)[None, :]).astype(float)
+    if not include_opposition:
+        m[0, :] = 0.0
+    return m
+
+
 @dataclass(kw_only=True, frozen=True)
 class HandConfig:
     """Geometry and joint limits of the three-digit hand."""

@@ -34,6 +34,11 @@ def test_motor_map_and_blend() -> None:
     m = digit_motor_map(DIGIT_OF_JOINT, 3)
     np.testing.assert_array_equal(m.sum(axis=0), [3, 2, 2])
     np.testing.assert_array_equal(m.sum(axis=1), np.ones(7))
+    from softact.rigid.grasp.hand import force_motor_map
+
+    np.testing.assert_array_equal(force_motor_map(include_opposition=True), m)
+    np.testing.assert_array_equal(force_motor_map()[0], 0.0)  # opposition gets no force command
+    np.testing.assert_array_equal(force_motor_map()[1:], m[1:])
     cov = np.diag(np.full(7, 0.01))
     assert blend_factor(np.zeros(7), np.zeros(7), cov) == 1.0
     e = np.zeros(7)
