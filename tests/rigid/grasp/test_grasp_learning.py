@@ -1,0 +1,35 @@
+"""Learning-loop mechanics on very short phases (demonstration, correction pollution, replay, reuse)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from softact.rigid.grasp.learning import GraspLab, LearningConfig
+from softact.rigid.grasp.objects import get_object
+
+SHORT = dict(demo_duration=1.0, correction_duration=1.0, eval_duration=1.0, pre_grasp_duration=0.5, k_max=2)
+
+
+def test_teacher_touch_pollutes_correction_pressures() -> None:
+    """The teacher's touch raises the recorded fingertip pressures of the correction phase (same seed)."""
+    means = []
+    for gain in (0.0, 2.0):
+        lab = GraspLab(get_object("box"), LearningConfig(touch_gain=gain, **SHORT), seed=3)
+        model = lab.fit(lab.demonstrate())
+        means.append(lab.correct(model).s.mean())
+    assert means[1] > means[0] + 2.0
+
+
+def test_refine_and_reuse_produce_models_in_data_layout() -> None:
+    """One round gives Ω̃ and Ω with 19-D means; the replay holds the object; a model reused on another object evaluates."""
+    lab = GraspLab(get_object("small_can"), LearningConfig(**SHORT), seed=0)
+    m0 = lab.fit(lab.demonstrate())
+    corrected = lab.correct(m0)
+    replay = lab.self_demonstrate(corrected)
+    assert replay.theta.shape[0] == corrected.theta.shape[0]
+    assert replay.in_contact.all(axis=1).mean() > 0.9 and not replay.dropped.any()
+    tilde, full = lab.refine(m0)
+    assert tilde.means_.shape[1] == full.means_.shape[1] == 19
+    other = GraspLab(get_object("big_can"), LearningConfig(**SHORT), seed=1)
+    metrics = other.evaluate(full)
+    assert 0.0 <= metrics["time_in_fc"] <= 100.0 and np.isfinite(metrics["contact_error"])
