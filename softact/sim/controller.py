@@ -225,7 +225,7 @@ def plot_dataset(displacement: np.ndarray, path: str, max_points: int = 2000, se
     ax.set_ylabel("y (radial) [mm]")
     ax.set_zlabel("z (finger axis) [mm]")
     ax.set_title(f"Fingertip displacement, {len(idx)} of {len(d)} samples")
-    fig.colorbar(sc, ax=ax, shrink=0.6, label="z [mm]")
+    fig.colorbar(sc, ax=ax, shrink=0.6, pad=0.15, label="z [mm]")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120, format="png")
     plt.close(fig)
