@@ -48,7 +48,6 @@ def _load(args: argparse.Namespace):
 
 
 def _eval(args: argparse.Namespace) -> int:
-    import logging
     from pathlib import Path
 
     from softact.config import config_to_dict
@@ -72,8 +71,6 @@ def _eval(args: argparse.Namespace) -> int:
     out = Path(args.out)
     write_json_atomic(out / "config.json", {"study": config_to_dict(cfg), "object": args.object, "model": args.model, "phase": args.phase, "plain": args.plain, "corrupt_finger": args.corrupt_finger, "seed": args.seed})
     write_json_atomic(out / "metrics.json", metrics)
-    for k, v in metrics.items():
-        logging.getLogger("softact.grasp").warning("%s = %.3f", k, v)
     print("\n".join(f"{k:>24s}  {v:.3f}" for k, v in metrics.items()))
     return 0
 
