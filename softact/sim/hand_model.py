@@ -42,6 +42,10 @@ class SimSoftHand:
         settle_tol: Fingertip motion over 20 ms below which a query has settled, m.
         settle_joint_damping: Spine joint damping used while settling, N·m·s/rad.
         fd_step: Finite-difference step of the Jacobian, N·m.
+        warm_start: Start each query from the worlds' previous settled state (same batch size)
+            instead of the rest state; sequential queries with nearby actuations (retargeting a
+            trajectory) then settle in a few tens of ms. The equilibrium of the free finger is
+            unique, so the answer agrees with a cold start within the settling tolerance.
     """
 
     def __init__(
@@ -54,6 +58,7 @@ class SimSoftHand:
         settle_tol: float = 2.0e-6,
         settle_joint_damping: float = 0.002,
         fd_step: float = 2.0e-3,
+        warm_start: bool = True,
     ) -> None:
         cfg = config or HandSimConfig()
         finger = dataclasses.replace(cfg.finger, joint_damping=settle_joint_damping)
@@ -67,6 +72,7 @@ class SimSoftHand:
         self.settle_time = float(settle_time)
         self.settle_tol = float(settle_tol)
         self.fd_step = float(fd_step)
+        self.warm_start = bool(warm_start)
         self._sims: dict[int, object] = {}
         self._base, self._frames = finger_frames(cfg.num_fingers, cfg.base_radius)
         self.last_settle_times: list[float] = []
@@ -132,6 +138,16 @@ class SimSoftHand:
         tau = rng.uniform(lo, hi, size=(n, *lo.shape))
         return np.swapaxes(self.fingertip_positions(tau), 0, 1)
 
+    @classmethod
+    def from_yaml(cls, path: str | None = None, overrides: tuple[str, ...] = (), **kwargs: object) -> "SimSoftHand":
+        """Build from a :class:`HandSimConfig` YAML (e.g. ``configs/sim.yaml``) plus ``key=value`` overrides.
+
+        Keyword arguments go to the constructor (``device``, ``max_worlds``, ...).
+        """
+        from softact.config import load_config
+
+        return cls(load_config(HandSimConfig, path, overrides), **kwargs)  # type: ignore[arg-type]
+
     # -- internals ---------------------------------------------------------------------------
     def _check(self, actuation: np.ndarray) -> np.ndarray:
         a = np.asarray(actuation, dtype=float)
@@ -148,8 +164,12 @@ class SimSoftHand:
         return self._sims[num_worlds]
 
     def _settle(self, tau: np.ndarray) -> np.ndarray:
+        fresh = len(tau) not in self._sims
         sim = self.simulator(len(tau))
-        sim.reset()
+        if self.warm_start and not fresh:
+            sim.zero_velocities()
+        else:
+            sim.reset()
         sim.set_actuation(tau)
         t = sim.settle(max_time=self.settle_time, tol=self.settle_tol, window=0.02, kinetic_damping=True)
         self.last_settle_times.append(t)

@@ -57,7 +57,7 @@ class HandSimBuilder:
         return builder, layout
 
     def finalize(self, device: str | None = None) -> "HandSim":
-        """Colour the graph for VBD, finalize on ``device`` and return the runtime."""
+        """Build (each world graph-coloured for VBD), finalize on ``device`` and return the runtime."""
         builder, layout = self.build()
         model = builder.finalize(device=device)
         return HandSim(self.config, model, layout, self.num_worlds)
@@ -215,7 +215,8 @@ class HandSim:
                     with wp.ScopedCapture(device=self.device) as capture:
                         self._simulate_dt()
                     self._graph = capture.graph
-                    # The capture recorded kernels without running them: run the step once for real.
+                    # Capturing records the kernels without running them (checked against an
+                    # uncaptured run); the launch below performs the first step.
                 wp.capture_launch(self._graph)
             else:
                 self._simulate_dt()

@@ -46,3 +46,16 @@ def test_soft_body_reduces_bend() -> None:
     bend_qs = np.linalg.norm(qs.fingertip_positions(tau[2]) - qs.fingertip_positions(tau[0]))
     assert 0.3 < np.linalg.norm(disp[2]) / bend_qs < 0.98
     np.testing.assert_allclose(tips[0], qs.fingertip_positions(tau[0]), atol=2e-4)
+
+
+def test_warm_start_matches_cold_start(rng) -> None:
+    """A warm-started query settles faster and agrees with a cold start within the settling tolerance."""
+    finger = FingerConfig(soft_body=False, num_capsules=4, length=0.05)
+    cfg = HandSimConfig(num_fingers=1, gravity=(0.0, 0.0, 0.0), finger=finger)
+    warm = SimSoftHand(cfg, device="cpu", settle_tol=1e-6)
+    cold = SimSoftHand(cfg, device="cpu", settle_tol=1e-6, warm_start=False)
+    tau = rng.uniform(-0.03, 0.03, size=(2, 1, 6))
+    warm.fingertip_positions(tau)
+    tau2 = tau + 0.002
+    np.testing.assert_allclose(warm.fingertip_positions(tau2), cold.fingertip_positions(tau2), atol=2e-5)
+    assert warm.last_settle_times[-1] < cold.last_settle_times[-1]
