@@ -169,7 +169,7 @@ class WritingVecEnv:
         pos, nrm = self.sim.taxel_world(pose)
         frame = self.proc.process(self.sim.readings, pos, nrm, mask=mask)
         s = self.sim.state
-        est = self.est.update(frame, pose, s.q, s.qd, s.q_target, mask=mask, tare=tare)
+        est = self.est.update(frame, pose, s.q, s.qd, s.q_target, mask=mask, tare=tare, qdd=s.qdd)
         return frame, est
 
     def _obs(self) -> np.ndarray:

@@ -11,7 +11,7 @@ torques), finger kinematics, the plane height and nominal pen properties. Per st
 2. **Axis point.** ``a`` = mean of the axis points ``y_i``.
 3. **Forces.** Linear least squares over the three pad forces (normal and friction), the tip
    normal force and the tip friction, subject to: each pad force's normal component equals the
-   tactile reading, each finger's joint torques ``J_iᵀ F_i = Kp (q* − q) − Kd q̇``, the pen's force
+   tactile reading, each finger's joint torques ``J_iᵀ F_i = Kp (q* − q) − Kd q̇ − I q̈``, the pen's force
    balance with its nominal weight, and its moment balance about the tip.
    The raw tip force at grasp time (tip known to be unloaded) is stored as an offset and
    subtracted afterwards (a tare), which absorbs the unknown pen mass.
@@ -117,12 +117,14 @@ class ExtrinsicEstimator:
 
     def update(
         self, frame: TactileFrame, pose: HandPose, q: np.ndarray, qd: np.ndarray, q_target: np.ndarray,
-        mask: np.ndarray | None = None, tare: np.ndarray | None = None,
+        mask: np.ndarray | None = None, tare: np.ndarray | None = None, qdd: np.ndarray | None = None,
     ) -> Estimate:
         """One estimate from a tactile frame ``(E, 3)`` pads and the finger state ``(E, 3, 2)``.
 
         Args:
             mask: ``(E,)`` bool; only these environments update their memory (default all).
+            qdd: ``(E, 3, 2)`` joint accelerations, rad/s² (from encoder differencing); when given,
+                the joint torque rows include the inertial term ``−I q̈``.
             tare: ``(E,)`` bool; these environments are known to have no tip force now (the pen
                 was just grasped above or at the paper), so their raw force estimate becomes the
                 offset subtracted from later ones. This absorbs the unknown pen mass.
@@ -148,7 +150,7 @@ class ExtrinsicEstimator:
         a = np.where((count >= 1)[:, None], ybar, np.nan)
 
         x_tip = a + self.length[:, None] * p
-        M, b = self.force_system(frame, pose, q, qd, q_target, a, p, x_tip)
+        M, b = self.force_system(frame, pose, q, qd, q_target, a, p, x_tip, qdd)
         sol = np.linalg.solve(M.transpose(0, 2, 1) @ M + 1e-9 * np.eye(M.shape[-1]), (M.transpose(0, 2, 1) @ b[..., None]))[..., 0]
         raw = sol[:, 9]
         if tare is not None:
@@ -166,7 +168,7 @@ class ExtrinsicEstimator:
         return Estimate(p_obj=p, x_ext=x_ext, f_ext=f_ext, in_contact=tip_on, pad_force=sol[:, :9].reshape(E, 3, 3))
 
     def force_system(self, frame: TactileFrame, pose: HandPose, q: np.ndarray, qd: np.ndarray, q_target: np.ndarray,
-                     a: np.ndarray, p: np.ndarray, x_tip: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                     a: np.ndarray, p: np.ndarray, x_tip: np.ndarray, qdd: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Rows ``M (E, R, 12)`` and right-hand side ``b (E, R)`` of the force least squares.
 
         Unknowns: the three pad forces on the pen (N), the tip normal force (N) and the tip
@@ -191,6 +193,8 @@ class ExtrinsicEstimator:
 
         _, waxis = finger_axes()
         tau_pd = self.kp * (q_target - q) - self.kd * qd
+        if qdd is not None:
+            tau_pd = tau_pd - self.hand.joint_inertia * qdd
         L = cfg.torque_lever
         for f in range(3):
             sl = slice(3 * f, 3 * f + 3)

@@ -30,7 +30,7 @@ from softact.rigid.writing.tactile import TactileConfig, TaxelSensors, capsule_p
 
 GRAVITY = 9.81
 _PARAM_FIELDS = ("mass", "radius", "grasp_offset", "tip_height", "mu_static", "mu_sliding", "mu_tip")
-_STATE_FIELDS = ("wrist", "wrist_vel", "q", "qd", "q_target", "pen_c", "pen_R", "pen_v", "pen_w", "time")
+_STATE_FIELDS = ("wrist", "wrist_vel", "q", "qd", "qdd", "q_target", "pen_c", "pen_R", "pen_v", "pen_w", "time")
 _TRUTH_FIELDS = ("pen_axis", "tip", "tip_force", "pen_centre", "finger_force", "finger_normal", "finger_point")
 
 
@@ -207,6 +207,8 @@ class SimState:
     fingers: _Anchor
     tip: _Anchor
     time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    qdd: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Joint acceleration over the last physics step, rad/s² (what 500 Hz encoder differencing gives)."""
 
 
 class WritingSim:
@@ -260,7 +262,7 @@ class WritingSim:
             wrist=wrist, wrist_vel=np.zeros((E, 3)), q=q0, qd=np.zeros((E, 3, 2)), q_target=qt, pen_c=pen_c, pen_R=R,
             pen_v=np.zeros((E, 3)), pen_w=np.zeros((E, 3)),
             fingers=_Anchor(np.zeros((E, 3), bool), np.zeros((E, 3, 3)), np.zeros((E, 3, 3))),
-            tip=_Anchor(np.zeros(E, bool), np.zeros((E, 3)), np.zeros((E, 3))), time=np.zeros(E),
+            tip=_Anchor(np.zeros(E, bool), np.zeros((E, 3)), np.zeros((E, 3))), time=np.zeros(E), qdd=np.zeros((E, 3, 2)),
         )
 
     def reset(self, rng: np.random.Generator, mask: np.ndarray | None = None) -> None:
@@ -481,6 +483,7 @@ class WritingSim:
         s.pen_v, s.pen_w = unew[:, :3], unew[:, 3:]
         s.pen_c = s.pen_c + dt * s.pen_v
         s.pen_R = _orthonormalise(_rodrigues(dt * s.pen_w) @ s.pen_R)
+        s.qdd = (qdn - s.qd) / dt
         s.q, s.qd = qn, qdn
         s.wrist = s.wrist + dt * wrist_vel
         s.time = s.time + dt
