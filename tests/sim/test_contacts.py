@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -82,3 +84,22 @@ def test_contact_forces_carry_a_resting_box() -> None:
     assert total[2] == pytest.approx(-weight, rel=0.1)  # the force on the fingers points down
     assert np.abs(total[:2]).max() < 0.1 * weight
     assert np.all(per_finger[:, 2] < -0.2 * weight)  # every finger carries part of it
+
+
+def test_objects_come_to_rest_on_the_ground() -> None:
+    """Sphere, upright cylinder, box and bulb dropped from 5 mm settle at their analytic resting heights."""
+    objs = (
+        ObjectConfig(kind="sphere", size=(0.02, 0.0, 0.0), position=(-0.15, 0.0, 0.025)),
+        ObjectConfig(kind="cylinder", size=(0.015, 0.02, 0.0), position=(-0.05, 0.0, 0.025)),
+        ObjectConfig(kind="box", size=(0.02, 0.015, 0.01), position=(0.05, 0.0, 0.015)),
+        ObjectConfig(kind="bulb", size=(0.02, 0.008, 0.01), position=(0.15, 0.0, 0.0), density=300.0),
+    )
+    bulb_rest = 0.9 * (0.02 + 0.01) + 0.01  # neck centre 0.9 (a + c) below the bulb centre, half-length c
+    objs = objs[:3] + (dataclasses.replace(objs[3], position=(0.15, 0.0, bulb_rest + 0.005)),)
+    cfg = HandSimConfig(num_fingers=1, finger=FingerConfig(soft_body=False), ee_position=(0.0, 0.3, 0.3),
+                        objects=objs)
+    sim = HandSimBuilder(cfg).finalize(device="cpu")
+    sim.step(300)
+    z = sim.observe().object_pose[0, :, 2]
+    np.testing.assert_allclose(z, [0.02, 0.02, 0.01, bulb_rest], atol=2e-3)
+    assert sim.is_finite()
