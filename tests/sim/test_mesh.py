@@ -51,3 +51,15 @@ def test_lame_parameters_and_validation() -> None:
     with pytest.raises(ConfigError, match="ee_quaternion"):
         HandSimConfig(ee_quaternion=(0.0, 0.0, 0.0, 2.0))
     assert HandSimConfig().actuation_dim == 14
+
+
+def test_presets_load() -> None:
+    """configs/sim.yaml equals the dataclass defaults; the coarse preset only changes the cell."""
+    from pathlib import Path
+
+    from softact.config import load_config
+
+    root = Path(__file__).resolve().parents[2] / "configs"
+    assert load_config(HandSimConfig, root / "sim.yaml") == HandSimConfig()
+    coarse = load_config(HandSimConfig, root / "sim_coarse.yaml")
+    assert coarse.finger.cell == 0.008 and coarse.finger.radius == HandSimConfig().finger.radius
