@@ -1,0 +1,123 @@
+"""Learning-based retargeting baseline: a regressor from fingertip keypoints to actuation.
+
+The regressor is trained on simulated data only: random actuations of one robot finger and the
+fingertip positions the hand model gives for them. At retargeting time it maps each aligned human
+fingertip (the same reference the kinematic baseline tracks) straight to an actuation, open loop,
+with no Jacobian feedback and no force information — the usual shape of learned retargeters.
+
+Training actuations are *smooth spine profiles* rather than independent per-joint torques: per
+bending axis, a torque that varies linearly from the first to the last joint
+(``τ_j = a + b (j / (J − 1) − ½)``) plus small per-joint noise. Uniform per-joint sampling makes
+the inverse map hopelessly many-to-one (14 torques for a 3-D tip); the linear profile keeps it
+nearly one-to-one while covering the reachable volume.
+
+All fingers of the hand are identical up to a rotation about the EE z axis, so one model serves
+every finger: inputs are fingertips in the finger's own base frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from sklearn.neural_network import MLPRegressor
+from sklearn.preprocessing import StandardScaler
+
+from softact.hands.base import SoftHandModel
+
+
+class KeypointRegressor:
+    """Fingertip position → actuation regressor (scikit-learn style).
+
+    Args:
+        hidden_layer_sizes: Hidden units of the MLP.
+        samples: Simulated training pairs per finger.
+        profile_noise: Per-joint torque noise around the linear profile, as a fraction of the limit.
+        alpha: L2 penalty of the MLP.
+        max_iter: Training epochs (Adam).
+        random_state: Seed of the data and the MLP.
+
+    Attributes:
+        model_: The fitted :class:`sklearn.neural_network.MLPRegressor`.
+        x_scaler_: Input standardisation. num_joints_: Actuated joints per finger.
+        lower_, upper_: Actuation limits ``(A,)`` of one finger, N·m.
+        train_error_: RMS fingertip error of the regressor's own predictions on held-out samples, m.
+    """
+
+    def __init__(
+        self,
+        *,
+        hidden_layer_sizes: tuple[int, ...] = (128, 128),
+        samples: int = 6000,
+        profile_noise: float = 0.05,
+        alpha: float = 1e-4,
+        max_iter: int = 300,
+        random_state: int = 0,
+    ) -> None:
+        self.hidden_layer_sizes = hidden_layer_sizes
+        self.samples = samples
+        self.profile_noise = profile_noise
+        self.alpha = alpha
+        self.max_iter = max_iter
+        self.random_state = random_state
+
+    def sample_actuations(self, lower: np.ndarray, upper: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Smooth random spine profiles within ``[lower, upper]`` ``(A,)``, shape ``(n, A)``."""
+        joints = lower.shape[0] // 2
+        span = (upper - lower).reshape(joints, 2)[0] / 2.0
+        mid = (upper + lower).reshape(joints, 2)[0] / 2.0
+        a = rng.uniform(-1.0, 1.0, size=(n, 1, 2))
+        b = rng.uniform(-1.0, 1.0, size=(n, 1, 2))
+        pos = (np.arange(joints) / max(joints - 1, 1) - 0.5)[None, :, None]
+        prof = a + b * pos + rng.normal(0.0, self.profile_noise, size=(n, joints, 2))
+        tau = mid + span * prof
+        return np.clip(tau.reshape(n, -1), lower, upper)
+
+    def fit(self, hand: SoftHandModel) -> "KeypointRegressor":
+        """Simulate training pairs on ``hand`` and fit the MLP."""
+        rng = np.random.default_rng(self.random_state)
+        lo, hi = hand.actuation_limits()
+        self.lower_, self.upper_ = lo[0].copy(), hi[0].copy()
+        self.num_joints_ = lo.shape[1] // 2
+        nf = hand.num_fingers
+        tau = self.sample_actuations(self.lower_, self.upper_, self.samples, rng)  # (n, A)
+        # Every finger gets the same actuation; one call returns all fingers' tips.
+        tips = hand.fingertip_positions(np.repeat(tau[:, None, :], nf, axis=1))  # (n, N_f, 3)
+        x = self._to_finger_frame(hand, tips)[:, 0]  # identical across fingers up to rotation
+        n_val = max(1, self.samples // 10)
+        self.x_scaler_ = StandardScaler().fit(x[n_val:])
+        self.model_ = MLPRegressor(
+            hidden_layer_sizes=self.hidden_layer_sizes, alpha=self.alpha, max_iter=self.max_iter,
+            random_state=self.random_state, early_stopping=False,
+        )
+        scale = (self.upper_ - self.lower_) / 2.0
+        self._y_mid, self._y_scale = (self.upper_ + self.lower_) / 2.0, np.where(scale > 0, scale, 1.0)
+        self.model_.fit(self.x_scaler_.transform(x[n_val:]), (tau[n_val:] - self._y_mid) / self._y_scale)
+        pred = self.predict_finger_frame(x[:n_val])
+        pred_tips = hand.fingertip_positions(np.repeat(pred[:, None, :], nf, axis=1))[:, 0]
+        true_tips = tips[:n_val, 0]
+        self.train_error_ = float(np.sqrt(np.mean(np.sum((pred_tips - true_tips) ** 2, axis=-1))))
+        self._hand_frames = self._frames(hand)
+        self._hand_base = hand.base_positions
+        return self
+
+    @staticmethod
+    def _frames(hand: SoftHandModel) -> np.ndarray:
+        frames = getattr(hand, "finger_frames", None)
+        if frames is None:
+            raise ValueError("hand: the learned baseline needs a hand model with finger_frames (N_f, 3, 3)")
+        return np.asarray(frames)
+
+    def _to_finger_frame(self, hand: SoftHandModel, tips: np.ndarray) -> np.ndarray:
+        frames = self._frames(hand)
+        return np.einsum("fji,...fj->...fi", frames, tips - hand.base_positions)
+
+    def predict_finger_frame(self, x: np.ndarray) -> np.ndarray:
+        """Actuation ``(n, A)`` for fingertips ``(n, 3)`` in a finger's base frame."""
+        y = self.model_.predict(self.x_scaler_.transform(np.asarray(x, dtype=float).reshape(-1, 3)))
+        return np.clip(self._y_mid + self._y_scale * y.reshape(-1, self.lower_.shape[0]), self.lower_, self.upper_)
+
+    def predict(self, tips: np.ndarray) -> np.ndarray:
+        """Actuation ``(..., N_f, A)`` for EE-frame fingertip targets ``(..., N_f, 3)`` of the fitted hand."""
+        t = np.asarray(tips, dtype=float)
+        local = np.einsum("fji,...fj->...fi", self._hand_frames, t - self._hand_base)
+        out = self.predict_finger_frame(local.reshape(-1, 3))
+        return out.reshape(*t.shape[:-1], -1)
