@@ -1,8 +1,9 @@
 """Benchmark of the writing module: environment throughput, sensing, estimation, PPO update.
 
 Prints a table of medians over repeats on this machine's CPU (named in the header), with the
-batched environment's throughput as a ratio against one scene stepped alone in the same
-process. ``--cartpole`` adds the PPO cross-check on gymnasium's CartPole-v1 (CleanRL's settings,
+batched environment's throughput (transitions per CPU second) as a ratio against one scene
+stepped alone in the same process. Wall and process CPU times are both shown: on a shared
+machine the CPU time is the cleaner number. ``--cartpole`` adds the PPO cross-check on gymnasium's CartPole-v1 (CleanRL's settings,
 150 k steps) and prints its learning curve.
 
 Usage: ``python benchmarks/bench_writing.py [--repeats 5] [--cartpole]``
@@ -30,12 +31,18 @@ def _cpu_name() -> str:
     return platform.processor() or "unknown CPU"
 
 
+_CPU: list[float] = []
+
+
 def _median(fn: Callable[[], None], repeats: int) -> float:
-    times = []
+    """Median wall time of ``fn`` over ``repeats`` calls; the median process CPU time goes to ``_CPU``."""
+    times, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    _CPU.append(statistics.median(cpu))
     return statistics.median(times)
 
 
@@ -54,7 +61,8 @@ def main() -> None:
 
     torch.set_num_threads(1)
     print(f"device: CPU {_cpu_name()} ({torch.get_num_threads()} torch thread); numpy {np.__version__}, torch {torch.__version__}")
-    print(f"{'case':44s} {'median s':>10s} {'per transition ms':>18s} {'transitions/s':>14s} {'ratio':>7s}")
+    print("wall = median wall-clock seconds, cpu = median process CPU seconds (the machine is shared: cpu is the cleaner number)")
+    print(f"{'case':44s} {'wall s':>9s} {'cpu s':>9s} {'cpu ms/transition':>18s} {'transitions/cpu s':>18s} {'ratio':>7s}")
     rng = np.random.default_rng(0)
     base_rate: float | None = None
     for E in (1, 4, 12):
@@ -66,21 +74,24 @@ def main() -> None:
                 env.step(np.zeros((E, ACT_DIM)))  # hold action: steady stepping, no resets
 
         t = _median(run, args.repeats)
-        rate = E * args.steps / t
+        c = _CPU[-1]
+        rate = E * args.steps / c
         base_rate = base_rate or rate
-        print(f"{'env step, ' + str(E) + ' scene(s), 25 x 2 ms physics':44s} {t / args.steps:10.4f} {1000 * t / (E * args.steps):18.2f} {rate:14.1f} {rate / base_rate:7.2f}")
+        print(f"{'env step, ' + str(E) + ' scene(s), 25 x 2 ms physics':44s} {t / args.steps:9.4f} {c / args.steps:9.4f} {1000 * c / (E * args.steps):18.2f} {rate:18.1f} {rate / base_rate:7.2f}")
 
     env = WritingVecEnv(WritingEnvConfig(num_envs=12))
     env.reset(seed=0)
     env.step(np.zeros((12, ACT_DIM)))
-    t = _median(lambda: env.sim.advance(env.cfg.sim.dt), args.repeats * 4)
-    print(f"{'physics substep (12 scenes, 384 taxels each)':44s} {t:10.5f} {1000 * t / 12:18.3f} {'':>14s} {'':>7s}")
-    t = _median(lambda: env._sense(None), args.repeats * 4)
-    print(f"{'tactile processing + estimator (12 scenes)':44s} {t:10.5f} {1000 * t / 12:18.3f} {'':>14s} {'':>7s}")
+    for label, fn, n in (
+        ("physics substep (12 scenes, 384 taxels each)", lambda: env.sim.advance(env.cfg.sim.dt), args.repeats * 4),
+        ("tactile processing + estimator (12 scenes)", lambda: env._sense(None), args.repeats * 4),
+    ):
+        t = _median(fn, n)
+        print(f"{label:44s} {t:9.5f} {_CPU[-1]:9.5f} {1000 * _CPU[-1] / 12:18.3f}")
     one = np.zeros(12, bool)
     one[0] = True
     t = _median(lambda: env.sim.reset(rng, one), args.repeats)
-    print(f"{'reset + 0.5 s settle of 1 of 12 scenes':44s} {t:10.4f} {'':>18s} {'':>14s} {'':>7s}")
+    print(f"{'reset + 0.5 s settle of 1 of 12 scenes':44s} {t:9.4f} {_CPU[-1]:9.4f}")
 
     agent = Agent(OBS_DIM, ACT_DIM, hidden=256)
     opt = torch.optim.Adam(agent.parameters(), lr=3e-4)
@@ -97,7 +108,7 @@ def main() -> None:
                 opt.step()
 
     t = _median(update, args.repeats)
-    print(f"{'PPO update: 4200 transitions, 2 epochs, 4 mb':44s} {t:10.4f} {1000 * t / 4200:18.4f} {'':>14s} {'':>7s}")
+    print(f"{'PPO update: 4200 transitions, 2 epochs, 4 mb':44s} {t:9.4f} {_CPU[-1]:9.4f} {1000 * _CPU[-1] / 4200:18.4f}")
 
     if args.cartpole:
         from softact.rigid.writing.ppo import GymVecAdapter, PPOConfig, train
