@@ -73,3 +73,18 @@ def test_ppo_solves_cartpole() -> None:
     # CleanRL's ppo.py with these settings after 50 k steps: evaluation returns of 194-440 in
     # public model cards; this implementation's training return was ~190 at 50 k, ~280 at 100 k.
     assert max(np.mean(rets[i:i + 5]) for i in range(len(rets) - 5)) > 250
+
+
+def test_ablation_writes_metrics_and_plots(tmp_path: Path) -> None:
+    """The ablation runs all three variants and writes ablation.json with the documented metrics and both PNGs."""
+    from softact.rigid.writing.ablation import run_ablation
+
+    env = WritingEnvConfig(num_envs=2, sim=SimConfig(settle_time=0.02))
+    doc = run_ablation(env, {}, tmp_path, shapes=("line",), trials=2, steps=3, seed=0)
+    res = doc["results"]["line"]
+    assert set(res) == {"raw_sp", "compliant_sp", "full"}
+    for m in res.values():
+        assert {"contact_fraction", "mean_tip_force_n", "rms_tracking_error_mm"} <= set(m["summary"])
+        assert len(m["tip_force_over_time_n"]) == 3
+    assert json.loads((tmp_path / "ablation.json").read_text())["steps"] == 3
+    assert (tmp_path / "trajectories_line.png").stat().st_size > 0 and (tmp_path / "force_line.png").stat().st_size > 0
