@@ -83,10 +83,11 @@ class GraspObject:
 OBJECTS: dict[str, GraspObject] = {
     "small_can": GraspObject(name="small_can", kind="cylinder", size=(0.0285, 0.0285, 0.146), mass=0.04, perturbations=("sweep", "pitch")),
     "big_can": GraspObject(name="big_can", kind="cylinder", size=(0.0325, 0.0325, 0.117), mass=0.045, perturbations=("sweep", "pitch")),
-    "box": GraspObject(name="box", kind="box", size=(0.03, 0.06, 0.06), mass=0.03, perturbations=("sweep", "pitch")),
+    "box": GraspObject(name="box", kind="box", size=(0.06, 0.03, 0.06), mass=0.03, perturbations=("sweep", "pitch")),
     "ruler": GraspObject(name="ruler", kind="box", size=(0.014, 0.03, 0.316), mass=0.08, perturbations=("pitch",), pitch_axis=(1.0, 0.0, 0.0), pitch_scale=0.4),
 }
-"""The paper's four objects. The box is held across its 3 cm side; the ruler (1.4 × 31.6 cm,
+"""The paper's four objects. The box stands on a 6 × 3 cm face and is held across a 6 cm side
+(similar in size to the small can, as the paper's reuse pairs assume); the ruler (1.4 × 31.6 cm,
 3 cm wide assumed) is held vertically across its 1.4 cm side and pitched to either side (about the
 grip axis x, resisted by the index–middle pair), with a smaller torque than the cans."""
 
