@@ -82,7 +82,7 @@ def main() -> None:
             nsim = NewtonGraspSim(cfg.sim, lab.hand, graph_capture=graph)
             nsim.reset(lab.obj, lab.theta_squeeze, lab.x0, rng)
             nsim.step(np.zeros(7))  # capture / warm-up
-            t = _median_time(lambda: nsim.step(np.zeros(7)), args.repeats, 10 if not graph else 50)
+            t = _median_time(lambda s=nsim: s.step(np.zeros(7)), args.repeats, 10 if not graph else 50)
             rows.append((f"NewtonGraspSim.step, Featherstone, graph={graph}", t, t / t_step))
     except ImportError as exc:  # pragma: no cover - newton is a core dependency
         print(f"newton unavailable: {exc}")
