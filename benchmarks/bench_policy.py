@@ -81,7 +81,38 @@ def bench_training(model: object, device: torch.device, batch: int, repeats: int
     return {"batch": batch, "step_s_median": med, "samples_per_s": batch / med, "repeats": repeats}
 
 
-def bench_latency(cfg: object, model: object, device: torch.device, repeats: int, obs_dim: int, compile_unet: bool) -> list[dict[str, object]]:
+def graph_latency(unet: torch.nn.Module, sampler: object, cond: torch.Tensor, shape: tuple[int, ...], device: torch.device,
+                  repeats: int, dtype: torch.dtype = torch.float32) -> tuple[float, float | None]:
+    """Capture the unrolled loop in one CUDA graph; median replay latency (s) and, for a deterministic
+    sampler, the max |graph − eager| of one replay."""
+    ts = [torch.tensor(t, device=device) for t in sampler.timesteps]  # type: ignore[attr-defined]
+    static_x = torch.randn(shape, device=device, dtype=dtype)
+    static_cond = cond.to(dtype).clone()
+    stream = torch.cuda.Stream(device)
+    stream.wait_stream(torch.cuda.current_stream(device))
+    with torch.cuda.stream(stream):
+        for _ in range(2):
+            sampler.sample(unet, static_cond, static_x, timestep_tensors=ts)  # type: ignore[attr-defined]
+    torch.cuda.current_stream(device).wait_stream(stream)
+    graph = torch.cuda.CUDAGraph()
+    with torch.cuda.graph(graph):
+        static_out = sampler.sample(unet, static_cond, static_x, timestep_tensors=ts)  # type: ignore[attr-defined]
+    check = None
+    if sampler.kind == "ddim":  # type: ignore[attr-defined]
+        static_x.copy_(torch.randn(shape, device=device, dtype=dtype))
+        graph.replay()
+        ref = sampler.sample(unet, static_cond, static_x, timestep_tensors=ts)  # type: ignore[attr-defined]
+        check = float((static_out - ref).abs().max())
+
+    def replay() -> None:
+        static_x.copy_(torch.randn(shape, device=device, dtype=dtype))
+        graph.replay()
+
+    return statistics.median(timeit(replay, device, repeats)), check
+
+
+def bench_latency(cfg: object, model: object, device: torch.device, repeats: int, obs_dim: int, compile_unet: bool,
+                  bf16: bool = False) -> list[dict[str, object]]:
     """Batch-1 action-generation latency of every variant, DDPM-100 and DDIM-10."""
     from softact.policy.model import make_inference_scheduler
     from softact.policy.sampling import UnrolledSampler
@@ -106,31 +137,16 @@ def bench_latency(cfg: object, model: object, device: torch.device, repeats: int
             rows.append({"sampler": label, "variant": "unrolled eager", "latency_ms": 1e3 * statistics.median(unrolled),
                          "ratio": base_med / statistics.median(unrolled)})
             if device.type == "cuda":
-                static_x = torch.randn(shape, device=device)
-                static_cond = cond.clone()
-                stream = torch.cuda.Stream(device)
-                stream.wait_stream(torch.cuda.current_stream(device))
-                with torch.cuda.stream(stream):
-                    for _ in range(2):
-                        sampler.sample(unet, static_cond, static_x, timestep_tensors=ts)
-                torch.cuda.current_stream(device).wait_stream(stream)
-                graph = torch.cuda.CUDAGraph()
-                with torch.cuda.graph(graph):
-                    static_out = sampler.sample(unet, static_cond, static_x, timestep_tensors=ts)
-                check = None
-                if kind == "ddim":  # deterministic: the replay must equal the eager loop
-                    static_x.copy_(torch.randn(shape, device=device))
-                    graph.replay()
-                    ref = sampler.sample(unet, static_cond, static_x, timestep_tensors=ts)
-                    check = float((static_out - ref).abs().max())
+                g, check = graph_latency(unet, sampler, cond, shape, device, repeats)
+                rows.append({"sampler": label, "variant": "unrolled CUDA graph", "latency_ms": 1e3 * g,
+                             "ratio": base_med / g, "max_abs_diff_vs_eager": check})
+                if bf16:
+                    import copy
 
-                def replay() -> None:
-                    static_x.copy_(torch.randn(shape, device=device))
-                    graph.replay()
-
-                g = timeit(replay, device, repeats)
-                rows.append({"sampler": label, "variant": "unrolled CUDA graph", "latency_ms": 1e3 * statistics.median(g),
-                             "ratio": base_med / statistics.median(g), "max_abs_diff_vs_eager": check})
+                    unet16 = copy.deepcopy(unet).to(torch.bfloat16)
+                    g16, check16 = graph_latency(unet16, sampler, cond, shape, device, repeats, torch.bfloat16)
+                    rows.append({"sampler": label, "variant": "unrolled CUDA graph, bf16 weights", "latency_ms": 1e3 * g16,
+                                 "ratio": base_med / g16, "max_abs_diff_vs_eager": check16})
             if compile_unet:
                 mode = "reduce-overhead" if device.type == "cuda" else "default"
                 cunet = torch.compile(unet, mode=mode, fullgraph=True)
@@ -152,6 +168,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     ap.add_argument("--compile", action="store_true", help="also time a torch.compile'd UNet")
     ap.add_argument("--skip-train", action="store_true")
+    ap.add_argument("--bf16", action="store_true", help="also time the CUDA graph with bfloat16 weights")
     ap.add_argument("--out", help="write results as JSON here")
     args = ap.parse_args()
     if args.threads:
@@ -159,6 +176,7 @@ def main() -> None:
     device = torch.device("cuda" if args.device == "auto" and torch.cuda.is_available() else ("cpu" if args.device == "auto" else args.device))
     if device.type == "cuda":
         torch.backends.cudnn.benchmark = True
+        torch.backends.cuda.matmul.allow_tf32 = True  # Hopper tensor cores for fp32 matmuls (cuDNN convs use TF32 by default)
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else f"CPU ({platform.processor() or platform.machine()}, {torch.get_num_threads()} threads)"
     dims = tuple(int(x) for x in args.down_dims.split(","))
     obs_dim, action_dim = 65, 42
@@ -170,7 +188,7 @@ def main() -> None:
         tr = bench_training(model, device, args.train_batch, args.train_repeats, obs_dim, action_dim)
         result["training"] = tr
         print(f"training: batch {tr['batch']}: {1e3 * tr['step_s_median']:.1f} ms/step (median of {tr['repeats']}), {tr['samples_per_s']:.0f} samples/s")
-    rows = bench_latency(cfg, model, device, args.latency_repeats, obs_dim, args.compile)
+    rows = bench_latency(cfg, model, device, args.latency_repeats, obs_dim, args.compile, args.bf16)
     result["latency"] = rows
     print(f"\n{'sampler':<10} {'variant':<36} {'latency (ms)':>13} {'speed-up':>9}")
     for r in rows:

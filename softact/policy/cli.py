@@ -40,10 +40,14 @@ def hand_from_description(desc: dict[str, Any] | None, kind: str = "quasi-static
         return QuasiStaticSpineHand(cfg)
     if kind == "sim":
         try:
-            from softact.sim import SimSoftHand  # heavy: warp, newton
+            from softact.sim.config import FingerConfig, HandSimConfig
+            from softact.sim.hand_model import SimSoftHand  # heavy: warp, newton
         except ImportError as exc:
             raise InputError(f"--hand sim: the Newton simulator backend is not available ({exc})") from exc
-        return SimSoftHand.from_spine_config(cfg)
+        # The FEM hand with the spine geometry, stiffness and limits of the quasi-static one.
+        finger = FingerConfig(num_capsules=cfg.num_capsules, capsule_length=cfg.capsule_length, tip_offset=cfg.tip_offset,
+                              joint_stiffness=cfg.joint_stiffness, torque_limit=cfg.torque_limit)
+        return SimSoftHand(HandSimConfig(num_fingers=cfg.num_fingers, base_radius=cfg.base_radius, finger=finger))
     raise InputError(f"--hand: expected 'quasi-static' or 'sim', got {kind!r}")
 
 

@@ -16,6 +16,7 @@ as the input: the predicted noise (or clean sample). Architecture (Chi et al., D
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 
@@ -23,6 +24,8 @@ import torch
 from torch import nn
 
 from softact.errors import InputError
+
+log = logging.getLogger(__name__)
 
 
 class SinusoidalStepEmbedding(nn.Module):
@@ -111,6 +114,11 @@ class ConditionalUnet1D(nn.Module):
             raise InputError(f"down_dims: need >= 1 stage, each divisible by n_groups={n_groups}, got {down_dims}")
         if kernel_size % 2 == 0:
             raise InputError(f"kernel_size: must be odd, got {kernel_size}")
+        if len(down_dims) > 1 and down_dims[0] < 2 * input_dim:
+            log.warning(
+                "down_dims[0]=%d < 2 x input_dim=%d: the decoder only sees the half-resolution skip, so the first "
+                "stride-2 convolution (down_dims[0] x H/2 values) cannot carry all H x input_dim noise values; "
+                "the loss will plateau. Use down_dims[0] >= %d.", down_dims[0], input_dim, 2 * input_dim)
         self.input_dim = input_dim
         self.global_cond_dim = global_cond_dim
         self.down_factor = 2 ** (len(down_dims) - 1)
