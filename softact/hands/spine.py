@@ -87,6 +87,9 @@ class QuasiStaticSpineHand:
         config: Hand geometry and stiffness; defaults to :class:`SpineHandConfig()`.
     """
 
+    supports_batched_jacobian = True
+    """``fingertip_positions_and_jacobian`` accepts ``(..., N_f, A)`` batches."""
+
     def __init__(self, config: SpineHandConfig | None = None) -> None:
         self.config = config or SpineHandConfig()
         c = self.config

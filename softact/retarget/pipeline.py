@@ -8,6 +8,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from softact.config import config_to_dict
 from softact.demo import Demo
@@ -85,13 +86,16 @@ def retarget(
     cfg = config or RetargetConfig()
     hand = hand or QuasiStaticSpineHand(cfg.hand)
     rng = np.random.default_rng(cfg.seed)
-    t0 = time.perf_counter()
-    surface = HandSurface.from_demo(demo, reference_frame=cfg.stage1.geodesic_frame)
-    t1 = time.perf_counter()
-    s1 = run_stage1(demo, surface, hand, cfg.stage1, method=cfg.method, rng=rng)
-    t2 = time.perf_counter()
-    traj = _run_stage2(demo, surface, hand, cfg, s1)
-    t3 = time.perf_counter()
+    # Every matrix here is tiny (3×14 Jacobians, a few dozen contacts): a multi-threaded BLAS
+    # only pays thread start-up on each call (measured 5-10x slower on 2 cores).
+    with threadpool_limits(limits=1, user_api="blas"):
+        t0 = time.perf_counter()
+        surface = HandSurface.from_demo(demo, reference_frame=cfg.stage1.geodesic_frame)
+        t1 = time.perf_counter()
+        s1 = run_stage1(demo, surface, hand, cfg.stage1, method=cfg.method, rng=rng)
+        t2 = time.perf_counter()
+        traj = _run_stage2(demo, surface, hand, cfg, s1)
+        t3 = time.perf_counter()
     if timings is not None:
         timings.append(RetargetTimings(t1 - t0, t2 - t1, t3 - t2))
     err = traj["fingertip_target"] - traj["fingertip_actual"]

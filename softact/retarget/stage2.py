@@ -75,8 +75,42 @@ class JacobianTracker:
         self._state: tuple[np.ndarray, np.ndarray] | None = None
         self._eye3 = np.eye(3)
         self._eye_a = np.eye(hand.actuation_dim)
+        # Models whose forward pass takes a batch of actuations (the analytic spine) evaluate all
+        # line-search step lengths in one call.
+        self._batched = bool(getattr(hand, "supports_batched_jacobian", False))
+        self._factors = 0.5 ** np.arange(config.max_backtracks + 1)
         fast = getattr(hand, "fingertip_positions_and_jacobian", None)
         self._fk_jac = fast if fast is not None else (lambda a: (hand.fingertip_positions(a), hand.fingertip_jacobian(a)))
+
+    def _line_search(
+        self, tau: np.ndarray, tip: np.ndarray, jac: np.ndarray, dtau: np.ndarray, target: np.ndarray, old_err: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Halve the step of fingers whose error grows; hold those that never improve."""
+        for _ in range(self.config.max_backtracks + 1):
+            new_tau = np.clip(tau + dtau, self.lower, self.upper)
+            new_tip, new_jac = self._fk_jac(new_tau)
+            worse = np.linalg.norm(target - new_tip, axis=1) > old_err + 1e-12
+            if not np.any(worse):
+                return new_tau, new_tip, new_jac, worse
+            dtau[worse] *= 0.5
+        # No step helps (a local minimum, typically at the torque limits): hold those fingers.
+        # A finger's tip depends on its own torques only, so the others keep their step.
+        new_tau[worse], new_tip[worse], new_jac[worse] = tau[worse], tip[worse], jac[worse]
+        return new_tau, new_tip, new_jac, worse
+
+    def _line_search_batched(
+        self, tau: np.ndarray, tip: np.ndarray, jac: np.ndarray, dtau: np.ndarray, target: np.ndarray, old_err: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The same line search with every step length evaluated in one batched model call."""
+        cand = np.clip(tau[None] + self._factors[:, None, None] * dtau[None], self.lower, self.upper)  # (C, N_f, A)
+        ctip, cjac = self._fk_jac(cand)
+        ok = np.linalg.norm(target - ctip, axis=-1) <= old_err + 1e-12  # (C, N_f)
+        stuck = ~ok.any(axis=0)
+        pick = np.argmax(ok, axis=0)  # longest step that does not increase the error
+        fingers = np.arange(tau.shape[0])
+        new_tau, new_tip, new_jac = cand[pick, fingers], ctip[pick, fingers], cjac[pick, fingers]
+        new_tau[stuck], new_tip[stuck], new_jac[stuck] = tau[stuck], tip[stuck], jac[stuck]
+        return new_tau, new_tip, new_jac, stuck
 
     def _dls_step(self, jac: np.ndarray, err: np.ndarray, tau: np.ndarray, mu2: float) -> np.ndarray:
         """``g Jᵀ(JJᵀ + μ²I)⁻¹ e + k_n (I − J⁺J)(τ_rest − τ)`` for every finger, ``(N_f, A)``."""
@@ -121,22 +155,11 @@ class JacobianTracker:
                 dtau = self._dls_step(np.where(blocked[:, None, :], 0.0, jac), err, tau, mu2)
                 dtau[blocked] = 0.0
             dtau[~active] = 0.0
-            for _ in range(c.max_backtracks + 1):
-                new_tau = np.clip(tau + dtau, self.lower, self.upper)
-                new_tip, new_jac = self._fk_jac(new_tau)
-                worse = np.linalg.norm(target - new_tip, axis=1) > old_err + 1e-12
-                if not np.any(worse):
-                    break
-                # Backtrack only the fingers whose error grew (the map is strongly nonlinear).
-                dtau[worse] *= 0.5
+            if self._batched:
+                tau, tip, jac, stuck = self._line_search_batched(tau, tip, jac, dtau, target, old_err)
             else:
-                # No step helps (a local minimum, typically at the torque limits): hold those
-                # fingers for the rest of this frame. A finger's tip depends on its own torques only.
-                new_tau[worse] = tau[worse]
-                new_tip[worse] = tip[worse]
-                new_jac[worse] = jac[worse]
-                stalled |= worse
-            tau, tip, jac = new_tau, new_tip, new_jac
+                tau, tip, jac, stuck = self._line_search(tau, tip, jac, dtau, target, old_err)
+            stalled |= stuck
         self.actuation = tau
         self._state = (tip, jac)
         return tau, tip
