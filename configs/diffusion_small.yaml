@@ -4,7 +4,7 @@
 # all for the CPU budget: a narrower UNet (96, 96, 128 instead of 256, 512, 1024). Its first
 # stage must keep >= 2 Da = 84 channels: the decoder never sees the full-resolution skip, so all
 # of the (H, Da) noise has to pass the first stride-2 convolution (down_dims[0] x H/2 values); a
-# (48, 96, 192) model plateaus at loss 0.5. Batch 64 with lr 3e-4 (more updates per CPU-second), a 60-epoch
+# (48, 96, 192) model plateaus at loss 0.5. Batch 64 with lr 3e-4 (more updates per CPU-second), a 110-epoch
 # schedule, 6 re-retargeted copies per demo, and no validation split (4 demos of 4 different
 # tasks: holding one out would remove a task from training).
 policy:
@@ -22,7 +22,7 @@ policy:
   clip_sample: true
   prediction_type: epsilon
 train:
-  epochs: 60
+  epochs: 110
   batch_size: 64
   lr: 3.0e-4
   betas: [0.95, 0.999]
