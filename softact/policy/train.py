@@ -17,7 +17,6 @@ and a resumed run continues exactly where the checkpoint stopped.
 from __future__ import annotations
 
 import logging
-import math
 import os
 import platform
 import time

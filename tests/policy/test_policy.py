@@ -11,7 +11,6 @@ import torch
 from softact.config import load_config
 from softact.errors import ConfigError, InputError
 from softact.policy import DiffusionPolicy, DiffusionPolicyConfig, DiffusionTrainConfig, MinMaxNormalizer
-from softact.policy.data import WindowDataset, resolve_features
 from softact.policy.train import build_policy
 
 from .helpers import TINY_POLICY, episodes, tiny_run
