@@ -14,7 +14,6 @@ the finger toward the hand axis), y = radial outward, z = finger axis.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -196,7 +195,3 @@ class QuasiStaticSpineHand:
         # Ry's axis after Rx(θx): Rx e_y = (0, cos θx, sin θx) in the parent capsule's frame.
         axes[..., 1, :] = cx[..., None] * rots[..., :-1, :, 1] + sx[..., None] * rots[..., :-1, :, 2]
         return ends[..., -1, :], origins, axes
-
-    def replace(self, **changes: object) -> "QuasiStaticSpineHand":
-        """A copy of this hand with some config fields changed (e.g. for randomisation)."""
-        return QuasiStaticSpineHand(dataclasses.replace(self.config, **changes))

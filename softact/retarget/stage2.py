@@ -71,8 +71,7 @@ class JacobianTracker:
         self.config = config
         self.lower, self.upper = hand.actuation_limits()
         self.rest = hand.rest_actuation()
-        self.actuation = self.rest.copy()
-        self._state: tuple[np.ndarray, np.ndarray] | None = None
+        self.reset()
         self._eye3 = np.eye(3)
         self._eye_a = np.eye(hand.actuation_dim)
         # Models whose forward pass takes a batch of actuations (the analytic spine) evaluate all
@@ -127,6 +126,7 @@ class JacobianTracker:
     def reset(self, actuation: np.ndarray | None = None) -> None:
         """Restart from ``actuation`` (default: the rest actuation), ``(N_f, A)``."""
         self.actuation = (self.rest if actuation is None else np.asarray(actuation, dtype=float)).copy()
+        # Fingertips and Jacobian at ``self.actuation`` once known (reused by the next step).
         self._state: tuple[np.ndarray, np.ndarray] | None = None
 
     def step(self, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

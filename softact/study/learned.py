@@ -81,7 +81,9 @@ class KeypointRegressor:
         tau = self.sample_actuations(self.lower_, self.upper_, self.samples, rng)  # (n, A)
         # Every finger gets the same actuation; one call returns all fingers' tips.
         tips = hand.fingertip_positions(np.repeat(tau[:, None, :], nf, axis=1))  # (n, N_f, 3)
-        x = self._to_finger_frame(hand, tips)[:, 0]  # identical across fingers up to rotation
+        self._hand_frames = self._frames(hand)
+        self._hand_base = hand.base_positions
+        x = self._to_finger_frame(self._hand_frames, self._hand_base, tips)[:, 0]  # identical across fingers up to rotation
         n_val = max(1, self.samples // 10)
         self.x_scaler_ = StandardScaler().fit(x[n_val:])
         self.model_ = MLPRegressor(
@@ -95,8 +97,6 @@ class KeypointRegressor:
         pred_tips = hand.fingertip_positions(np.repeat(pred[:, None, :], nf, axis=1))[:, 0]
         true_tips = tips[:n_val, 0]
         self.train_error_ = float(np.sqrt(np.mean(np.sum((pred_tips - true_tips) ** 2, axis=-1))))
-        self._hand_frames = self._frames(hand)
-        self._hand_base = hand.base_positions
         return self
 
     @staticmethod
@@ -106,9 +106,10 @@ class KeypointRegressor:
             raise ValueError("hand: the learned baseline needs a hand model with finger_frames (N_f, 3, 3)")
         return np.asarray(frames)
 
-    def _to_finger_frame(self, hand: SoftHandModel, tips: np.ndarray) -> np.ndarray:
-        frames = self._frames(hand)
-        return np.einsum("fji,...fj->...fi", frames, tips - hand.base_positions)
+    @staticmethod
+    def _to_finger_frame(frames: np.ndarray, base: np.ndarray, tips: np.ndarray) -> np.ndarray:
+        """EE-frame fingertips ``(..., N_f, 3)`` in each finger's base frame."""
+        return np.einsum("fji,...fj->...fi", frames, tips - base)
 
     def predict_finger_frame(self, x: np.ndarray) -> np.ndarray:
         """Actuation ``(n, A)`` for fingertips ``(n, 3)`` in a finger's base frame."""
@@ -118,6 +119,6 @@ class KeypointRegressor:
     def predict(self, tips: np.ndarray) -> np.ndarray:
         """Actuation ``(..., N_f, A)`` for EE-frame fingertip targets ``(..., N_f, 3)`` of the fitted hand."""
         t = np.asarray(tips, dtype=float)
-        local = np.einsum("fji,...fj->...fi", self._hand_frames, t - self._hand_base)
+        local = self._to_finger_frame(self._hand_frames, self._hand_base, t)
         out = self.predict_finger_frame(local.reshape(-1, 3))
         return out.reshape(*t.shape[:-1], -1)

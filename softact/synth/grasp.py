@@ -141,6 +141,16 @@ def close_finger(
                 return float(lo), float(hi)
         return None
 
+    def refine(lo: float, hi: float) -> float:
+        """Bisect a first-touch bracket down to ``tolerance``; returns the touching end."""
+        while hi - lo > tolerance:
+            mid = 0.5 * (lo + hi)
+            if clearance(mid)[0] > 0:
+                lo = mid
+            else:
+                hi = mid
+        return hi
+
     g0, _ = clearance(0.0)
     if g0 <= 0:
         raise ValueError(f"finger {finger} penetrates the object or an obstacle in the open pose (clearance {g0:.4f} m)")
@@ -154,13 +164,7 @@ def close_finger(
             if bracket is None:
                 current = pose_at(1.0)
                 continue
-            lo, hi = bracket
-            while hi - lo > tolerance:
-                mid = 0.5 * (lo + hi)
-                if clearance(mid)[0] > 0:
-                    lo = mid
-                else:
-                    hi = mid
+            hi = refine(*bracket)
             touched.append(clearance(hi)[1])
             current = pose_at(hi)
         return current, touched
@@ -169,13 +173,7 @@ def close_finger(
         if bracket is None:
             current = pose_at(1.0)
             break
-        lo, hi = bracket
-        while hi - lo > tolerance:
-            mid = 0.5 * (lo + hi)
-            if clearance(mid)[0] > 0:
-                lo = mid
-            else:
-                hi = mid
+        hi = refine(*bracket)
         _, hit = clearance(hi)
         current = pose_at(hi)
         touched.append(hit)

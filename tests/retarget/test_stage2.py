@@ -62,3 +62,26 @@ def test_tracker_saturates_at_limits() -> None:
         tau, _ = tracker.step(target)
     assert np.all(tau >= lo - 1e-15) and np.all(tau <= hi + 1e-15)
     assert np.isclose(np.abs(tau).max(), hi.max())
+
+
+def test_sequential_and_batched_line_search_agree(rng: np.random.Generator) -> None:
+    """A hand without batched Jacobians (e.g. the simulator) gets the same tracking result."""
+    hand = QuasiStaticSpineHand()
+
+    class Unbatched:
+        """The spine hand behind the plain SoftHandModel surface only."""
+
+        num_fingers, actuation_dim, base_positions = hand.num_fingers, hand.actuation_dim, hand.base_positions
+        actuation_limits, rest_actuation = hand.actuation_limits, hand.rest_actuation
+        fingertip_positions, fingertip_jacobian = hand.fingertip_positions, hand.fingertip_jacobian
+
+    lo, hi = hand.actuation_limits()
+    targets = hand.fingertip_positions(rng.uniform(lo, hi, size=(6, *lo.shape)))
+    targets[3] += 0.03  # an unreachable frame exercises backtracking and holding
+    fast, slow = JacobianTracker(hand, Stage2Config()), JacobianTracker(Unbatched(), Stage2Config())
+    assert fast._batched and not slow._batched
+    for tgt in targets:
+        ta, pa = fast.step(tgt)
+        tb, pb = slow.step(tgt)
+        np.testing.assert_allclose(ta, tb, atol=1e-12)
+        np.testing.assert_allclose(pa, pb, atol=1e-12)
