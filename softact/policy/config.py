@@ -32,8 +32,8 @@ class DiffusionPolicyConfig:
     """Action steps ``Ta`` executed from each prediction before re-planning (receding horizon)."""
     obs_features: tuple[str, ...] = ("actuation", "fingertip_actual", "ee_pose", "object_pose")
     """Observation features, concatenated in this order; a subset of
-    ``actuation`` (N·m), ``fingertip_actual`` (m, EE frame), ``ee_pose`` (m + quaternion w,x,y,z),
-    ``object_pose`` (m + quaternion; used only when every training episode has it)."""
+    ``actuation`` (N·m), ``fingertip_actual`` (m, EE frame), ``ee_pose`` (position m + the first two
+    rotation-matrix columns), ``object_pose`` (the same; used only when every training episode has it)."""
     diffusion_step_embed_dim: int = 256
     """Width of the sinusoidal diffusion-step embedding."""
     down_dims: tuple[int, ...] = (256, 512, 1024)

@@ -6,8 +6,12 @@ Per frame ``t`` of an episode (``T`` frames, ``N_f`` fingers, ``A`` actuation va
 - **observation** ``o_t`` = the concatenation, in ``obs_features`` order, of
   ``actuation`` (the hand's actuation state before acting, i.e. the previous command ``a_{t−1}``;
   ``a_0`` at ``t = 0``), ``fingertip_actual`` (the fingertips reached by that state, EE frame, m,
-  ``(N_f · 3,)``), ``ee_pose`` (the wrist/EE pose of frame ``t``: position m + quaternion w,x,y,z,
-  externally commanded) and ``object_pose`` (frame ``t``, when the episodes have one).
+  ``(N_f · 3,)``), ``ee_pose`` (the wrist/EE pose of frame ``t``, externally commanded) and
+  ``object_pose`` (frame ``t``, when the episodes have one). A pose feature is the position (m)
+  followed by the first two columns of the rotation matrix (9 values, :func:`pose_features`): the
+  continuous 6-D rotation representation. The stored quaternion is not used as an input: its
+  sign is canonical (w ≥ 0), so a rotation near 180° (w ≈ 0, e.g. a palm-down EE) flips all four
+  components from one frame to the next although the pose barely moves.
 
 Windows follow Diffusion Policy's sequence sampler: horizon ``H`` frames starting at
 ``s ∈ [−(To−1), T − H + Ta − 1]``, out-of-range frames replaced by the nearest edge frame; a
@@ -30,6 +34,8 @@ import numpy as np
 from softact.errors import InputError
 
 RETARGET_FORMAT = "softact-retarget/1"
+POSE_FEATURE_DIM = 9
+"""Values of a pose observation: position (3) and the first two rotation-matrix columns (6)."""
 
 
 @dataclass(kw_only=True, eq=False)
@@ -240,7 +246,7 @@ def resolve_features(features: Sequence[str], episodes: Sequence[Episode]) -> li
                 f"{ep.name}: key 'actuation': hand has (N_f, A) = {(ep.num_fingers, ep.actuation_dim)}, "
                 f"but {episodes[0].name} has {(nf, a)}; one policy needs one hand layout"
             )
-    dims = {"actuation": nf * a, "fingertip_actual": nf * 3, "ee_pose": 7, "object_pose": 7}
+    dims = {"actuation": nf * a, "fingertip_actual": nf * 3, "ee_pose": POSE_FEATURE_DIM, "object_pose": POSE_FEATURE_DIM}
     layout = []
     for f in features:
         if f == "object_pose" and any(ep.object_pose is None for ep in episodes):
@@ -249,6 +255,20 @@ def resolve_features(features: Sequence[str], episodes: Sequence[Episode]) -> li
     if not layout:
         raise InputError("obs_features: nothing left after dropping object_pose (the episodes have none)")
     return layout
+
+
+def pose_features(pose: np.ndarray) -> np.ndarray:
+    """Continuous pose observation ``(..., 9)`` from poses ``(..., 7)`` (position m + quaternion w,x,y,z).
+
+    The rotation is given by the first two columns of its matrix (Zhou et al., *On the Continuity
+    of Rotation Representations in Neural Networks*, 2019): unique per rotation and continuous,
+    unlike a quaternion, whose ``q`` / ``−q`` double cover makes any sign convention jump.
+    """
+    from softact.geometry import quat_to_matrix
+
+    pose = np.asarray(pose, dtype=np.float64)
+    r = quat_to_matrix(pose[..., 3:])
+    return np.concatenate([pose[..., :3], r[..., :, 0], r[..., :, 1]], axis=-1)
 
 
 def episode_observations(ep: Episode, layout: Sequence[tuple[str, int]]) -> np.ndarray:
@@ -262,11 +282,11 @@ def episode_observations(ep: Episode, layout: Sequence[tuple[str, int]]) -> np.n
         elif name == "fingertip_actual":
             x = ep.fingertip_actual[prev].reshape(t, -1)
         elif name == "ee_pose":
-            x = ep.ee_pose
+            x = pose_features(ep.ee_pose)
         elif name == "object_pose":
             if ep.object_pose is None:
                 raise InputError(f"{ep.name}: key 'object_pose': the policy observes it but the episode has none")
-            x = ep.object_pose
+            x = pose_features(ep.object_pose)
         else:
             raise InputError(f"obs_features: unknown feature {name!r}")
         if x.shape != (t, dim):

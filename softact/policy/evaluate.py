@@ -41,7 +41,7 @@ import numpy as np
 from softact.config import require
 from softact.errors import InputError
 from softact.hands.base import SoftHandModel
-from softact.policy.data import Episode
+from softact.policy.data import Episode, pose_features
 
 log = logging.getLogger(__name__)
 
@@ -190,7 +190,8 @@ def kinematic_trajectory(ep: Episode, hand: SoftHandModel) -> np.ndarray:
 
 def frame_observations(layout: Sequence[tuple[str, int]], actuation: np.ndarray, tips: np.ndarray,
                        ee_pose: np.ndarray, object_pose: np.ndarray | None) -> np.ndarray:
-    """Observation rows ``(B, Do)`` from the hand state ``(B, N_f, A)``, ``(B, N_f, 3)`` and poses ``(B, 7)``."""
+    """Observation rows ``(B, Do)`` from the hand state ``(B, N_f, A)``, ``(B, N_f, 3)`` and poses ``(B, 7)``
+    (position + quaternion; observed as :func:`~softact.policy.data.pose_features`)."""
     b = actuation.shape[0]
     parts = []
     for name, _ in layout:
@@ -199,11 +200,11 @@ def frame_observations(layout: Sequence[tuple[str, int]], actuation: np.ndarray,
         elif name == "fingertip_actual":
             parts.append(tips.reshape(b, -1))
         elif name == "ee_pose":
-            parts.append(ee_pose)
+            parts.append(pose_features(ee_pose))
         elif name == "object_pose":
             if object_pose is None:
                 raise InputError("object_pose: the policy observes the object pose but the evaluation episode has none")
-            parts.append(object_pose)
+            parts.append(pose_features(object_pose))
     return np.concatenate(parts, axis=1)
 
 

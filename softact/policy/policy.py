@@ -30,6 +30,7 @@ from torch import nn
 from softact.config import config_from_dict, config_to_dict
 from softact.errors import InputError
 from softact.policy.config import DiffusionPolicyConfig
+from softact.policy.data import POSE_FEATURE_DIM
 from softact.policy.model import DiffusionModel
 from softact.policy.normalize import MinMaxNormalizer
 
@@ -63,6 +64,11 @@ class DiffusionPolicy(nn.Module):
         self.metadata = dict(metadata or {})
         if sum(d for _, d in self.obs_layout) != normalizer.obs_dim:
             raise InputError(f"obs_layout: dims sum to {sum(d for _, d in self.obs_layout)}, normaliser has {normalizer.obs_dim}")
+        for name, dim in self.obs_layout:
+            if name in ("ee_pose", "object_pose") and dim != POSE_FEATURE_DIM:
+                raise InputError(
+                    f"obs_layout: '{name}' has {dim} values, this version observes {POSE_FEATURE_DIM} (position + 6-D "
+                    "rotation; a 7-value quaternion layout comes from an older checkpoint): retrain the policy")
         if self.action_shape[0] * self.action_shape[1] != normalizer.action_dim:
             raise InputError(f"action_shape: {self.action_shape} does not match the normaliser's {normalizer.action_dim} actions")
         self.model = DiffusionModel(config, normalizer.obs_dim, normalizer.action_dim)

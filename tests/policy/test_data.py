@@ -10,7 +10,8 @@ import pytest
 from softact.errors import InputError
 from softact.fileio import save_npz_atomic
 from softact.policy.data import (
-    WindowDataset, episode_actions, episode_observations, load_episode, resolve_features, split_episodes, window_starts,
+    WindowDataset, episode_actions, episode_observations, load_episode, pose_features, resolve_features, split_episodes,
+    window_starts,
 )
 from softact.policy.synthetic import episode_arrays
 
@@ -58,13 +59,37 @@ def test_observation_is_state_before_action() -> None:
     """obs at frame t holds the previous command and its fingertips; action t is command t."""
     ep = episodes(1)[0]
     layout = resolve_features(("actuation", "fingertip_actual", "ee_pose", "object_pose"), [ep])
-    assert [d for _, d in layout] == [8, 6, 7, 7]
+    assert [d for _, d in layout] == [8, 6, 9, 9]
     obs, act = episode_observations(ep, layout), episode_actions(ep)
     np.testing.assert_array_equal(obs[5, :8], ep.actuation[4].ravel())
     np.testing.assert_array_equal(obs[5, 8:14], ep.fingertip_actual[4].ravel())
-    np.testing.assert_array_equal(obs[5, 14:21], ep.ee_pose[5])
+    np.testing.assert_array_equal(obs[5, 14:23], pose_features(ep.ee_pose[5]))
     np.testing.assert_array_equal(obs[0, :8], ep.actuation[0].ravel())
     np.testing.assert_array_equal(act[5], ep.actuation[5].ravel())
+
+
+def test_pose_features_are_continuous_through_quaternion_sign_flip() -> None:
+    """q and -q give the same 6-D feature (scipy's rotation matrix columns); a w = 0 crossing does not jump."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(5, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    pose = np.concatenate([rng.normal(size=(5, 3)), q], axis=1)
+    feat = pose_features(pose)
+    mat = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()  # scipy: (x, y, z, w)
+    np.testing.assert_allclose(feat[:, 3:6], mat[:, :, 0], atol=1e-12)
+    np.testing.assert_allclose(feat[:, 6:9], mat[:, :, 1], atol=1e-12)
+    flipped = pose.copy()
+    flipped[:, 3:] *= -1
+    np.testing.assert_allclose(pose_features(flipped), feat, atol=1e-12)
+    # A slow rotation through 180 deg about x, stored with w >= 0: the quaternion jumps, the feature does not.
+    ang = np.linspace(np.pi - 0.1, np.pi + 0.1, 21)
+    quat = np.stack([np.cos(ang / 2), np.sin(ang / 2), 0 * ang, 0 * ang], axis=1)
+    quat *= np.where(quat[:, :1] < 0, -1.0, 1.0)
+    path = pose_features(np.concatenate([np.zeros((21, 3)), quat], axis=1))
+    assert np.abs(np.diff(quat, axis=0)).max() > 1.0
+    assert np.abs(np.diff(path, axis=0)).max() < 0.02
 
 
 def test_object_pose_dropped_when_any_episode_lacks_it() -> None:

@@ -31,7 +31,7 @@ def test_train_writes_run_directory(tmp_path: Path) -> None:
     assert meta["data_files"] == ["a.npz"] and len(meta["val_episodes"]) == 1
     assert set(meta["val_episodes"]).isdisjoint(meta["train_episodes"])
     policy = DiffusionPolicy.from_pretrained(out)
-    assert policy.obs_dim == 8 + 6 + 7 + 7
+    assert policy.obs_dim == 8 + 6 + 9 + 9
 
 
 def test_resume_continues_lr_schedule_and_weights(tmp_path: Path) -> None:
