@@ -1,10 +1,19 @@
 """Retargeting speed: Stage 1 and Stage 2 timings on the shipped demos and a ~5k-vertex hand.
 
-Prints a table (median of repeats on this machine's CPU) with the real-time factor, and a
-ratio against a baseline run in the same process: the direct reading of the heat-kernel formula,
-which runs Dijkstra on every frame's own surface (instead of one factored multi-source run on the
-reference frame). The baseline's loads are also compared with ours, which measures the error of
-the reference-frame geodesic approximation.
+Prints a table (median of repeats on this machine's CPU; wall clock and the process's CPU time,
+which is what a quiet machine's wall clock would be when other jobs share the cores) with the
+real-time factor, and ratios against two baselines run in the same process:
+
+- Stage 1 loads: the direct reading of the heat-kernel formula, which runs Dijkstra on every
+  frame's own surface (instead of one factored multi-source run on the reference frame). Its
+  loads are also compared with ours, which measures the error of the reference-frame geodesic
+  approximation.
+- Stage 2 tracking: the generic tracker (``JacobianTracker.step`` frame by frame: a Python loop
+  with NumPy linear algebra, as used for hands without compiled kinematics) against the fused
+  compiled loop on the same targets; their results agree to round-off.
+
+It also reports the one-off cost a fresh process pays on its first ``retarget`` call (loading the
+compiled kernels from numba's cache), measured in a subprocess.
 
 Usage: python benchmarks/bench_retarget.py [--repeats 5] [--demos demos/*.npz] [--no-large]
 """
@@ -13,8 +22,11 @@ from __future__ import annotations
 
 import argparse
 import glob
+import os
 import platform
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -22,7 +34,9 @@ import numpy as np
 
 from softact.demo import Demo, load_demo
 from softact.geometry import SurfaceGeodesics
+from softact.hands import QuasiStaticSpineHand
 from softact.retarget import RetargetConfig, RetargetTimings, retarget
+from softact.retarget.stage2 import JacobianTracker
 from softact.retarget.surface import HandSurface
 
 
@@ -39,13 +53,35 @@ def per_frame_loads(demo: Demo, surface: HandSurface, heat_decay: float) -> np.n
     return loads
 
 
+def generic_tracking_seconds(targets: np.ndarray, cfg: RetargetConfig) -> float:
+    """Baseline: Stage 2 tracking through ``JacobianTracker.step`` one frame at a time."""
+    tracker = JacobianTracker(QuasiStaticSpineHand(cfg.hand), cfg.stage2)
+    t0 = time.perf_counter()
+    for target in targets:
+        tracker.step(target)
+    return time.perf_counter() - t0
+
+
+def first_call_seconds(path: str) -> float:
+    """Wall time of the first ``retarget`` call in a fresh Python process (imports excluded)."""
+    code = (
+        "import time; from softact.demo import load_demo; from softact.retarget import retarget; "
+        f"d = load_demo({path!r}); t = time.perf_counter(); retarget(d); print(time.perf_counter() - t)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
 def bench(name: str, demo: Demo, repeats: int, cfg: RetargetConfig) -> dict[str, float | str | int]:
-    """Median timings of `retarget` and of the per-frame baseline for one demo."""
+    """Median timings of `retarget` and of the baselines for one demo."""
     timings: list[RetargetTimings] = []
-    result = None
+    cpu: list[float] = []
+    result = retarget(demo, config=cfg)  # warm-up: kernels loaded, caches hot
     for _ in range(repeats):
+        c0 = time.process_time()
         result = retarget(demo, config=cfg, timings=timings)
-    assert result is not None
+        cpu.append(time.process_time() - c0)
+    generic = statistics.median(generic_tracking_seconds(result.fingertip_target, cfg) for _ in range(max(1, repeats // 2)))
     surface = HandSurface.from_demo(demo)
     base_times = []
     for _ in range(max(1, repeats // 2)):
@@ -60,7 +96,10 @@ def bench(name: str, demo: Demo, repeats: int, cfg: RetargetConfig) -> dict[str,
     return {
         "demo": name, "V": demo.num_vertices, "T": demo.num_frames, "K": int(demo.contact_frame.size),
         "stage1_ms": 1e3 * s1, "stage2_ms_per_frame": 1e3 * s2 / demo.num_frames, "total_ms": 1e3 * total,
-        "realtime_x": demo.duration / total, "baseline_loads_ms": 1e3 * statistics.median(base_times),
+        "realtime_x": demo.duration / total, "cpu_ms": 1e3 * statistics.median(cpu),
+        "realtime_x_cpu": demo.duration / statistics.median(cpu),
+        "generic_stage2_ms_per_frame": 1e3 * generic / demo.num_frames, "speedup_stage2": generic / s2,
+        "baseline_loads_ms": 1e3 * statistics.median(base_times),
         "speedup_loads": statistics.median(base_times) / max(statistics.median(t.stage1 for t in timings), 1e-12),
         "load_rel_diff": rel, "rmse_mm": float(np.mean(result.tracking_rmse) * 1e3),
     }
@@ -74,6 +113,7 @@ def main() -> None:
     ap.add_argument("--no-large", action="store_true", help="skip the synthesised ~5k-vertex hand")
     args = ap.parse_args()
     cfg = RetargetConfig()
+    load0 = f"{os.getloadavg()[0]:.2f}"
     rows = []
     for path in args.demos:
         if path.endswith(".retarget.npz"):
@@ -87,10 +127,14 @@ def main() -> None:
         hand = make_hand(dataclasses.replace(TEMPLATE_HAND, num_vertices=5000))
         demo = make_demo("power_grasp_cylinder", hand=hand, fps=60.0, duration=5.0, seed=0)
         rows.append(bench("power_grasp_5k_300f", demo, args.repeats, cfg))
-    print(f"device: CPU ({platform.processor() or platform.machine()}, {__import__('os').cpu_count()} cores), "
+    print(f"device: CPU ({platform.processor() or platform.machine()}, {os.cpu_count()} cores), "
           f"median of {args.repeats} repeats")
-    cols = ["demo", "V", "T", "K", "stage1_ms", "stage2_ms_per_frame", "total_ms", "realtime_x",
-            "baseline_loads_ms", "speedup_loads", "load_rel_diff", "rmse_mm"]
+    print(f"load average before/after: {load0} / {os.getloadavg()[0]:.2f}")
+    if args.demos:
+        print(f"first retarget call in a fresh process ({Path(args.demos[0]).stem}): {first_call_seconds(args.demos[0]):.3f} s")
+    cols = ["demo", "V", "T", "K", "stage1_ms", "stage2_ms_per_frame", "total_ms", "realtime_x", "cpu_ms",
+            "realtime_x_cpu", "generic_stage2_ms_per_frame", "speedup_stage2", "baseline_loads_ms", "speedup_loads",
+            "load_rel_diff", "rmse_mm"]
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for r in rows:

@@ -28,7 +28,10 @@ def mesh_edges(faces: np.ndarray) -> np.ndarray:
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=0)
     e.sort(axis=1)
     e = e[e[:, 0] != e[:, 1]]
-    return np.unique(e, axis=0)
+    # One int64 key per edge: a 1-D unique is ~10x faster than np.unique(axis=0).
+    n = int(e.max()) + 1 if e.size else 1
+    key = np.unique(e[:, 0] * n + e[:, 1])
+    return np.stack([key // n, key % n], axis=1)
 
 
 def surface_graph(vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matrix:
@@ -86,9 +89,11 @@ class SurfaceGeodesics:
         src = np.atleast_1d(np.asarray(sources, dtype=np.int64))
         if src.size == 0:
             return np.zeros((0, self.num_vertices))
-        return dijkstra(self.graph, directed=False, indices=src, limit=limit)
+        # The graph is stored symmetric, so the directed search gives the undirected distances
+        # without csgraph symmetrising it on every call.
+        return dijkstra(self.graph, directed=True, indices=src, limit=limit)
 
     def distance_to_set(self, sources: np.ndarray, *, limit: float = np.inf) -> np.ndarray:
         """Distance from every vertex to the nearest of ``sources`` (one multi-source run), ``(V,)``."""
         src = np.atleast_1d(np.asarray(sources, dtype=np.int64))
-        return dijkstra(self.graph, directed=False, indices=src, limit=limit, min_only=True)
+        return dijkstra(self.graph, directed=True, indices=src, limit=limit, min_only=True)

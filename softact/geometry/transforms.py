@@ -22,25 +22,27 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def matrix_to_quat(r: np.ndarray) -> np.ndarray:
-    """Unit quaternions (w, x, y, z) with w ≥ 0 from rotation matrices ``(..., 3, 3)``."""
+    """Unit quaternions (w, x, y, z) with w ≥ 0 from rotation matrices ``(..., 3, 3)``.
+
+    Shepperd's method: each matrix uses the formula pivoting on the largest of ``tr R`` and the
+    diagonal entries, which keeps the square root away from zero.
+    """
     m = np.asarray(r, dtype=float)
-    flat = m.reshape(-1, 3, 3)
-    out = np.empty((flat.shape[0], 4))
-    for i, a in enumerate(flat):
-        tr = np.trace(a)
-        if tr > 0:
-            s = 2.0 * np.sqrt(tr + 1.0)
-            q = [0.25 * s, (a[2, 1] - a[1, 2]) / s, (a[0, 2] - a[2, 0]) / s, (a[1, 0] - a[0, 1]) / s]
-        elif a[0, 0] > a[1, 1] and a[0, 0] > a[2, 2]:
-            s = 2.0 * np.sqrt(1.0 + a[0, 0] - a[1, 1] - a[2, 2])
-            q = [(a[2, 1] - a[1, 2]) / s, 0.25 * s, (a[0, 1] + a[1, 0]) / s, (a[0, 2] + a[2, 0]) / s]
-        elif a[1, 1] > a[2, 2]:
-            s = 2.0 * np.sqrt(1.0 + a[1, 1] - a[0, 0] - a[2, 2])
-            q = [(a[0, 2] - a[2, 0]) / s, (a[0, 1] + a[1, 0]) / s, 0.25 * s, (a[1, 2] + a[2, 1]) / s]
-        else:
-            s = 2.0 * np.sqrt(1.0 + a[2, 2] - a[0, 0] - a[1, 1])
-            q = [(a[1, 0] - a[0, 1]) / s, (a[0, 2] + a[2, 0]) / s, (a[1, 2] + a[2, 1]) / s, 0.25 * s]
-        q = np.asarray(q)
-        q /= np.linalg.norm(q)
-        out[i] = q if q[0] >= 0 else -q
-    return out.reshape(*m.shape[:-2], 4)
+    a = m.reshape(-1, 3, 3)
+    d0, d1, d2 = a[:, 0, 0], a[:, 1, 1], a[:, 2, 2]
+    tr = d0 + d1 + d2
+    # Four candidate (unnormalised) quaternions, each 4 × its pivot component squared.
+    cand = np.stack(
+        [
+            np.stack([1 + tr, a[:, 2, 1] - a[:, 1, 2], a[:, 0, 2] - a[:, 2, 0], a[:, 1, 0] - a[:, 0, 1]], -1),
+            np.stack([a[:, 2, 1] - a[:, 1, 2], 1 + d0 - d1 - d2, a[:, 0, 1] + a[:, 1, 0], a[:, 0, 2] + a[:, 2, 0]], -1),
+            np.stack([a[:, 0, 2] - a[:, 2, 0], a[:, 0, 1] + a[:, 1, 0], 1 + d1 - d0 - d2, a[:, 1, 2] + a[:, 2, 1]], -1),
+            np.stack([a[:, 1, 0] - a[:, 0, 1], a[:, 0, 2] + a[:, 2, 0], a[:, 1, 2] + a[:, 2, 1], 1 + d2 - d0 - d1], -1),
+        ],
+        axis=1,
+    )  # (N, 4, 4)
+    pivot = np.argmax(np.stack([tr, d0, d1, d2], axis=-1), axis=-1)
+    q = cand[np.arange(a.shape[0]), pivot]
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    return q.reshape(*m.shape[:-2], 4)

@@ -7,4 +7,4 @@ simulator in :mod:`softact.sim`.
 from softact.hands.base import SoftHandModel
 from softact.hands.spine import QuasiStaticSpineHand, SpineHandConfig
 
-__all__ = ["SoftHandModel", "QuasiStaticSpineHand", "SpineHandConfig"]
+__all__ = ["QuasiStaticSpineHand", "SoftHandModel", "SpineHandConfig"]

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from softact.config import require
+from softact.hands.spine_kernels import batch_tips, batch_tips_jacobians
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -49,34 +50,18 @@ class SpineHandConfig:
             require(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.cross`` over the last axis of broadcastable ``(..., 3)`` arrays, without its overhead."""
-    i, j = [1, 2, 0], [2, 0, 1]
-    return a[..., i] * b[..., j] - a[..., j] * b[..., i]
+@dataclass(frozen=True, eq=False)
+class SpineKinematics:
+    """The spine hand's geometry in the form the compiled kernels take."""
 
-
-def _bend_rotations(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Local rotation of each joint from its bending angles.
-
-    Args:
-        theta: ``(..., J, 2)`` angles about local x, then about the rotated y, rad.
-
-    Returns:
-        ``(cos θx, sin θx, Rx(θx) Ry(θy))``: the first two ``(..., J)``, the rotation ``(..., J, 3, 3)``.
-    """
-    cx, sx = np.cos(theta[..., 0]), np.sin(theta[..., 0])
-    cy, sy = np.cos(theta[..., 1]), np.sin(theta[..., 1])
-    r = np.empty((*cx.shape, 3, 3))
-    r[..., 0, 0] = cy
-    r[..., 0, 1] = 0.0
-    r[..., 0, 2] = sy
-    r[..., 1, 0] = sx * sy
-    r[..., 1, 1] = cx
-    r[..., 1, 2] = -sx * cy
-    r[..., 2, 0] = -cx * sy
-    r[..., 2, 1] = sx
-    r[..., 2, 2] = cx * cy
-    return cx, sx, r
+    frames: np.ndarray
+    """``(N_f, 3, 3)`` base orientation per finger, columns = finger x, y, z."""
+    joint1: np.ndarray
+    """``(N_f, 3)`` first actuated joint per finger (distal end of the fixed capsule), m."""
+    lengths: np.ndarray
+    """``(J,)`` joint-to-joint lengths, the last one to the fingertip, m."""
+    stiffness: float
+    """Joint stiffness about each bending axis, N·m/rad."""
 
 
 class QuasiStaticSpineHand:
@@ -104,8 +89,13 @@ class QuasiStaticSpineHand:
         # Distal end of the fixed base capsule = position of joint 1.
         self._joint1 = self._base + c.capsule_length * frames[:, :, 2]
         # Length from each joint to the next (the last one reaches the fingertip).
-        self._lengths = np.full(self._num_joints, c.capsule_length)
-        self._lengths[-1] += c.tip_offset
+        lengths = np.full(self._num_joints, c.capsule_length)
+        lengths[-1] += c.tip_offset
+        self.kinematics = SpineKinematics(
+            frames=np.ascontiguousarray(frames), joint1=np.ascontiguousarray(self._joint1), lengths=lengths,
+            stiffness=float(c.joint_stiffness),
+        )
+        """Arrays the compiled kernels take (also used by the fused Stage 2 tracker)."""
 
     # -- SoftHandModel -------------------------------------------------------------------
     @property
@@ -139,22 +129,25 @@ class QuasiStaticSpineHand:
 
     def fingertip_positions(self, actuation: np.ndarray) -> np.ndarray:
         """Fingertips at equilibrium, ``(..., N_f, A)`` N·m → ``(..., N_f, 3)`` m."""
-        tip, _, _ = self._forward(self._check(actuation))
-        return tip
+        tau = self._check(actuation)
+        k = self.kinematics
+        tips = batch_tips(tau.reshape(-1, *tau.shape[-2:]), k.frames, k.joint1, k.lengths, k.stiffness)
+        return tips.reshape(*tau.shape[:-1], 3)
 
     def fingertip_jacobian(self, actuation: np.ndarray) -> np.ndarray:
-        """Analytic ``∂tip/∂τ``, ``(N_f, A)`` → ``(N_f, 3, A)``, m/(N·m)."""
-        tip, jac = self.fingertip_positions_and_jacobian(actuation)
-        return jac
+        """Analytic ``∂tip/∂τ``, ``(..., N_f, A)`` → ``(..., N_f, 3, A)``, m/(N·m)."""
+        return self.fingertip_positions_and_jacobian(actuation)[1]
 
     def fingertip_positions_and_jacobian(self, actuation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Fingertips ``(..., N_f, 3)`` and Jacobian ``(..., N_f, 3, A)`` from one forward pass."""
-        tip, origins, axes = self._forward(self._check(actuation))
-        # axes: (..., N_f, J, 2, 3) world bending axes; origins: (..., N_f, J, 3) joint positions.
-        lever = tip[..., None, None, :] - origins[..., :, None, :]
-        jac = _cross(axes, lever) / self.config.joint_stiffness  # (..., N_f, J, 2, 3)
-        jac = jac.reshape(*jac.shape[:-3], self.actuation_dim, 3)
-        return tip, np.swapaxes(jac, -1, -2)
+        """Fingertips ``(..., N_f, 3)`` and Jacobian ``(..., N_f, 3, A)`` from one forward pass.
+
+        Column ``2j + a`` of a finger's Jacobian is ``(axis_a × (tip − origin_j)) / k`` with joint
+        ``j``'s world bending axis ``a`` (x, then the rotated y).
+        """
+        tau = self._check(actuation)
+        k = self.kinematics
+        tips, jacs = batch_tips_jacobians(tau.reshape(-1, *tau.shape[-2:]), k.frames, k.joint1, k.lengths, k.stiffness)
+        return tips.reshape(*tau.shape[:-1], 3), jacs.reshape(*tau.shape[:-1], 3, self.actuation_dim)
 
     def sample_workspace(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Fingertips for ``n`` uniform random actuations, ``(N_f, n, 3)``, m."""
@@ -164,34 +157,9 @@ class QuasiStaticSpineHand:
 
     # -- internals -----------------------------------------------------------------------
     def _check(self, actuation: np.ndarray) -> np.ndarray:
-        a = np.asarray(actuation, dtype=float)
-        if a.shape[-2:] != (self.num_fingers, self.actuation_dim):
+        a = np.ascontiguousarray(actuation, dtype=float)
+        if a.ndim < 2 or a.shape[-2:] != (self.num_fingers, self.actuation_dim):
             raise ValueError(
                 f"actuation: expected shape (..., {self.num_fingers}, {self.actuation_dim}) (N·m), got {a.shape}"
             )
         return a
-
-    def _forward(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Tip ``(..., 3)``, joint origins ``(..., J, 3)`` and world bending axes ``(..., J, 2, 3)``."""
-        c = self.config
-        nj = self._num_joints
-        theta = tau.reshape(*tau.shape[:-1], nj, 2) / c.joint_stiffness
-        cx, sx, rxry = _bend_rotations(theta)  # (..., N_f, J), (..., N_f, J, 3, 3)
-        batch = tau.shape[:-1]  # (..., N_f)
-        # Orientation of the capsule before each joint (the fixed base first) and after the last.
-        rot = self._frames if len(batch) == 1 else np.broadcast_to(self._frames, (*batch, 3, 3))
-        before = []
-        for j in range(nj):
-            before.append(rot)
-            rot = rot @ rxry[..., j, :, :]
-        rots = np.stack(before + [rot], axis=-3)  # (..., N_f, J + 1, 3, 3)
-        steps = rots[..., 1:, :, 2] * self._lengths[:, None]  # (..., N_f, J, 3)
-        ends = np.cumsum(steps, axis=-2) + self._joint1[..., None, :]
-        origins = np.empty_like(ends)
-        origins[..., 0, :] = self._joint1
-        origins[..., 1:, :] = ends[..., :-1, :]
-        axes = np.empty((*batch, nj, 2, 3))
-        axes[..., 0, :] = rots[..., :-1, :, 0]
-        # Ry's axis after Rx(θx): Rx e_y = (0, cos θx, sin θx) in the parent capsule's frame.
-        axes[..., 1, :] = cx[..., None] * rots[..., :-1, :, 1] + sx[..., None] * rots[..., :-1, :, 2]
-        return ends[..., -1, :], origins, axes

@@ -8,7 +8,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from softact.config import config_to_dict
 from softact.demo import Demo
@@ -22,6 +22,8 @@ from softact.retarget.stage2 import JacobianTracker, clamp_norm, contact_pull
 from softact.retarget.surface import HandSurface
 
 log = logging.getLogger(__name__)
+# Finding the BLAS libraries costs ~2 ms per lookup: do it once.
+_THREADPOOLS = ThreadpoolController()
 
 
 @dataclass(frozen=True)
@@ -88,7 +90,7 @@ def retarget(
     rng = np.random.default_rng(cfg.seed)
     # Every matrix here is tiny (3×14 Jacobians, a few dozen contacts): a multi-threaded BLAS
     # only pays thread start-up on each call (measured 5-10x slower on 2 cores).
-    with threadpool_limits(limits=1, user_api="blas"):
+    with _THREADPOOLS.limit(limits=1, user_api="blas"):
         t0 = time.perf_counter()
         surface = HandSurface.from_demo(demo, reference_frame=cfg.stage1.geodesic_frame)
         t1 = time.perf_counter()
@@ -112,7 +114,7 @@ def retarget(
 def _run_stage2(demo: Demo, surface: HandSurface, hand: SoftHandModel, cfg: RetargetConfig, s1: Stage1Result) -> dict[str, np.ndarray]:
     c2 = cfg.stage2
     refine = cfg.method == "softact" and c2.refine
-    T, nf, a = demo.num_frames, hand.num_fingers, hand.actuation_dim
+    T, nf = demo.num_frames, hand.num_fingers
     align = s1.alignment
     mapping = s1.mapping
     offsets = shared_finger_offsets(hand, mapping)
@@ -129,23 +131,14 @@ def _run_stage2(demo: Demo, surface: HandSurface, hand: SoftHandModel, cfg: Reta
     if refine and demo.contact_frame.size:
         tip_dist = surface.geodesics.distances(surface.tip_vertex[mapping])  # (N_f, V)
         tips_world = demo.joints[:, demo.fingertip_joints[mapping]]  # (T, N_f, 3)
-        order = np.argsort(demo.contact_frame, kind="stable")
-        starts = np.searchsorted(demo.contact_frame[order], np.arange(T + 1))
-        for t in range(T):
-            idx = order[starts[t] : starts[t + 1]]
-            if idx.size == 0:
-                continue
-            delta_w = contact_pull(
-                tips_world[t], tip_dist[:, surface.contact_vertex[idx]], demo.contact_point[idx],
-                demo.contact_force[idx], decay=c2.contact_decay, epsilon=c2.epsilon,
-            )
-            refinement[t] = clamp_norm(align.apply_vector(delta_w @ rot_w[t]), c2.delta_max)
+        delta_w = contact_pull(
+            tips_world, tip_dist[:, surface.contact_vertex], demo.contact_point, demo.contact_force,
+            decay=c2.contact_decay, epsilon=c2.epsilon, contact_frame=demo.contact_frame,
+        )  # (T, N_f, 3), world frame; zero on frames without contacts
+        # World → wrist frame (row vectors: δ R), then the Stage 1 similarity into the EE frame.
+        refinement = clamp_norm(align.apply_vector(np.einsum("tni,tij->tnj", delta_w, rot_w)), c2.delta_max)
     target = reference + refinement
-    tracker = JacobianTracker(hand, c2)
-    actual = np.empty((T, nf, 3))
-    actuation = np.empty((T, nf, a))
-    for t in range(T):
-        actuation[t], actual[t] = tracker.step(target[t])
+    actuation, actual = JacobianTracker(hand, c2).track(target)
     return {
         "ee_pose": ee_pose, "fingertip_reference": reference, "fingertip_target": target,
         "fingertip_actual": actual, "actuation": actuation, "refinement": refinement,

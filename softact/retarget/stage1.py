@@ -138,20 +138,39 @@ def align_and_match(
     spread_r = np.sqrt(np.mean(np.sum((robot_centroids[:, :2] - robot_mean[:2]) ** 2, axis=1)))
     spread_h = np.sqrt(np.mean(np.sum(q[slots][:, :2] ** 2, axis=1)))
     s0 = spread_r / spread_h if scale and spread_h > 1e-9 and spread_r > 1e-9 else 1.0
+    def hungarian(s: float, rot: np.ndarray, t: np.ndarray) -> np.ndarray:
+        mapped = s * q @ rot.T + t
+        cost = np.linalg.norm(robot_centroids[:, None, :] - mapped[slots][None, :, :], axis=-1)
+        rows, cols = linear_sum_assignment(cost)
+        return cols[np.argsort(rows)]
+
+    # After the first round, a round's outcome depends on the current assignment only (the
+    # similarity is refit to it), so rounds reached again from another initial angle are looked up.
+    fits: dict[bytes, tuple[float, np.ndarray, np.ndarray]] = {}
+    successors: dict[bytes, np.ndarray] = {}
+
+    def fit(assign: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        key = assign.tobytes()
+        if key not in fits:
+            fits[key] = _similarity_about_z(q[slots[assign]], robot_centroids, scale=scale)
+        return fits[key]
+
+    def successor(assign: np.ndarray) -> np.ndarray:
+        key = assign.tobytes()
+        if key not in successors:
+            successors[key] = hungarian(*fit(assign))
+        return successors[key]
+
     best: tuple[float, Alignment, np.ndarray] | None = None
     for k in range(angles):
-        s, rot = s0, _rot_z(2.0 * np.pi * k / angles)
-        t = np.array([robot_mean[0], robot_mean[1], robot_mean[2] - s * q[:, 2].mean()])
-        prev: np.ndarray | None = None
-        for _ in range(iterations):
-            mapped = s * q @ rot.T + t
-            cost = np.linalg.norm(robot_centroids[:, None, :] - mapped[slots][None, :, :], axis=-1)
-            rows, cols = linear_sum_assignment(cost)
-            assign = cols[np.argsort(rows)]
-            if prev is not None and np.array_equal(assign, prev):
+        rot0 = _rot_z(2.0 * np.pi * k / angles)
+        assign = hungarian(s0, rot0, np.array([robot_mean[0], robot_mean[1], robot_mean[2] - s0 * q[:, 2].mean()]))
+        for _ in range(iterations - 1):  # alternate Procrustes and Hungarian until the assignment repeats
+            nxt = successor(assign)
+            if np.array_equal(nxt, assign):
                 break
-            prev = assign
-            s, rot, t = _similarity_about_z(q[slots[assign]], robot_centroids, scale=scale)
+            assign = nxt
+        s, rot, t = fit(assign)
         mapped = s * q @ rot.T + t
         total = float(np.linalg.norm(robot_centroids - mapped[slots[assign]], axis=1).sum())
         if best is None or total < best[0] - 1e-12:

@@ -24,25 +24,38 @@ def contact_pull(
     *,
     decay: float,
     epsilon: float,
+    contact_frame: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Unclamped adjustment δ_i toward the contacts (world frame).
+    """Unclamped adjustment δ_i toward the contacts (world frame), for one frame or many.
 
     Args:
-        tip_points: ``(N, 3)`` fingertip positions s_i, m.
+        tip_points: ``(N, 3)`` fingertip positions s_i, m; or ``(T, N, 3)`` with ``contact_frame``.
         tip_to_contact_distance: ``(N, k)`` geodesic distances d_geo(s_i, c_j), m.
         contact_points: ``(k, 3)`` contact positions c_j, m.
         contact_forces: ``(k, 3)`` contact forces f_j, N.
         decay: λ, 1/m.
         epsilon: ε, N.
+        contact_frame: ``(k,)`` frame of each contact when ``tip_points`` holds ``T`` frames; the
+            sums then run over each frame's own contacts.
 
     Returns:
-        ``(N, 3)`` δ, m (zero when k = 0).
+        δ shaped like ``tip_points``, m (zero for a frame without contacts).
     """
-    if contact_points.shape[0] == 0:
-        return np.zeros_like(tip_points)
     w = np.linalg.norm(contact_forces, axis=1)[None, :] * np.exp(-decay * tip_to_contact_distance)  # (N, k)
-    num = w @ contact_points - w.sum(axis=1, keepdims=True) * tip_points
-    return num / (w.sum(axis=1, keepdims=True) + epsilon)
+    if contact_frame is None:
+        if contact_points.shape[0] == 0:
+            return np.zeros_like(tip_points)
+        num = w @ contact_points - w.sum(axis=1, keepdims=True) * tip_points
+        return num / (w.sum(axis=1, keepdims=True) + epsilon)
+    n_t, n = tip_points.shape[:2]
+    frame = np.asarray(contact_frame, dtype=np.int64)
+    # Per-frame sums Σ_j w_ij and Σ_j w_ij c_j through one scatter-add over (frame, finger) bins.
+    bins = (frame[None, :] * n + np.arange(n)[:, None]).ravel()  # (N·k,)
+    w_sum = np.bincount(bins, weights=w.ravel(), minlength=n_t * n).reshape(n_t, n)
+    wc_sum = np.stack(
+        [np.bincount(bins, weights=(w * contact_points[:, d]).ravel(), minlength=n_t * n) for d in range(3)], axis=-1
+    ).reshape(n_t, n, 3)
+    return (wc_sum - w_sum[..., None] * tip_points) / (w_sum[..., None] + epsilon)
 
 
 def clamp_norm(v: np.ndarray, max_norm: float) -> np.ndarray:
@@ -128,6 +141,36 @@ class JacobianTracker:
         self.actuation = (self.rest if actuation is None else np.asarray(actuation, dtype=float)).copy()
         # Fingertips and Jacobian at ``self.actuation`` once known (reused by the next step).
         self._state: tuple[np.ndarray, np.ndarray] | None = None
+
+    def track(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Run :meth:`step` on every frame of ``targets`` ``(T, N_f, 3)`` (EE frame, m), in order.
+
+        Hands that expose their spine geometry as ``kinematics`` (the analytic spine) take the
+        compiled path of :mod:`softact.retarget.tracking_kernel`, which applies the same law.
+
+        Returns:
+            ``(actuation (T, N_f, A) N·m, achieved fingertips (T, N_f, 3) m)``.
+        """
+        targets = np.ascontiguousarray(targets, dtype=float)
+        kin = getattr(self.hand, "kinematics", None)
+        if kin is None:
+            if targets.shape[0] == 0:
+                return np.zeros((0, *self.actuation.shape)), np.zeros((0, self.actuation.shape[0], 3))
+            out = [self.step(x) for x in targets]
+            return np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
+        from softact.retarget.tracking_kernel import track_spine
+
+        c = self.config
+        act, tips = track_spine(
+            targets, np.ascontiguousarray(self.actuation), np.ascontiguousarray(self.lower),
+            np.ascontiguousarray(self.upper), np.ascontiguousarray(self.rest), kin.frames, kin.joint1, kin.lengths,
+            kin.stiffness, c.tracking_iterations, c.tracking_gain, c.damping**2, c.max_step, self._factors,
+            c.tolerance, c.null_space_gain,
+        )
+        if len(targets):
+            self.actuation = act[-1].copy()
+            self._state = None
+        return act, tips
 
     def step(self, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Run the configured updates toward ``target`` ``(N_f, 3)`` (EE frame, m).

@@ -8,6 +8,7 @@ import numpy as np
 
 from softact.demo import Demo
 from softact.geometry import SurfaceGeodesics
+from softact.geometry.nearest import nearest_vertex_per_frame
 
 
 def point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -66,7 +67,7 @@ class HandSurface:
     segmentation: str
 
     @classmethod
-    def from_demo(cls, demo: Demo, *, reference_frame: int = 0) -> "HandSurface":
+    def from_demo(cls, demo: Demo, *, reference_frame: int = 0) -> HandSurface:
         """Build the surface data of ``demo`` using frame ``reference_frame`` for geodesics."""
         if not 0 <= reference_frame < demo.num_frames:
             raise ValueError(f"stage1.geodesic_frame: {reference_frame} is outside the demo's {demo.num_frames} frames")
@@ -84,18 +85,7 @@ class HandSurface:
 def contact_vertices(demo: Demo) -> np.ndarray:
     """Nearest hand vertex of every contact, measured in the contact's own frame, ``(K,)``.
 
-    Brute force per frame through one matrix product (‖p‖² − 2 p·v + ‖v‖²), which beats a
-    per-frame KD-tree build for the few dozen contacts a frame holds.
+    Exact, by a compiled uniform-grid search per frame
+    (:func:`softact.geometry.nearest.nearest_vertex_per_frame`).
     """
-    out = np.empty(demo.contact_frame.shape[0], dtype=np.int64)
-    order = np.argsort(demo.contact_frame, kind="stable")
-    frames = demo.contact_frame[order]
-    bounds = np.flatnonzero(np.diff(frames)) + 1
-    for group in np.split(order, bounds):
-        if group.size == 0:
-            continue
-        verts = demo.hand_vertices[demo.contact_frame[group[0]]]
-        pts = demo.contact_point[group]
-        d2 = np.einsum("vd,vd->v", verts, verts)[None, :] - 2.0 * pts @ verts.T
-        out[group] = np.argmin(d2, axis=1)
-    return out
+    return nearest_vertex_per_frame(demo.hand_vertices, demo.contact_frame, demo.contact_point)

@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from softact.geometry import fit_plane, matrix_to_quat, procrustes, quat_to_matrix, rotation_between
+from softact.geometry import (
+    fit_plane,
+    matrix_to_quat,
+    procrustes,
+    quat_to_matrix,
+    rotation_between,
+)
 
 
 def test_procrustes_recovers_similarity(rng: np.random.Generator) -> None:

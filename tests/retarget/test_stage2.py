@@ -85,3 +85,38 @@ def test_sequential_and_batched_line_search_agree(rng: np.random.Generator) -> N
         tb, pb = slow.step(tgt)
         np.testing.assert_allclose(ta, tb, atol=1e-12)
         np.testing.assert_allclose(pa, pb, atol=1e-12)
+
+
+def test_compiled_trajectory_tracking_matches_per_frame_steps(rng: np.random.Generator) -> None:
+    """`track` on the spine hand (compiled path) equals frame-by-frame `step`, limits and holds included."""
+    hand = QuasiStaticSpineHand()
+    lo, hi = hand.actuation_limits()
+    # A smooth random walk of reachable targets, plus frames far out of reach (saturation, holds).
+    walk = np.cumsum(rng.normal(scale=0.004, size=(40, *lo.shape)), axis=0)
+    targets = hand.fingertip_positions(np.clip(walk, 1.5 * lo, 1.5 * hi))
+    targets[25:30] += np.array([0.0, 0.0, -0.05])
+    cfg = Stage2Config()
+    tracker = JacobianTracker(hand, cfg)
+    tau_c, tip_c = tracker.track(targets)
+    reference = JacobianTracker(hand, cfg)
+    steps = [reference.step(t) for t in targets]
+    tau_r, tip_r = np.stack([s[0] for s in steps]), np.stack([s[1] for s in steps])
+    assert np.any(np.isclose(np.abs(tau_r), hi[0, 0])), "the case must exercise the torque limits"
+    np.testing.assert_allclose(tau_c, tau_r, atol=1e-9)
+    np.testing.assert_allclose(tip_c, tip_r, atol=1e-9)
+    # The tracker continues from where the trajectory ended, like repeated `step` calls.
+    np.testing.assert_allclose(tracker.track(targets[:3])[0], [reference.step(t)[0] for t in targets[:3]], atol=1e-9)
+
+
+def test_contact_pull_over_frames_equals_per_frame(rng: np.random.Generator) -> None:
+    """The all-frames form sums each frame's own contacts and gives zero on frames without any."""
+    n_t, n, k = 7, 3, 25
+    tips = rng.normal(size=(n_t, n, 3))
+    frame = rng.choice([0, 2, 3, 6], size=k)
+    pts, frc, dist = rng.normal(size=(k, 3)), rng.normal(size=(k, 3)), rng.uniform(0, 0.05, size=(n, k))
+    both = contact_pull(tips, dist, pts, frc, decay=50.0, epsilon=1e-9, contact_frame=frame)
+    for t in range(n_t):
+        m = frame == t
+        one = contact_pull(tips[t], dist[:, m], pts[m], frc[m], decay=50.0, epsilon=1e-9)
+        np.testing.assert_allclose(both[t], one, rtol=1e-12, atol=1e-15)
+    assert np.all(both[[1, 4, 5]] == 0.0)
