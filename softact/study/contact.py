@@ -1,0 +1,430 @@
+"""Quasi-static fingertip contact model and task-success test on the spine hand (issue 7).
+
+The FEM simulator costs 0.1–0.3 s per 1 ms step on the project's CPU, so the study's success
+tests use this model of the quasi-static spine hand (:class:`~softact.hands.QuasiStaticSpineHand`)
+against the task's rigid object, whose pose follows the demonstration. Per frame ``t`` and robot
+finger ``i`` (world frame, SI units):
+
+1. **Pad.** The fingertip is a sphere of radius ``r = tip_radius`` (8 mm, the FEM finger's radius
+   and domed tip) whose centre lies ``r`` behind the fingertip point along the last capsule's
+   axis (for the default hand, whose tip point is 8 mm beyond the spine, that is the spine's end).
+   ``c_i`` is the centre the commanded actuation reaches in free space.
+2. **Contact.** ``s_i = sdf(c_i)`` in the object frame; the finger touches when ``s_i < r``, with
+   penetration ``d_i = r − s_i``, outward object normal ``n_i = ∇sdf(c_i)`` and contact point
+   ``p_i = c_i − s_i n_i`` (the surface point nearest the centre).
+3. **Normal force.** The finger is blocked by the surface. Its Cartesian compliance at the pad
+   centre is ``C_i = J_θ K⁻¹ J_θᵀ`` (m/N), with ``J_θ = ∂c/∂θ = k ∂c/∂τ`` from the
+   :class:`~softact.hands.SoftHandModel` Jacobian (the spine's joint angle is ``θ = τ / k``) and
+   ``K = k I`` (k = 0.2 N·m/rad per bending axis). In series with a linear pad stiffness
+   ``k_pad`` (the soft cap; the spine alone is rigid along a straight finger's axis), the force
+   that pushes the pad back onto the surface is ``N_i = d_i / (n_iᵀ C_i n_i + 1/k_pad)`` along
+   ``n_i`` (on the finger; ``−N_i n_i`` on the object). This is the linearised, frictionless
+   answer: the smallest-energy deflection ``Δ = λ C n`` with ``nᵀΔ = d``.
+4. **Holding.** The contacts can resist the task wrench ``w`` (object gravity and inertia, plus
+   the socket torque of the bulb twist) when some contact forces inside linearised friction cones
+   (``pyramid_edges`` edges on the Coulomb cone μ = 0.6, so the pyramid is inscribed) with normal
+   components ``0 ≤ f_i·(−n_i) ≤ N_i`` balance it. :func:`wrench_margin` solves the LP
+   ``max s  s.t.  G f = s w`` over these forces (HiGHS via :func:`scipy.optimize.linprog`); the
+   grasp holds at frame ``t`` when ``s ≥ 1``. Bounding each normal force by the squeeze the
+   finger can give (rather than fixing it) lets the object settle so that loads redistribute —
+   the "L∞" grasp wrench space of force-bounded contacts.
+5. **Task success** (:func:`evaluate_grasp`): over the load frames up to the end of the hold
+   phase (the object carried by the hand, or the bulb twisted in its socket), the grasp holds on
+   at least ``hold_fraction`` of them, and the object's pose at the end of the hold phase is
+   within ``position_tolerance`` and ``angle_tolerance_deg`` of the demonstration's. The object
+   pose is not simulated: it follows the demonstration while held and is **dropped** at the first
+   run of more than ``max_slip_frames`` consecutive failing load frames — a carried object then
+   falls back to the table (height = its resting height), a twisted bulb stays at the angle it
+   had reached — so the pose test fails when a slip interrupts the lift, twist or reorientation.
+
+Required wrench on the object from the hand (``task_scene``): carried frames (the demo's
+``object_supported`` = 0): ``F = m (a − g)``, ``τ = I_w α + ω × I_w ω`` about the centre of mass,
+from finite differences of the demo's object pose (all six components must balance). Twist frames
+(phase ``twist``, object in the socket): only the torque about the bulb axis must balance,
+``axisᵀτ = twist_torque · sign(twist_angle) + axisᵀ(I_w α + ω × I_w ω)``; the socket takes the
+rest. Other supported frames carry no requirement.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linprog
+from scipy.spatial.transform import Rotation
+
+from softact.config import require
+from softact.demo import Demo
+from softact.errors import InputError
+from softact.geometry import quat_to_matrix
+from softact.hands.spine import QuasiStaticSpineHand
+from softact.synth.contacts import GRAVITY, tangent_basis
+from softact.synth.objects import RigidObject
+from softact.synth.tasks import TASKS, task_spec
+
+log = logging.getLogger(__name__)
+
+LOAD_NONE, LOAD_CARRIED, LOAD_AXIAL_TORQUE = 0, 1, 2
+"""Load kinds of a frame: no requirement, full 6-D wrench (carried), torque about the object axis only."""
+
+
+@dataclass(kw_only=True, frozen=True)
+class ContactConfig:
+    """Parameters of the quasi-static contact model and of the success test."""
+
+    friction: float = 0.6
+    """Coulomb friction coefficient μ between pad and object (the FEM scene's value)."""
+    tip_radius: float = 0.008
+    """Radius of the spherical fingertip pad, m (0 = a point fingertip); at most the hand's ``tip_offset``."""
+    pad_stiffness: float = 500.0
+    """Linear contact stiffness of the soft pad in series with the finger, N/m (≈ 2 E* a for the
+    FEM elastomer, E* = E/(1−ν²) ≈ 165 kPa, at a contact radius a ≈ 1.5 mm)."""
+    pyramid_edges: int = 8
+    """Edges of the friction pyramid inscribed in the Coulomb cone."""
+    margin_cap: float = 10.0
+    """Upper bound of the LP's wrench scale s (reported margin saturates here)."""
+    hold_fraction: float = 0.9
+    """Fraction of load frames on which the grasp must hold (s ≥ 1)."""
+    max_slip_frames: int = 3
+    """Longest run of consecutive failing load frames that does not drop the object (3 = 50 ms at 60 fps)."""
+    position_tolerance: float = 0.01
+    """Largest object position error at the end of the hold phase, m."""
+    angle_tolerance_deg: float = 10.0
+    """Largest object orientation error at the end of the hold phase, degrees."""
+    include_inertia: bool = True
+    """Add the object's inertial wrench (m a, I α + ω × I ω) to gravity and the socket torque."""
+    closure_stride: int = 4
+    """Diagnostic ``geometric_hold_fraction`` is computed on every this-many-th load frame."""
+    closure_force: float = 1000.0
+    """Normal-force bound of every touching pad in the geometric diagnostic, N (≈ unbounded)."""
+
+    def __post_init__(self) -> None:
+        require(self.friction >= 0, "friction", f"must be >= 0, got {self.friction}")
+        require(self.tip_radius >= 0, "tip_radius", f"must be >= 0 m, got {self.tip_radius}")
+        require(self.pad_stiffness > 0, "pad_stiffness", f"must be > 0 N/m, got {self.pad_stiffness}")
+        require(self.pyramid_edges >= 3, "pyramid_edges", f"must be >= 3, got {self.pyramid_edges}")
+        require(self.margin_cap >= 1, "margin_cap", f"must be >= 1, got {self.margin_cap}")
+        require(0 < self.hold_fraction <= 1, "hold_fraction", f"must be in (0, 1], got {self.hold_fraction}")
+        require(self.max_slip_frames >= 0, "max_slip_frames", f"must be >= 0, got {self.max_slip_frames}")
+        require(self.position_tolerance > 0, "position_tolerance", f"must be > 0 m, got {self.position_tolerance}")
+        require(0 < self.angle_tolerance_deg < 180, "angle_tolerance_deg", f"must be in (0, 180), got {self.angle_tolerance_deg}")
+        require(self.closure_stride >= 1, "closure_stride", f"must be >= 1, got {self.closure_stride}")
+        require(self.closure_force > 0, "closure_force", f"must be > 0 N, got {self.closure_force}")
+
+
+@dataclass(kw_only=True, eq=False)
+class TaskScene:
+    """The object of a task and what the hand must do with it, per frame (world frame)."""
+
+    task: str
+    """Task name (one of :data:`softact.synth.tasks.TASKS`)."""
+    obj: RigidObject
+    """Object primitive (its frame's origin is the centre of mass)."""
+    fps: float
+    """Frame rate, 1/s."""
+    object_pose: np.ndarray
+    """``(T, 7)`` demonstrated object pose: position (m) + quaternion (w, x, y, z)."""
+    load: np.ndarray
+    """``(T,)`` int: :data:`LOAD_NONE`, :data:`LOAD_CARRIED` or :data:`LOAD_AXIAL_TORQUE`."""
+    wrench: np.ndarray
+    """``(T, 6)`` required force (N) and torque about the centre of mass (N·m) from the hand."""
+    axis: np.ndarray
+    """``(T, 3)`` object symmetry axis in the world (the twist axis), unit."""
+    end_frame: int
+    """Last frame of the hold phase: where the evaluation window ends and the pose is checked."""
+
+    @property
+    def num_frames(self) -> int:
+        """Frames ``T``."""
+        return int(self.object_pose.shape[0])
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """``(T, 3, 3)`` object orientation."""
+        return quat_to_matrix(self.object_pose[:, 3:])
+
+    def load_frames(self) -> np.ndarray:
+        """Indices of the frames with a requirement, up to :attr:`end_frame`."""
+        return np.flatnonzero((self.load != LOAD_NONE) & (np.arange(self.num_frames) <= self.end_frame))
+
+    def rows(self, t: int) -> np.ndarray:
+        """Selection ``(r, 6)`` of the wrench components that must balance at frame ``t``."""
+        if self.load[t] == LOAD_CARRIED:
+            return np.eye(6)
+        if self.load[t] == LOAD_AXIAL_TORQUE:
+            return np.concatenate([np.zeros(3), self.axis[t]])[None]
+        return np.zeros((0, 6))
+
+
+def _phase_names(demo: Demo) -> tuple[np.ndarray, list[str]]:
+    if "phase" not in demo.extras or "phase_names" not in demo.extras:
+        raise InputError(f"demo of task {demo.task!r}: keys 'phase' and 'phase_names' are needed for the success test "
+                         "(demos made by softact make-demo have them)")
+    phase = np.asarray(demo.extras["phase"]).astype(np.int64)
+    names = str(demo.extras["phase_names"]).split(",")
+    if phase.shape != (demo.num_frames,) or phase.min() < 0 or phase.max() >= len(names):
+        raise InputError(f"demo of task {demo.task!r}: key 'phase': expected ints in [0, {len(names)}) of shape [{demo.num_frames}]")
+    return phase, names
+
+
+def angular_velocity(rot: np.ndarray, fps: float) -> np.ndarray:
+    """World angular velocity ``(T, 3)`` (rad/s) of a rotation sequence ``(T, 3, 3)`` by central differences."""
+    t = rot.shape[0]
+    if t < 2:
+        return np.zeros((t, 3))
+    nxt = np.concatenate([rot[1:], rot[-1:]])
+    prv = np.concatenate([rot[:1], rot[:-1]])
+    span = np.full(t, 2.0)
+    span[0] = span[-1] = 1.0
+    rv = Rotation.from_matrix(nxt @ np.swapaxes(prv, 1, 2)).as_rotvec()
+    return rv * fps / span[:, None]
+
+
+def task_scene(demo: Demo, *, include_inertia: bool = True) -> TaskScene:
+    """Object, load frames and required wrench of a ``softact make-demo`` demonstration.
+
+    Raises:
+        InputError: A demo without a known task, object pose or phase labels.
+    """
+    if demo.task not in TASKS:
+        raise InputError(f"demo task {demo.task!r}: the success test knows the objects of {list(TASKS)} only")
+    if demo.object_pose is None:
+        raise InputError(f"demo of task {demo.task!r}: key 'object_pose' is needed for the success test")
+    spec = task_spec(demo.task)
+    obj = spec.obj
+    phase, names = _phase_names(demo)
+    supported = np.asarray(demo.extras.get("object_supported", np.zeros(demo.num_frames))).astype(bool)
+    if supported.shape != (demo.num_frames,):
+        raise InputError(f"demo of task {demo.task!r}: key 'object_supported': expected shape [{demo.num_frames}]")
+    dt = 1.0 / demo.fps
+    pose = np.asarray(demo.object_pose, dtype=np.float64)
+    pos = pose[:, :3]
+    rot = quat_to_matrix(pose[:, 3:])
+    acc = np.gradient(np.gradient(pos, dt, axis=0), dt, axis=0) if demo.num_frames >= 3 else np.zeros_like(pos)
+    omega = angular_velocity(rot, demo.fps)
+    alpha = np.gradient(omega, dt, axis=0) if demo.num_frames >= 3 else np.zeros_like(omega)
+    if not include_inertia:
+        acc, omega, alpha = np.zeros_like(acc), np.zeros_like(omega), np.zeros_like(alpha)
+    i_w = rot @ obj.inertia @ np.swapaxes(rot, 1, 2)
+    iw_omega = np.einsum("tij,tj->ti", i_w, omega)
+    torque = np.einsum("tij,tj->ti", i_w, alpha) + np.cross(omega, iw_omega)
+    force = obj.mass * (acc - GRAVITY)
+    axis = rot[:, :, 2]
+    twist = np.zeros(demo.num_frames, dtype=bool)
+    if "twist" in names:
+        twist = phase == names.index("twist")
+    torque = torque + np.where(twist[:, None], spec.twist_torque * np.sign(spec.twist_angle) * axis, 0.0)
+    load = np.where(~supported, LOAD_CARRIED, np.where(twist, LOAD_AXIAL_TORQUE, LOAD_NONE)).astype(np.int64)
+    hold = np.flatnonzero(phase == names.index("hold")) if "hold" in names else np.zeros(0, dtype=np.int64)
+    end = int(hold[-1]) if hold.size else demo.num_frames - 1
+    return TaskScene(task=demo.task, obj=obj, fps=float(demo.fps), object_pose=pose, load=load,
+                     wrench=np.concatenate([force, torque], axis=1), axis=axis, end_frame=end)
+
+
+@dataclass(kw_only=True, eq=False)
+class FingertipContacts:
+    """Pad contacts of every robot finger per frame (world frame). Shapes ``(T, N_f, ...)``."""
+
+    centre: np.ndarray
+    """``(T, N_f, 3)`` commanded pad centre, m."""
+    signed_distance: np.ndarray
+    """``(T, N_f)`` object signed distance of the pad centre, m."""
+    active: np.ndarray
+    """``(T, N_f)`` bool: the pad touches the object."""
+    point: np.ndarray
+    """``(T, N_f, 3)`` contact point on the object surface, m."""
+    normal: np.ndarray
+    """``(T, N_f, 3)`` outward object normal at the contact."""
+    depth: np.ndarray
+    """``(T, N_f)`` penetration of the commanded pad, m (0 without contact)."""
+    compliance: np.ndarray
+    """``(T, N_f)`` normal compliance nᵀ C n + 1/k_pad, m/N."""
+    force: np.ndarray
+    """``(T, N_f)`` normal force magnitude N_i, N (0 without contact)."""
+
+    @property
+    def force_on_finger(self) -> np.ndarray:
+        """``(T, N_f, 3)`` normal contact force the object applies to each finger, N."""
+        return self.force[..., None] * self.normal
+
+
+def pad_hand(hand: QuasiStaticSpineHand, tip_radius: float) -> QuasiStaticSpineHand:
+    """The spine hand whose "fingertip" is the pad centre (``tip_radius`` behind the tip point).
+
+    Raises:
+        InputError: A hand that is not a spine hand, or a pad radius beyond its tip offset.
+    """
+    cfg = getattr(hand, "config", None)
+    if not isinstance(hand, QuasiStaticSpineHand) or cfg is None:
+        raise InputError(f"hand: the contact model needs a QuasiStaticSpineHand, got {type(hand).__name__}")
+    if tip_radius > cfg.tip_offset + 1e-12:
+        raise InputError(f"tip_radius: {tip_radius} m exceeds the hand's tip_offset {cfg.tip_offset} m "
+                         "(the pad centre must lie on the last capsule)")
+    return QuasiStaticSpineHand(dataclasses.replace(cfg, tip_offset=max(cfg.tip_offset - tip_radius, 0.0)))
+
+
+def fingertip_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pose: np.ndarray, scene: TaskScene,
+                       cfg: ContactConfig) -> FingertipContacts:
+    """Evaluate the pad contact model (module docstring, steps 1–3) along a trajectory.
+
+    Args:
+        hand: The spine hand that executes the actuation.
+        actuation: ``(T, N_f, A)`` commands, N·m (clipped to the hand's limits).
+        ee_pose: ``(T, 7)`` EE pose in the world.
+        scene: The task's object and its pose.
+        cfg: Contact parameters.
+
+    Raises:
+        InputError: Mismatched frame counts or hand layout.
+    """
+    act = np.asarray(actuation, dtype=np.float64)
+    t = scene.num_frames
+    if act.shape[0] != t or ee_pose.shape != (t, 7):
+        raise InputError(f"contact model: actuation {act.shape} / ee_pose {ee_pose.shape} do not match the task's {t} frames")
+    lo, hi = hand.actuation_limits()
+    act = np.clip(act, lo, hi)
+    centre_hand = pad_hand(hand, cfg.tip_radius)
+    c_ee, jac = centre_hand.fingertip_positions_and_jacobian(act)  # (T, N_f, 3), (T, N_f, 3, A)
+    r_ee = quat_to_matrix(ee_pose[:, 3:])
+    centre = np.einsum("tij,tfj->tfi", r_ee, c_ee) + ee_pose[:, None, :3]
+    r_obj = scene.rotation
+    p_obj = scene.object_pose[:, :3]
+    local = np.einsum("tji,tfj->tfi", r_obj, centre - p_obj[:, None])
+    nf = act.shape[1]
+    sdf = scene.obj.sdf(local.reshape(-1, 3)).reshape(t, nf)
+    n_local = scene.obj.normal(local.reshape(-1, 3)).reshape(t, nf, 3)
+    normal = np.einsum("tij,tfj->tfi", r_obj, n_local)
+    point = centre - sdf[..., None] * normal
+    active = sdf < cfg.tip_radius
+    depth = np.where(active, cfg.tip_radius - sdf, 0.0)
+    k = hand.config.joint_stiffness
+    j_theta = k * jac  # ∂c/∂θ, m/rad
+    comp = j_theta @ np.swapaxes(j_theta, -1, -2) / k  # J_θ K⁻¹ J_θᵀ, (T, N_f, 3, 3), m/N
+    n_ee = np.einsum("tji,tfj->tfi", r_ee, normal)
+    cn = np.einsum("tfi,tfij,tfj->tf", n_ee, comp, n_ee) + 1.0 / cfg.pad_stiffness
+    force = depth / cn
+    return FingertipContacts(centre=centre, signed_distance=sdf, active=active, point=point, normal=normal,
+                             depth=depth, compliance=cn, force=force)
+
+
+def wrench_margin(points: np.ndarray, normals: np.ndarray, max_normal: np.ndarray, centre: np.ndarray, wrench: np.ndarray,
+                  *, friction: float, edges: int = 8, rows: np.ndarray | None = None, cap: float = 10.0) -> float:
+    """Largest scale ``s ≤ cap`` of ``wrench`` that force-bounded frictional point contacts can produce.
+
+    Contact ``i`` applies ``f_i = Σ_k β_ik (−n_i + μ (cos φ_k t1 + sin φ_k t2))`` with ``β ≥ 0``
+    (a pyramid with its edges on the Coulomb cone) and normal component ``Σ_k β_ik ≤ max_normal_i``;
+    the LP maximises ``s`` subject to ``S [Σ f_i; Σ (p_i − centre) × f_i] = s S w``.
+
+    Args:
+        points: ``(k, 3)`` contact points, m.
+        normals: ``(k, 3)`` outward unit object normals.
+        max_normal: ``(k,)`` largest normal force of each contact, N.
+        centre: ``(3,)`` point the torques are taken about (the centre of mass), m.
+        wrench: ``(6,)`` force (N) and torque (N·m) the contacts must apply to the object.
+        friction: μ.
+        edges: Pyramid edges.
+        rows: ``(r, 6)`` components of the wrench that must balance (default: all six).
+        cap: Upper bound of ``s`` (returned when nothing needs balancing).
+
+    Returns:
+        The margin ``s`` (≥ 1: the contacts can resist the wrench).
+
+    Raises:
+        RuntimeError: The LP solver fails (it cannot be infeasible: β = 0, s = 0 is feasible).
+    """
+    sel = np.eye(6) if rows is None else np.asarray(rows, dtype=np.float64).reshape(-1, 6)
+    target = sel @ np.asarray(wrench, dtype=np.float64)
+    if sel.shape[0] == 0 or np.linalg.norm(target) < 1e-12:
+        return float(cap)
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    keep = np.asarray(max_normal, dtype=np.float64).reshape(-1) > 0
+    p, n, fmax = p[keep], np.asarray(normals, dtype=np.float64).reshape(-1, 3)[keep], np.asarray(max_normal, dtype=np.float64).reshape(-1)[keep]
+    k = len(p)
+    if k == 0:
+        return 0.0
+    t1, t2 = tangent_basis(n)
+    phi = 2 * np.pi * np.arange(edges) / edges
+    gens = -n[:, None] + friction * (np.cos(phi)[None, :, None] * t1[:, None] + np.sin(phi)[None, :, None] * t2[:, None])  # (k, m, 3)
+    g = gens.reshape(-1, 3)
+    arm = np.repeat(p - np.asarray(centre, dtype=np.float64), edges, axis=0)
+    cols = sel @ np.concatenate([g.T, np.cross(arm, g).T], axis=0)  # (r, k m)
+    nv = k * edges
+    a_eq = np.concatenate([cols, -target[:, None]], axis=1)
+    a_ub = np.zeros((k, nv + 1))
+    for i in range(k):
+        a_ub[i, i * edges : (i + 1) * edges] = 1.0
+    c = np.zeros(nv + 1)
+    c[-1] = -1.0
+    res = linprog(c, A_ub=a_ub, b_ub=fmax, A_eq=a_eq, b_eq=np.zeros(len(target)),
+                  bounds=[(0, None)] * nv + [(0, cap)], method="highs")
+    if res.status != 0:
+        raise RuntimeError(f"wrench_margin: linprog failed ({res.message})")
+    return float(-res.fun)
+
+
+def _angle_deg(r_a: np.ndarray, r_b: np.ndarray) -> float:
+    cos = (np.trace(r_a.T @ r_b) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+
+
+def evaluate_grasp(contacts: FingertipContacts, scene: TaskScene, cfg: ContactConfig) -> dict[str, Any]:
+    """Task success of one trajectory (module docstring, steps 4–5).
+
+    Returns:
+        ``success`` (bool), ``hold_fraction`` (fraction of load frames with margin ≥ 1),
+        ``margin_median``, ``drop_frame`` (None when never dropped), ``position_error`` (m) and
+        ``angle_error_deg`` at the end of the hold phase, ``load_frames``, ``contact_fingers_mean``
+        (mean number of touching fingers over load frames), ``geometric_hold_fraction`` (fraction
+        of every ``closure_stride``-th load frame whose touching pads could hold the object with
+        normal forces up to ``closure_force``: the contact geometry alone) and ``margins``.
+    """
+    frames = scene.load_frames()
+    margins = np.zeros(len(frames))
+    for j, t in enumerate(frames):
+        act = contacts.active[t]
+        if not act.any():
+            continue
+        margins[j] = wrench_margin(contacts.point[t, act], contacts.normal[t, act], contacts.force[t, act],
+                                   scene.object_pose[t, :3], scene.wrench[t], friction=cfg.friction,
+                                   edges=cfg.pyramid_edges, rows=scene.rows(int(t)), cap=cfg.margin_cap)
+    held = margins >= 1.0 - 1e-9
+    # Diagnostic: could the touching pads hold with (almost) unbounded squeeze? Separates a
+    # wrong contact geometry (pads all on one side or on top) from too little grip force.
+    closure = []
+    for t in frames[:: cfg.closure_stride]:
+        act = contacts.active[t]
+        closure.append(bool(act.any()) and wrench_margin(
+            contacts.point[t, act], contacts.normal[t, act], np.full(int(act.sum()), cfg.closure_force),
+            scene.object_pose[t, :3], scene.wrench[t], friction=cfg.friction, edges=cfg.pyramid_edges,
+            rows=scene.rows(int(t)), cap=cfg.margin_cap) >= 1.0 - 1e-9)
+    drop: int | None = None
+    run = 0
+    for j, ok in enumerate(held):
+        run = 0 if ok else run + 1
+        if run > cfg.max_slip_frames:
+            drop = int(frames[j - run + 1])
+            break
+    end = scene.end_frame
+    rot = scene.rotation
+    pos_final, rot_final = scene.object_pose[end, :3].copy(), rot[end]
+    if drop is None:
+        pos_ach, rot_ach = pos_final, rot_final
+    else:
+        pos_ach, rot_ach = scene.object_pose[drop, :3].copy(), rot[drop]
+        if scene.load[drop] == LOAD_CARRIED:
+            pos_ach[2] = scene.obj.bottom  # falls back to the table
+    pos_err = float(np.linalg.norm(pos_ach - pos_final))
+    ang_err = _angle_deg(rot_ach, rot_final)
+    frac = float(held.mean()) if len(frames) else 1.0
+    pose_ok = pos_err <= cfg.position_tolerance and ang_err <= cfg.angle_tolerance_deg
+    return {
+        "success": bool(frac >= cfg.hold_fraction and pose_ok), "hold_fraction": frac,
+        "margin_median": float(np.median(margins)) if len(frames) else float(cfg.margin_cap),
+        "drop_frame": drop, "position_error": pos_err, "angle_error_deg": ang_err, "load_frames": int(len(frames)),
+        "contact_fingers_mean": float(contacts.active[frames].sum(axis=1).mean()) if len(frames) else 0.0,
+        "geometric_hold_fraction": float(np.mean(closure)) if closure else 1.0,
+        "margins": margins.tolist(),
+    }
