@@ -73,8 +73,8 @@ class Observation:
         fingertip_vel: ``(W, N_f, 3)``, m/s.
         joint_angles: ``(W, N_f, J, 3)`` D6 coordinates (x bend, y bend, twist) of each spine joint, rad.
         object_pose: ``(W, O, 7)`` position (m) and quaternion (x, y, z, w) of each object.
-        contact_force: ``(W, N_f, 3)`` normal contact force on each finger's FEM nodes from objects
-            and the ground, N (see :meth:`HandSim.contact_forces`).
+        contact_force: ``(W, N_f, 3)`` total contact force (normal and friction) on each finger from
+            objects and the ground, N (see :meth:`HandSim.contact_forces`).
     """
 
     time: float
@@ -120,6 +120,9 @@ class HandSim:
         self.solver = newton.solvers.SolverVBD(model, iterations=sc.iterations, particle_enable_self_contact=False)
         self.pipeline = newton.CollisionPipeline(model, broad_phase="nxn", soft_contact_gap=sc.rigid_gap)
         self.contacts = self.pipeline.contacts()
+        # The solver evaluates every contact's wrench (normal and friction, its own force law) at
+        # the end of the last substep of each dt into this array; see contact_forces().
+        self.observables = self.solver.observables({self.solver.ObservableKind.CONTACT_F}, contacts=self.contacts)
         self.state_0 = model.state()
         self.state_1 = model.state()
         self.control = model.control()
@@ -137,6 +140,9 @@ class HandSim:
         self._particle_finger = np.full(layout.particles_per_world, -1, dtype=np.int64)
         for k, idx in enumerate(layout.finger_particles):
             self._particle_finger[idx] = k
+        self._body_finger = np.full(layout.bodies_per_world, -1, dtype=np.int64)
+        for k, bodies in enumerate(layout.spine_bodies):
+            self._body_finger[bodies] = k
         self._stiffness = fc.joint_stiffness
         self._limit = fc.torque_limit
         self.actuation = np.zeros((num_worlds, config.num_fingers, fc.actuation_dim))
@@ -198,9 +204,11 @@ class HandSim:
         sc = self.config.solver
         h = sc.dt / sc.substeps
         self.pipeline.collide(self.state_0, self.contacts)
-        for _ in range(sc.substeps):
+        for i in range(sc.substeps):
             self.state_0.clear_forces()
-            self.solver.step(self.state_0, self.state_1, self.control, self.contacts, h)
+            last = i == sc.substeps - 1
+            self.solver.step(self.state_0, self.state_1, self.control, self.contacts, h,
+                             observables=self.observables if last else None)
             self.state_0, self.state_1 = self.state_1, self.state_0
         if sc.substeps % 2 == 1:  # keep the result in the same buffer so a captured graph replays
             self.state_1.assign(self.state_0)
@@ -227,6 +235,7 @@ class HandSim:
         self.state_0.assign(self._initial)
         self.state_1.assign(self._initial)
         self.control.joint_target_q.assign(self._target0)
+        self.observables.contact_f.zero_()
         self.actuation[:] = 0.0
         self.ee_pose = np.tile(np.r_[self.config.ee_position, self.config.ee_quaternion], (self.num_worlds, 1))
         self.time = 0.0
@@ -260,46 +269,45 @@ class HandSim:
         return Observation(self.time, tips, tip_vel, angles, obj, self.contact_forces())
 
     def contact_forces(self) -> np.ndarray:
-        """Normal contact force on each finger's FEM nodes, ``(W, N_f, 3)``, N, world frame.
+        """Total contact force (normal and friction) on each finger from objects and the ground, ``(W, N_f, 3)``, N.
 
-        Recomputed from the last step's particle–shape contacts with the solver's own per-contact
-        penalty stiffness ``k`` (VBD ramps it per contact up to the material stiffness):
-        ``f = k · max(0, r + margin − d) · n`` with ``d`` the node's distance along the contact
-        normal ``n``. Friction forces are not included. Spine-vs-object contacts are not counted
-        (the spine sits inside the soft body).
+        World frame. The solver evaluates every contact record with its own force law (penalty
+        normal force plus regularised Coulomb friction, the per-contact stiffness VBD ramps up
+        during the solve) at the end of the last substep of the latest ``dt``
+        (``SolverVBD`` observable ``CONTACT_F``). Summed per finger: contacts of the finger's FEM
+        nodes with object and ground shapes, plus contacts of its spine capsules with object and
+        ground shapes (the spine sits inside the soft body, so these occur only under deep
+        indentation). Contacts between two fingers' spines are internal to the hand and not
+        counted. Zero before the first step.
         """
         out = np.zeros((self.num_worlds, self.config.num_fingers, 3))
         c = self.contacts
-        if c.soft_contact_max == 0 or self.model.particle_count == 0:
-            return out
-        n = min(int(c.soft_contact_count.numpy()[0]), c.soft_contact_max)
-        k_all = getattr(self.solver, "body_particle_contact_penalty_k", None)
-        if n == 0 or k_all is None or k_all.shape[0] < n:
-            return out
-        part = c.soft_contact_particle.numpy()[:n]
-        shape = c.soft_contact_shape.numpy()[:n]
-        bpos = c.soft_contact_body_pos.numpy()[:n]
-        normal = c.soft_contact_normal.numpy()[:n]
-        k = k_all.numpy()[:n]
-        body = self.model.shape_body.numpy()[shape]
-        margin = self.model.shape_margin.numpy()[shape]
-        radius = self.model.particle_radius.numpy()[part]
-        bq = self.state_0.body_q.numpy()
-        x = self.state_0.particle_q.numpy()[part]
-        world_pt = bpos.copy()
-        dyn = body >= 0
-        if dyn.any():
-            q = bq[body[dyn]]
-            world_pt[dyn] = q[:, :3] + np.einsum("nab,nb->na", quat_to_matrix(q[:, 3:]), bpos[dyn])
-        dist = np.einsum("ij,ij->i", normal, x - world_pt)
-        pen = np.maximum(0.0, radius + margin - dist)
-        force = (k * pen)[:, None] * normal
-        ppw = self.layout.particles_per_world
-        w = part // ppw
-        local = part % ppw
-        finger = self._particle_finger[local]
-        ok = finger >= 0
-        np.add.at(out, (w[ok], finger[ok]), force[ok])
+        wrench = self.observables.contact_f.numpy()  # (rigid_contact_max + soft_contact_max, 6): force, torque
+        lay = self.layout
+        if c.soft_contact_max > 0 and self.model.particle_count > 0:
+            n = min(int(c.soft_contact_count.numpy()[0]), c.soft_contact_max)
+            if n > 0:
+                part = c.soft_contact_indices.numpy()[:n, 0]  # every corner of a record is on one finger
+                force = -wrench[c.rigid_contact_max:c.rigid_contact_max + n, :3]  # rows hold the force on the shape
+                ok = part >= 0
+                w, local = part[ok] // lay.particles_per_world, part[ok] % lay.particles_per_world
+                finger = self._particle_finger[local]
+                keep = finger >= 0
+                np.add.at(out, (w[keep], finger[keep]), force[ok][keep])
+        if c.rigid_contact_max > 0 and self.model.body_count > 0:
+            n = min(int(c.rigid_contact_count.numpy()[0]), c.rigid_contact_max)
+            if n > 0:
+                body = self.model.shape_body.numpy()
+                b0 = body[c.rigid_contact_shape0.numpy()[:n]]
+                b1 = body[c.rigid_contact_shape1.numpy()[:n]]
+                bpw = lay.bodies_per_world
+                f0 = np.where(b0 >= 0, self._body_finger[b0 % bpw], -1)
+                f1 = np.where(b1 >= 0, self._body_finger[b1 % bpw], -1)
+                force0 = wrench[:n, :3]  # rows hold the force on shape 0's body
+                a = (f0 >= 0) & (f1 < 0)  # spine (shape 0) against an object or the ground
+                np.add.at(out, (b0[a] // bpw, f0[a]), force0[a])
+                b = (f1 >= 0) & (f0 < 0)  # object or ground (shape 0) against a spine (shape 1)
+                np.add.at(out, (b1[b] // bpw, f1[b]), -force0[b])
         return out
 
     def is_finite(self) -> bool:

@@ -63,27 +63,61 @@ def test_objects_touch_spines_and_ground_but_spines_ignore_particles() -> None:
     assert n_soft > 0 and set(shapes.tolist()) <= {i for i in range(sim.model.shape_count) if i not in spine_shapes}
 
 
-def test_contact_forces_carry_a_resting_box() -> None:
-    """A box resting on three upright fingertips pushes them down with its weight, shared by all three."""
-    # Tips of the upright (EE at identity) 88 mm fingers are at z = 0.288 m.
+def test_contact_forces_hold_a_box_under_tilted_gravity() -> None:
+    """Three upright fingertips hold a box under gravity tilted 15°: normal and friction parts match its weight."""
+    # Tips of the upright (EE at identity) 88 mm fingers are at z = 0.288 m. With gravity tilted
+    # 15° towards +x the box's flat bottom (normal z) can only be held sideways by friction
+    # (tan 15° = 0.27 < μ = 0.6), so the x component of the fingers' force is pure friction.
+    tilt = np.radians(15.0)
+    g = 9.81 * np.array([np.sin(tilt), 0.0, -np.cos(tilt)])
     box = ObjectConfig(kind="box", size=(0.05, 0.05, 0.005), position=(0.0, 0.0, 0.2942), density=500.0)
-    cfg = HandSimConfig(num_fingers=3, ground=False, finger=FingerConfig(cell=0.008), objects=(box,))
+    cfg = HandSimConfig(num_fingers=3, ground=False, gravity=tuple(g), finger=FingerConfig(cell=0.008),
+                        objects=(box,))
     sim = HandSimBuilder(cfg).finalize(device="cpu")
     sim.step(100)
-    # The box bobs on the soft tips; over whole bobs its momentum does not change, so the time
-    # average of the contact force equals its weight.
-    forces = []
+    forces, pos = [], []
     for _ in range(200):
         sim.step(1)
         forces.append(sim.contact_forces()[0])
-    obs = sim.observe()
-    weight = 500.0 * 0.1 * 0.1 * 0.01 * 9.81
+        pos.append(sim.observe().object_pose[0, 0, :3])
+    mass = 500.0 * 0.1 * 0.1 * 0.01
+    dt = cfg.solver.dt
+    # Momentum balance over the window: the fingers feel m g minus the box's mean acceleration
+    # (it still creeps while the fingers bend under the sideways load).
+    v0, v1 = (pos[1] - pos[0]) / dt, (pos[-1] - pos[-2]) / dt
+    expected = mass * (g - (v1 - v0) / (dt * (len(pos) - 1)))
     per_finger = np.mean(forces, axis=0)
     total = per_finger.sum(axis=0)
-    assert abs(obs.object_pose[0, 0, 2] - 0.2942) < 0.003  # still on the fingers
-    assert total[2] == pytest.approx(-weight, rel=0.1)  # the force on the fingers points down
-    assert np.abs(total[:2]).max() < 0.1 * weight
+    weight = mass * 9.81
+    assert abs(pos[-1][2] - 0.2942) < 0.003  # still on the fingers
+    np.testing.assert_allclose(total, expected, atol=0.05 * weight)
+    assert total[0] > 0.2 * weight  # the friction part is there (a normal-only force would have x ≈ 0)
     assert np.all(per_finger[:, 2] < -0.2 * weight)  # every finger carries part of it
+
+
+def test_contact_force_of_a_sliding_fingertip_is_mu_times_normal() -> None:
+    """A fingertip pressed into the ground and dragged sideways feels friction μ·N opposing the slip."""
+    length = 0.045  # a short 4-capsule finger: stiff enough to slide soon after the drag starts
+    z_ee = length - 0.001  # the soft tip 1 mm into the ground
+    down = (1.0, 0.0, 0.0, 0.0)
+    cfg = HandSimConfig(num_fingers=1, base_radius=0.0, ee_position=(0.0, 0.0, z_ee), ee_quaternion=down,
+                        finger=FingerConfig(cell=0.008, num_capsules=4, length=length))
+    sim = HandSimBuilder(cfg).finalize(device="cpu")
+    sim.step(20)
+    pressed = sim.contact_forces()[0, 0]
+    assert pressed[2] > 0.1 and np.hypot(pressed[0], pressed[1]) < 0.05 * pressed[2]  # at rest: normal only
+    forces, tips = [], []
+    for i in range(90):  # drag the hand along +x at 0.2 m/s
+        sim.set_ee_pose([0.2 * (i + 1) * cfg.solver.dt, 0.0, z_ee], down)
+        sim.step(1)
+        forces.append(sim.contact_forces()[0, 0])
+        tips.append(sim.fingertip_positions()[0, 0])
+    f = np.mean(forces[-30:], axis=0)
+    slip = tips[-1] - tips[-31]
+    assert slip[0] > 3e-3  # the tip slides along +x
+    assert f[2] > 0.1  # still pressed
+    assert np.hypot(f[0], f[1]) / f[2] == pytest.approx(cfg.friction, rel=0.03)
+    assert f[0] < 0 and abs(f[1]) < 0.02 * abs(f[0])  # friction opposes the slip
 
 
 def test_objects_come_to_rest_on_the_ground() -> None:
