@@ -27,12 +27,13 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from softact.demo import Demo, load_demo
+from softact.demo import Demo, load_demo, save_demo
 from softact.geometry import SurfaceGeodesics
 from softact.hands import QuasiStaticSpineHand
 from softact.retarget import RetargetConfig, RetargetTimings, retarget
@@ -126,6 +127,9 @@ def main() -> None:
 
         hand = make_hand(dataclasses.replace(TEMPLATE_HAND, num_vertices=5000))
         demo = make_demo("power_grasp_cylinder", hand=hand, fps=60.0, duration=5.0, seed=0)
+        with tempfile.TemporaryDirectory() as tmp:  # through the file format, as a user's demo arrives
+            save_demo(demo, Path(tmp) / "power_grasp_5k.npz")
+            demo = load_demo(Path(tmp) / "power_grasp_5k.npz")
         rows.append(bench("power_grasp_5k_300f", demo, args.repeats, cfg))
     print(f"device: CPU ({platform.processor() or platform.machine()}, {os.cpu_count()} cores), "
           f"median of {args.repeats} repeats")

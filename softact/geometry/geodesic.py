@@ -63,7 +63,7 @@ class SurfaceGeodesics:
     def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         self.vertices = np.asarray(vertices, dtype=float)
         self.graph = surface_graph(self.vertices, faces)
-        self._tree = cKDTree(self.vertices)
+        self._tree: cKDTree | None = None  # built on the first query with many points
 
     @property
     def num_vertices(self) -> int:
@@ -73,7 +73,13 @@ class SurfaceGeodesics:
     def nearest_vertex(self, points: np.ndarray) -> np.ndarray:
         """Index of the nearest vertex for each point, ``(..., 3)`` → ``(...)`` int."""
         p = np.asarray(points, dtype=float)
-        _, idx = self._tree.query(p.reshape(-1, 3))
+        flat = p.reshape(-1, 3)
+        if flat.shape[0] <= 16:  # a handful of points (fingertips): brute force beats building a tree
+            d2 = np.sum((flat[:, None, :] - self.vertices[None, :, :]) ** 2, axis=-1)
+            return np.argmin(d2, axis=1).astype(np.int64).reshape(p.shape[:-1])
+        if self._tree is None:
+            self._tree = cKDTree(self.vertices)
+        _, idx = self._tree.query(flat)
         return np.asarray(idx, dtype=np.int64).reshape(p.shape[:-1])
 
     def distances(self, sources: np.ndarray, *, limit: float = np.inf) -> np.ndarray:

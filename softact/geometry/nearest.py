@@ -16,42 +16,45 @@ import numpy as np
 
 
 @numba.njit(cache=True)
-def _nearest_in_frame(verts: np.ndarray, queries: np.ndarray, cell: float, out: np.ndarray) -> None:
-    """Nearest vertex of ``verts (V, 3)`` to each of ``queries (Q, 3)``, written into ``out (Q,)``."""
+def _nearest_in_frame(
+    verts: np.ndarray, queries: np.ndarray, cell: float, out: np.ndarray, cell_of: np.ndarray, order: np.ndarray
+) -> None:
+    """Nearest vertex of ``verts (V, 3)`` to each of ``queries (Q, 3)``, written into ``out (Q,)``.
+
+    ``cell_of`` and ``order`` are ``(V,)`` int64 scratch arrays.
+    """
     nv = verts.shape[0]
-    lo = np.empty(3)
-    hi = np.empty(3)
-    for d in range(3):
-        lo[d] = verts[:, d].min()
-        hi[d] = verts[:, d].max()
+    lo0, lo1, lo2 = verts[0, 0], verts[0, 1], verts[0, 2]
+    hi0, hi1, hi2 = lo0, lo1, lo2
+    for v in range(1, nv):
+        x, y, z = verts[v, 0], verts[v, 1], verts[v, 2]
+        lo0, hi0 = min(lo0, x), max(hi0, x)
+        lo1, hi1 = min(lo1, y), max(hi1, y)
+        lo2, hi2 = min(lo2, z), max(hi2, z)
     # At most 256 cells per axis: a larger cell keeps the shell bound exact.
-    cell = max(cell, (hi - lo).max() / 255.0, 1e-12)
-    dims = np.empty(3, dtype=np.int64)
-    for d in range(3):
-        dims[d] = int((hi[d] - lo[d]) / cell) + 1
-    nx, ny, nz = dims[0], dims[1], dims[2]
-    cell_of = np.empty(nv, dtype=np.int64)
+    cell = max(cell, max(hi0 - lo0, max(hi1 - lo1, hi2 - lo2)) / 255.0, 1e-12)
+    inv = 1.0 / cell
+    nx, ny, nz = int((hi0 - lo0) * inv) + 1, int((hi1 - lo1) * inv) + 1, int((hi2 - lo2) * inv) + 1
     counts = np.zeros(nx * ny * nz + 1, dtype=np.int64)
     for v in range(nv):
-        ix = min(int((verts[v, 0] - lo[0]) / cell), nx - 1)
-        iy = min(int((verts[v, 1] - lo[1]) / cell), ny - 1)
-        iz = min(int((verts[v, 2] - lo[2]) / cell), nz - 1)
+        ix = min(int((verts[v, 0] - lo0) * inv), nx - 1)
+        iy = min(int((verts[v, 1] - lo1) * inv), ny - 1)
+        iz = min(int((verts[v, 2] - lo2) * inv), nz - 1)
         c = (ix * ny + iy) * nz + iz
         cell_of[v] = c
         counts[c + 1] += 1
     for c in range(nx * ny * nz):
         counts[c + 1] += counts[c]
     fill = counts[:-1].copy()
-    order = np.empty(nv, dtype=np.int64)
     for v in range(nv):  # increasing v, so each cell lists its vertices in index order
         order[fill[cell_of[v]]] = v
         fill[cell_of[v]] += 1
     max_shell = max(nx, max(ny, nz))
     for q in range(queries.shape[0]):
         px, py, pz = queries[q, 0], queries[q, 1], queries[q, 2]
-        cx = min(max(int(np.floor((px - lo[0]) / cell)), 0), nx - 1)
-        cy = min(max(int(np.floor((py - lo[1]) / cell)), 0), ny - 1)
-        cz = min(max(int(np.floor((pz - lo[2]) / cell)), 0), nz - 1)
+        cx = min(max(int(np.floor((px - lo0) * inv)), 0), nx - 1)
+        cy = min(max(int(np.floor((py - lo1) * inv)), 0), ny - 1)
+        cz = min(max(int(np.floor((pz - lo2) * inv)), 0), nz - 1)
         best, best_v = np.inf, -1
         for r in range(max_shell + 1):
             for ix in range(max(cx - r, 0), min(cx + r, nx - 1) + 1):
@@ -75,9 +78,12 @@ def _nearest_in_frame(verts: np.ndarray, queries: np.ndarray, cell: float, out: 
 def _nearest_per_frame(
     frame_vertices: np.ndarray, frames: np.ndarray, points: np.ndarray, starts: np.ndarray, cell: float, out: np.ndarray
 ) -> None:
+    nv = frame_vertices.shape[1]
+    cell_of = np.empty(nv, dtype=np.int64)
+    order = np.empty(nv, dtype=np.int64)
     for g in range(starts.shape[0] - 1):
         a, b = starts[g], starts[g + 1]
-        _nearest_in_frame(frame_vertices[frames[a]], points[a:b], cell, out[a:b])
+        _nearest_in_frame(frame_vertices[frames[a]], points[a:b], cell, out[a:b], cell_of, order)
 
 
 def nearest_vertex_per_frame(

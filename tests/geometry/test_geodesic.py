@@ -78,9 +78,12 @@ def test_great_circle_on_icosphere() -> None:
 
 
 def test_nearest_vertex_brute_force(rng: np.random.Generator) -> None:
-    """KD-tree projection agrees with brute force."""
+    """Projection agrees with brute force, for few points (direct) and many (KD-tree), any batch shape."""
     v, f = random_mesh(rng, 160)
     geo = SurfaceGeodesics(v, f)
     pts = rng.normal(0, 0.05, size=(50, 3))
     brute = np.argmin(np.linalg.norm(pts[:, None] - v[None], axis=-1), axis=1)
     np.testing.assert_array_equal(geo.nearest_vertex(pts), brute)
+    np.testing.assert_array_equal(geo.nearest_vertex(pts[:5]), brute[:5])
+    assert geo.nearest_vertex(pts[:6].reshape(2, 3, 3)).shape == (2, 3)
+    assert geo.nearest_vertex(pts[0]).shape == ()
