@@ -33,6 +33,7 @@ from softact.config import require
 from softact.rigid.writing.calibration import load_calibration
 from softact.rigid.writing.estimator import Estimate, EstimatorConfig, ExtrinsicEstimator
 from softact.rigid.writing.hand import HandConfig
+from softact.rigid.writing.newton_sim import NewtonSimConfig
 from softact.rigid.writing.rewards import reward_terms, total_reward
 from softact.rigid.writing.sim import GRAVITY, RandomisationConfig, SimConfig, WritingSim
 from softact.rigid.writing.tactile import TactileConfig, TactileFrame, TactileProcessor
@@ -42,6 +43,7 @@ from softact.rigid.writing.wrist import WristConfig, WristForceSensor, planar_ve
 log = logging.getLogger(__name__)
 
 Variant = Literal["full", "compliant_sp", "raw_sp"]
+Backend = Literal["numpy", "newton"]
 OBS_DIM = 29
 ACT_DIM = 6
 _LEN = 0.01  # observation length unit (m)
@@ -53,6 +55,9 @@ class WritingEnvConfig:
 
     num_envs: int = 12
     """Scenes simulated in lock-step."""
+    backend: Backend = "numpy"
+    """Simulator: ``numpy`` (:class:`sim.WritingSim`) or ``newton`` (:class:`newton_sim.NewtonWritingSim`,
+    Newton with SolverMuJoCo on MuJoCo's CPU backend)."""
     variant: Variant = "full"
     """``full`` (compliant wrist on estimated f_ext, wrist translation, estimator in the observation),
     ``compliant_sp`` (compliant wrist on the wrist force sensor, no extrinsic perception) or
@@ -77,6 +82,8 @@ class WritingEnvConfig:
     """Pads and taxels."""
     sim: SimConfig = field(default_factory=SimConfig)
     """Physics."""
+    newton: NewtonSimConfig = field(default_factory=NewtonSimConfig)
+    """Settings of the Newton backend (used when ``backend == "newton"``)."""
     randomisation: RandomisationConfig = field(default_factory=RandomisationConfig)
     """Domain randomisation ranges."""
     wrist: WristConfig = field(default_factory=WristConfig)
@@ -86,12 +93,19 @@ class WritingEnvConfig:
 
     def __post_init__(self) -> None:
         require(self.num_envs >= 1, "num_envs", f"must be >= 1, got {self.num_envs}")
-        require(self.control_dt >= self.sim.dt, "control_dt", f"must be >= sim.dt ({self.sim.dt} s), got {self.control_dt}")
+        require(self.backend in ("numpy", "newton"), "backend", f"must be 'numpy' or 'newton', got {self.backend!r}")
+        require(self.control_dt >= self.physics_dt, "control_dt", f"must be >= the physics step ({self.physics_dt} s), got {self.control_dt}")
         require(self.episode_steps >= 1, "episode_steps", f"must be >= 1, got {self.episode_steps}")
         require(len(self.shapes) >= 1 and all(s in SHAPES for s in self.shapes), "shapes", f"must be a non-empty subset of {SHAPES}, got {self.shapes}")
         require(0 < self.size_range[0] <= self.size_range[1], "size_range", f"must be 0 < low <= high m, got {self.size_range}")
         require(self.reward_length_unit > 0, "reward_length_unit", f"must be > 0 m, got {self.reward_length_unit}")
         require(self.drop_steps >= 1, "drop_steps", f"must be >= 1, got {self.drop_steps}")
+
+
+    @property
+    def physics_dt(self) -> float:
+        """Physics step of the selected backend, s."""
+        return self.newton.dt if self.backend == "newton" else self.sim.dt
 
 
 @dataclass
@@ -125,7 +139,12 @@ class WritingVecEnv:
         self.fixed_shape = shape
         E = cfg.num_envs
         calib = load_calibration(cfg.calibration_file) if cfg.calibration_file else None
-        self.sim = WritingSim(E, cfg.hand, cfg.tactile, cfg.sim, cfg.randomisation)
+        if cfg.backend == "newton":
+            from softact.rigid.writing.newton_sim import NewtonWritingSim
+
+            self.sim: WritingSim | NewtonWritingSim = NewtonWritingSim(E, cfg.hand, cfg.tactile, cfg.sim, cfg.randomisation, cfg.newton)
+        else:
+            self.sim = WritingSim(E, cfg.hand, cfg.tactile, cfg.sim, cfg.randomisation)
         self.proc = TactileProcessor(cfg.tactile, (E, 3), calibration=calib)
         self.est = ExtrinsicEstimator(cfg.estimator, cfg.hand, E, cfg.tactile.taxel_radius, cfg.sim.plane_height)
         self.ft = WristForceSensor(cfg.wrist, E)

@@ -153,6 +153,34 @@ class GroundTruth:
     finger_point: np.ndarray
 
 
+def initial_configuration(hand: HandConfig, tac: TactileConfig, cfg: SimConfig, p: PenParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Start of an episode before settling: the pads closed on a vertical pen by geometry.
+
+    Shared by both simulator backends. The pen hangs vertically (``p_obj = [0, 0, −1]``) with
+    its tip ``p.tip_height`` above the paper; the pads touch it ``initial_penetration`` deep at
+    the height ``nominal_grasp_length − p.grasp_offset`` above the tip; the joint targets lie
+    ``squeeze`` further inward (the grip force).
+
+    Returns:
+        ``(q0 (E, 3, 2) rad, q_target (E, 3, 2) rad, wrist (E, 3) m, pen_centre (E, 3) m)``.
+    """
+    E = p.mass.shape[0]
+    rt = tac.taxel_radius
+    q0 = np.zeros((E, 3, 2))
+    qt = np.zeros((E, 3, 2))
+    wrist = np.zeros((E, 3))
+    pen_c = np.zeros((E, 3))
+    for e in range(E):
+        reach0 = hand.base_radius - (p.radius[e] + rt - cfg.initial_penetration)
+        q0[e] = grasp_angles(hand, reach0, cfg.grasp_distal_angle, tac.pad_radius)
+        qt[e] = grasp_angles(hand, reach0 + cfg.squeeze, cfg.grasp_distal_angle, tac.pad_radius)
+        drop = grasp_drop(hand, q0[e, 0], tac.pad_radius)
+        tip_z = cfg.plane_height + p.tip_height[e]
+        wrist[e] = [0.0, 0.0, tip_z + cfg.nominal_grasp_length - p.grasp_offset[e] + drop]
+        pen_c[e] = [0.0, 0.0, tip_z + cfg.pen_length / 2]
+    return q0, qt, wrist, pen_c
+
+
 def _skew(r: np.ndarray) -> np.ndarray:
     z = np.zeros(r.shape[:-1])
     return np.stack([np.stack([z, -r[..., 2], r[..., 1]], -1), np.stack([r[..., 2], z, -r[..., 0]], -1), np.stack([-r[..., 1], r[..., 0], z], -1)], -2)
@@ -241,22 +269,8 @@ class WritingSim:
 
     # ----------------------------------------------------------------- reset
     def _initial_state(self) -> SimState:
-        E, cfg, p = self.E, self.cfg, self.params
-        rt = self.tac.taxel_radius
-        q0 = np.zeros((E, 3, 2))
-        qt = np.zeros((E, 3, 2))
-        wrist = np.zeros((E, 3))
-        pen_c = np.zeros((E, 3))
-        for e in range(E):
-            reach0 = self.hand.base_radius - (p.radius[e] + rt - cfg.initial_penetration)
-            q0[e] = grasp_angles(self.hand, reach0, cfg.grasp_distal_angle, self.tac.pad_radius)
-            qt[e] = grasp_angles(self.hand, reach0 + cfg.squeeze, cfg.grasp_distal_angle, self.tac.pad_radius)
-            drop = grasp_drop(self.hand, q0[e, 0], self.tac.pad_radius)
-            grasp_to_tip = cfg.nominal_grasp_length - p.grasp_offset[e]
-            tip_z = cfg.plane_height + p.tip_height[e]
-            grasp_z = tip_z + grasp_to_tip
-            wrist[e] = [0.0, 0.0, grasp_z + drop]
-            pen_c[e] = [0.0, 0.0, tip_z + cfg.pen_length / 2]
+        E = self.E
+        q0, qt, wrist, pen_c = initial_configuration(self.hand, self.tac, self.cfg, self.params)
         R = np.tile(np.diag([1.0, -1.0, -1.0]), (E, 1, 1))  # pen axis (local z) points down: p_obj = [0, 0, -1]
         return SimState(
             wrist=wrist, wrist_vel=np.zeros((E, 3)), q=q0, qd=np.zeros((E, 3, 2)), q_target=qt, pen_c=pen_c, pen_R=R,
