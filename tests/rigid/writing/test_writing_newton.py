@@ -1,0 +1,88 @@
+"""Tests of the Newton (SolverMuJoCo, MuJoCo C backend) writing simulator: kinematics, friction grip, tip on the paper."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+pytest.importorskip("mujoco_warp")
+
+from softact.rigid.writing.env import WritingEnvConfig, WritingVecEnv  # noqa: E402
+from softact.rigid.writing.hand import HandConfig  # noqa: E402
+from softact.rigid.writing.newton_sim import NewtonWritingSim  # noqa: E402
+from softact.rigid.writing.sim import GRAVITY, RandomisationConfig, SimConfig, initial_configuration  # noqa: E402
+from softact.rigid.writing.tactile import TactileConfig  # noqa: E402
+
+IN_AIR = dict(grasp_vertical=(0.010, 0.015))  # tip starts 10-15 mm above the paper
+
+
+def _sim(n: int, seed: int, **dr: tuple[float, float]) -> NewtonWritingSim:
+    sim = NewtonWritingSim(n, HandConfig(), TactileConfig(), SimConfig(), RandomisationConfig(**dr))
+    sim.reset(np.random.default_rng(seed))
+    return sim
+
+
+def test_newton_holds_pen_by_friction_and_pads_match_kinematics() -> None:
+    """Held in the air, the pen stays put, the pads carry its weight, and Newton's pad bodies sit where hand.forward_kinematics puts them."""
+    sim = _sim(2, 3, **IN_AIR)
+    np.testing.assert_allclose(sim.pad_world_centres(), sim.pose().pad_centre, atol=2e-6)
+    z0 = sim.state.pen_c[:, 2].copy()
+    sim.advance(0.5)
+    g = sim.ground_truth()
+    assert np.all(np.abs(sim.state.pen_c[:, 2] - z0) < 1e-4), "pen slipped through the grasp"
+    assert np.all(g.tip[:, 2] > 0.008) and np.all(g.tip_force == 0.0)
+    assert np.all(g.finger_normal > 0.5)
+    # Static balance: the pads' vertical forces (friction) carry the pen's weight.
+    np.testing.assert_allclose(g.finger_force[..., 2].sum(-1), sim.params.mass * GRAVITY, rtol=0.02)
+    # The taxels report the simulator's pad force (minus the tangential part of off-normal taxels).
+    total = sim.readings.sum(-1)
+    np.testing.assert_allclose(total, g.finger_normal, rtol=0.15)
+    assert np.all((sim.readings > 0.01).sum(-1) >= 4)
+    np.testing.assert_allclose(np.linalg.norm(g.pen_axis, axis=-1), 1.0, atol=1e-6)
+    assert np.all(g.pen_axis[:, 2] < -0.999)
+
+
+def test_newton_frictionless_pads_drop_the_pen() -> None:
+    """With fingertip friction 0.01 the same grasp cannot carry the pen: it falls onto the paper during the settle."""
+    sim = _sim(1, 3, finger_static_friction=(0.01, 0.01), finger_sliding_friction=(0.01, 0.01), **IN_AIR)
+    g = sim.ground_truth()
+    assert g.tip[0, 2] < sim.cfg.plane_height + 5e-4
+    assert g.tip_force[0] > 0.5 * sim.params.mass[0] * GRAVITY
+
+
+def test_newton_tip_contacts_the_plane_and_balances() -> None:
+    """Lowering the wrist puts the pen tip on the paper: tip at the plane height, tip force + pad forces = weight, pen still held."""
+    sim = _sim(1, 4, **IN_AIR)
+    v = np.array([[0.0, 0.0, -0.01]])
+    sim.set_wrist_velocity(v)
+    touched_at = None
+    for k in range(40):
+        sim.advance(0.05)
+        if touched_at is None and sim.ground_truth().tip_force[0] > 0:
+            touched_at = k
+    assert touched_at is not None, "the tip never reached the paper"
+    sim.set_wrist_velocity(np.zeros((1, 3)))
+    sim.advance(0.3)
+    g = sim.ground_truth()
+    assert g.tip_force[0] > 0.2
+    assert abs(g.tip[0, 2] - sim.cfg.plane_height) < 1e-3
+    assert np.all(g.finger_normal[0] > 0.3)
+    np.testing.assert_allclose(g.finger_force[0, :, 2].sum() + g.tip_force[0], sim.params.mass[0] * GRAVITY, rtol=0.03)
+
+
+def test_newton_env_runs_and_resets_scenes_independently() -> None:
+    """The environment on the Newton backend steps, and resetting one scene leaves the other's state untouched."""
+    env = WritingVecEnv(WritingEnvConfig(num_envs=2, backend="newton"))
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        obs, r, te, tr, _ = env.step(np.zeros((2, 6)))
+    assert obs.shape == (2, 29) and np.isfinite(obs).all() and np.isfinite(r).all()
+    sim = env.sim
+    before = (sim.state.q[1].copy(), sim.state.pen_c[1].copy(), sim.state.wrist[1].copy())
+    sim.reset(np.random.default_rng(9), np.array([True, False]))
+    np.testing.assert_allclose(sim.state.q[1], before[0], atol=1e-6)
+    np.testing.assert_allclose(sim.state.pen_c[1], before[1], atol=1e-6)
+    np.testing.assert_allclose(sim.state.wrist[1], before[2], atol=1e-6)
+    _, _, wrist0, _ = initial_configuration(sim.hand, sim.tac, sim.cfg, sim.params)
+    assert abs(sim.state.wrist[0, 2] - wrist0[0, 2]) < 1e-3
