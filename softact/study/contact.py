@@ -370,6 +370,16 @@ def _angle_deg(r_a: np.ndarray, r_b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
 
 
+def _one_sided(contacts: FingertipContacts, frames: np.ndarray) -> float:
+    """Fraction of ``frames`` with contact whose touching pads' normals are all within 90° of each other."""
+    flags = []
+    for t in frames:
+        n = contacts.normal[t, contacts.active[t]]
+        if len(n):
+            flags.append(bool(np.min(n @ n.T) > 0.0))
+    return float(np.mean(flags)) if flags else 0.0
+
+
 def evaluate_grasp(contacts: FingertipContacts, scene: TaskScene, cfg: ContactConfig) -> dict[str, Any]:
     """Task success of one trajectory (module docstring, steps 4–5).
 
@@ -379,7 +389,10 @@ def evaluate_grasp(contacts: FingertipContacts, scene: TaskScene, cfg: ContactCo
         ``angle_error_deg`` at the end of the hold phase, ``load_frames``, ``contact_fingers_mean``
         (mean number of touching fingers over load frames), ``geometric_hold_fraction`` (fraction
         of every ``closure_stride``-th load frame whose touching pads could hold the object with
-        normal forces up to ``closure_force``: the contact geometry alone) and ``margins``.
+        normal forces up to ``closure_force``: the contact geometry alone), ``normal_force_median``
+        (median over load frames of the summed pad normal forces, N), ``one_sided_fraction`` (of the
+        load frames with contact, those whose touching pads' normals are pairwise within 90°: all
+        pads on one side of the object) and ``margins``.
     """
     frames = scene.load_frames()
     margins = np.zeros(len(frames))
@@ -423,8 +436,10 @@ def evaluate_grasp(contacts: FingertipContacts, scene: TaskScene, cfg: ContactCo
     return {
         "success": bool(frac >= cfg.hold_fraction and pose_ok), "hold_fraction": frac,
         "margin_median": float(np.median(margins)) if len(frames) else float(cfg.margin_cap),
-        "drop_frame": drop, "position_error": pos_err, "angle_error_deg": ang_err, "load_frames": int(len(frames)),
+        "drop_frame": drop, "position_error": pos_err, "angle_error_deg": ang_err, "load_frames": len(frames),
         "contact_fingers_mean": float(contacts.active[frames].sum(axis=1).mean()) if len(frames) else 0.0,
         "geometric_hold_fraction": float(np.mean(closure)) if closure else 1.0,
+        "normal_force_median": float(np.median(contacts.force[frames].sum(axis=1))) if len(frames) else 0.0,
+        "one_sided_fraction": _one_sided(contacts, frames),
         "margins": margins.tolist(),
     }

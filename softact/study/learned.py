@@ -71,7 +71,7 @@ class KeypointRegressor:
         tau = mid + span * prof
         return np.clip(tau.reshape(n, -1), lower, upper)
 
-    def fit(self, hand: SoftHandModel) -> "KeypointRegressor":
+    def fit(self, hand: SoftHandModel) -> KeypointRegressor:
         """Simulate training pairs on ``hand`` and fit the MLP."""
         rng = np.random.default_rng(self.random_state)
         lo, hi = hand.actuation_limits()

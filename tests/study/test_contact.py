@@ -13,8 +13,17 @@ from softact.errors import InputError
 from softact.hands import QuasiStaticSpineHand
 from softact.hands.spine import SpineHandConfig
 from softact.study.contact import (
-    LOAD_AXIAL_TORQUE, LOAD_CARRIED, LOAD_NONE, ContactConfig, FingertipContacts, TaskScene, evaluate_grasp,
-    fingertip_contacts, pad_hand, task_scene, wrench_margin,
+    LOAD_AXIAL_TORQUE,
+    LOAD_CARRIED,
+    LOAD_NONE,
+    ContactConfig,
+    FingertipContacts,
+    TaskScene,
+    evaluate_grasp,
+    fingertip_contacts,
+    pad_hand,
+    task_scene,
+    wrench_margin,
 )
 from softact.synth.objects import make_object
 
@@ -128,7 +137,7 @@ def test_drop_model_and_pose_tolerance() -> None:
     cfg = ContactConfig()
     ok = evaluate_grasp(_contacts(rel, pose[:, :3], np.ones((t, 2))), scene, cfg)
     assert ok["success"] and ok["drop_frame"] is None and ok["hold_fraction"] == 1.0 and ok["geometric_hold_fraction"] == 1.0
-    assert ok["position_error"] == 0.0 and ok["angle_error_deg"] == 0.0
+    assert ok["position_error"] == 0.0 and ok["angle_error_deg"] == 0.0 and ok["one_sided_fraction"] == 0.0
     forces = np.ones((t, 2))
     forces[20:25] = 0.0
     res = evaluate_grasp(_contacts(rel, pose[:, :3], forces), scene, cfg)

@@ -1,0 +1,76 @@
+# PipelineConfig values (softact/study/pipeline.py documents every field and its unit).
+# Quick preset: the whole study on the project's 2-core CPU in under 15 minutes.
+#   softact pipeline demos/*.npz --out runs/quick --preset quick [--set key=value ...]
+# Retargeting uses the RetargetConfig defaults (= configs/retarget.yaml): the 3-finger spine hand.
+# CPU budget choices: 5 seeds for retargeting/replay (the metrics need >= 5), one policy per
+# method (seed 0), 2 perturbed copies per demo, a small UNet (first stage >= 2 Da = 84 channels,
+# see docs/policy.md) trained for 15 epochs, DDIM-10 rollouts on the 5 replay hands.
+methods: [softact, softact_no_refine, softact_uniform, kinematic, learned]
+seeds: 5
+policy_seeds: 1
+stiffness_scale: 0.1
+length_scale: 0.05
+radius_scale: 0.05
+regressor_samples: 2000
+regressor_iterations: 100
+contact:
+  friction: 0.6
+  tip_radius: 0.008
+  pad_stiffness: 500.0
+  pyramid_edges: 8
+  margin_cap: 10.0
+  hold_fraction: 0.9
+  max_slip_frames: 3
+  position_tolerance: 0.01
+  angle_tolerance_deg: 10.0
+  include_inertia: true
+  closure_stride: 4
+  closure_force: 1000.0
+augment:
+  copies: 2
+  seed: 0
+  capsule_length_scale: 0.05
+  stiffness_scale: 0.1
+  base_radius_scale: 0.05
+  ee_translation: 0.005
+  ee_rotation: 0.05
+  time_scale: 0.1
+diffusion:
+  policy:
+    n_obs_steps: 2
+    horizon: 16
+    n_action_steps: 8
+    obs_features: [actuation, fingertip_actual, ee_pose, object_pose]
+    diffusion_step_embed_dim: 64
+    down_dims: [96, 96, 128]
+    kernel_size: 5
+    n_groups: 8
+    num_train_timesteps: 100
+    inference_scheduler: ddpm
+    beta_schedule: squaredcos_cap_v2
+    clip_sample: true
+    prediction_type: epsilon
+  train:
+    epochs: 15
+    batch_size: 64
+    lr: 3.0e-4
+    betas: [0.95, 0.999]
+    weight_decay: 1.0e-6
+    warmup_steps: 100
+    ema_decay: 0.999
+    grad_clip_norm: 1.0
+    val_fraction: 0.0
+    seed: 0
+    device: auto
+    checkpoint_every_epochs: 5
+    val_every_epochs: 5
+eval_hands: 5
+eval_sampler: ddim
+eval_steps: 10
+eval_init_noise: 0.002
+replay: quasi-static
+fem:
+  device: auto
+  follow_ee: true
+  gravity: true
+  settle_time: 0.3

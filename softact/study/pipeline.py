@@ -1,0 +1,473 @@
+"""``softact pipeline``: retarget → dataset → diffusion policy → evaluation, per method × seed, resumable.
+
+A run folder (``--out``) holds ``config.json`` (the resolved :class:`PipelineConfig`),
+``pipeline.log`` and one folder per stage, each with ``stage.json`` (its specification) and,
+once complete, the atomic marker ``DONE.json`` (:mod:`softact.study.stages`)::
+
+    retarget/<method>/seed<k>/<demo>.retarget.npz   every demo retargeted (softact-retarget/1)
+    replay/<method>/seed<k>/metrics.json            open-loop replay on the seed's randomised hand
+    dataset/<method>/seed<p>/episodes/*.npz         re-retargeted perturbed copies (the sources are in retarget/)
+    train/<method>/seed<p>/                         the diffusion policy (softact.policy.train)
+    eval/<method>/seed<p>/metrics.json              receding-horizon rollouts on the randomised hands
+    fem/metrics.json                                with replay = fem: every trajectory replayed in softact.sim
+    report/results.md, report/figures/*.png, report/metrics.json
+
+Seeds: ``k = 0 … seeds−1`` seed the retargeter (workspace sampling), the learned baseline and the
+replay hand (joint stiffness ±10 %, capsule length ±5 %, base radius ±5 %, as in
+:mod:`softact.study.compare`). The first ``policy_seeds`` of them also get a dataset (their
+retargeted demos plus ``augment.copies`` perturbed re-retargeted copies per demo, made with the
+same method), a policy (training seed ``diffusion.train.seed + p``) and an evaluation on the
+replay hands of seeds ``0 … eval_hands−1``, so a policy's rollout on hand ``e`` meets the same
+model mismatch as the replay of seed ``e``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import logging
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from softact.config import config_to_dict, require
+from softact.demo import Demo, load_demo
+from softact.errors import InputError
+from softact.fileio import write_json_atomic
+from softact.hands.spine import QuasiStaticSpineHand
+from softact.policy.config import AugmentConfig, DiffusionTrainConfig
+from softact.study.compare import CompareConfig, perturbed_hand, replay_metrics
+from softact.study.contact import (
+    ContactConfig,
+    TaskScene,
+    evaluate_grasp,
+    fingertip_contacts,
+    task_scene,
+)
+from softact.study.fem import FemReplayConfig
+from softact.study.forces import demo_finger_forces, force_error
+from softact.study.learned import KeypointRegressor
+from softact.study.methods import run_method
+from softact.study.stages import StageRunner, file_digest, spec_hash
+
+log = logging.getLogger(__name__)
+
+STAGES = ("retarget", "replay", "dataset", "train", "eval", "fem", "report")
+"""Stage kinds in run order (``fem`` runs only with ``replay = fem``)."""
+
+
+@dataclass(kw_only=True, frozen=True)
+class PipelineConfig(CompareConfig):
+    """The whole study: :class:`CompareConfig` (methods, seeds, replay-hand randomisation, learned
+    baseline, base retarget config) plus the contact model, dataset, policy and evaluation."""
+
+    policy_seeds: int = 1
+    """Seeds (the first of ``seeds``) that get a dataset, a trained policy and its evaluation."""
+    contact: ContactConfig = field(default_factory=ContactConfig)
+    """Quasi-static contact model and task-success test."""
+    augment: AugmentConfig = field(default_factory=lambda: AugmentConfig(copies=2))
+    """Perturbed re-retargeted copies per demo in each dataset (see docs/policy.md)."""
+    diffusion: DiffusionTrainConfig = field(default_factory=DiffusionTrainConfig)
+    """Diffusion policy and its training (``augment`` inside it is unused: the pipeline augments)."""
+    eval_hands: int = 5
+    """Randomised replay hands (seeds 0 … eval_hands−1) each policy is rolled out on, once per demo."""
+    eval_sampler: Literal["ddpm", "ddim"] = "ddim"
+    """Sampler of the evaluation rollouts."""
+    eval_steps: int | None = 10
+    """Denoising steps of the evaluation sampler (None = the policy's own)."""
+    eval_init_noise: float = 0.002
+    """Half-range of the uniform noise on a rollout's initial actuation, N·m."""
+    replay: Literal["quasi-static", "fem"] = "quasi-static"
+    """``fem`` adds the replay of every retargeted trajectory in the Newton FEM simulator."""
+    fem: FemReplayConfig = field(default_factory=FemReplayConfig)
+    """FEM replay settings."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(1 <= self.policy_seeds <= self.seeds, "policy_seeds", f"must be in [1, seeds={self.seeds}], got {self.policy_seeds}")
+        require(self.eval_hands >= 1, "eval_hands", f"must be >= 1, got {self.eval_hands}")
+        require(self.eval_steps is None or self.eval_steps >= 1, "eval_steps", f"must be >= 1, got {self.eval_steps}")
+        require(self.eval_init_noise >= 0, "eval_init_noise", f"must be >= 0 N·m, got {self.eval_init_noise}")
+
+
+@dataclass(eq=False)
+class DemoInput:
+    """One input demonstration."""
+
+    path: Path
+    stem: str
+    demo: Demo
+    digest: str
+    scene: TaskScene
+
+
+class PlantOfHands:
+    """A :class:`softact.policy.evaluate.HandPlant` whose batch row ``i`` is ``hands[i]`` (quasi-static)."""
+
+    def __init__(self, hands: Sequence[QuasiStaticSpineHand]) -> None:
+        self.hands = list(hands)
+        self.hand = self.hands[0]
+        self.lower, self.upper = self.hand.actuation_limits()
+
+    def reset(self, actuation: np.ndarray) -> np.ndarray:
+        """Start every row at ``actuation (B, N_f, A)``; fingertips ``(B, N_f, 3)``."""
+        return self.step(actuation)
+
+    def step(self, actuation: np.ndarray) -> np.ndarray:
+        """Clip and apply one command per row; fingertips ``(B, N_f, 3)``."""
+        a = np.clip(np.asarray(actuation, dtype=float), self.lower, self.upper)
+        if a.shape[0] != len(self.hands):
+            raise InputError(f"plant: {a.shape[0]} rows but {len(self.hands)} hands")
+        return np.stack([h.fingertip_positions(a[i]) for i, h in enumerate(self.hands)])
+
+
+@contextlib.contextmanager
+def run_logging(path: Path) -> Iterator[None]:
+    """Send ``softact`` INFO records to ``path`` (and warnings to stderr) for the duration of a run."""
+    logger = logging.getLogger("softact")
+    old_level, old_propagate = logger.level, logger.propagate
+    fmt = logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    file_handler = logging.FileHandler(path, encoding="utf-8")
+    file_handler.setFormatter(fmt)
+    console = logging.StreamHandler(sys.stderr)
+    console.setLevel(max(logging.getLogger().getEffectiveLevel(), logging.INFO))
+    console.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    logger.addHandler(file_handler)
+    logger.addHandler(console)
+    logger.setLevel(logging.INFO)
+    logger.propagate = False
+    try:
+        yield
+    finally:
+        logger.removeHandler(file_handler)
+        logger.removeHandler(console)
+        file_handler.close()
+        logger.setLevel(old_level)
+        logger.propagate = old_propagate
+
+
+class Pipeline:
+    """The study over ``demos`` with ``cfg``, writing into ``out``.
+
+    Args:
+        demos: ``softact-demo/1`` files made by ``softact make-demo`` (their task has an object model).
+        cfg: The study configuration.
+        out: Run folder.
+        command: The command line, recorded in the report.
+        docs: Where to write ``results.md`` and ``figures/results_*.png`` besides ``out/report`` (None: nowhere).
+
+    Raises:
+        InputError: Unreadable demos, duplicate demo names, or demos without an object model.
+    """
+
+    def __init__(self, demos: Sequence[str | Path], cfg: PipelineConfig, out: str | Path, *, command: str = "",
+                 docs: str | Path | None = None) -> None:
+        if not demos:
+            raise InputError("pipeline: no demos given")
+        self.cfg = cfg
+        self.out = Path(out)
+        self.command = command
+        self.docs = Path(docs) if docs is not None else None
+        self.inputs: list[DemoInput] = []
+        for p in demos:
+            path = Path(p)
+            demo = load_demo(path)
+            stem = path.name.removesuffix(".npz")
+            if any(d.stem == stem for d in self.inputs):
+                raise InputError(f"{path}: another demo is also called {stem!r}; demo file names must be unique")
+            self.inputs.append(DemoInput(path, stem, demo, file_digest(path), task_scene(demo, include_inertia=cfg.contact.include_inertia)))
+        self.runner = StageRunner()
+        self._regressors: dict[int, KeypointRegressor] = {}
+        self._hashes: dict[str, str] = {}
+
+    # -- helpers ---------------------------------------------------------------------------
+    def retarget_config(self, seed: int) -> Any:
+        """The base retarget config of seed ``seed``."""
+        return dataclasses.replace(self.cfg.retarget, seed=seed)
+
+    def replay_hand(self, seed: int) -> QuasiStaticSpineHand:
+        """The randomised hand of seed ``seed`` (the same as :func:`softact.study.compare.compare_methods`)."""
+        return QuasiStaticSpineHand(perturbed_hand(self.cfg.retarget.hand, self.cfg, np.random.default_rng([seed, 1])))
+
+    def regressor(self, seed: int) -> KeypointRegressor:
+        """The learned baseline of seed ``seed``, fitted on the nominal hand (cached; deterministic)."""
+        if seed not in self._regressors:
+            self._regressors[seed] = KeypointRegressor(samples=self.cfg.regressor_samples, max_iter=self.cfg.regressor_iterations,
+                                                       random_state=seed).fit(QuasiStaticSpineHand(self.cfg.retarget.hand))
+        return self._regressors[seed]
+
+    def _dir(self, kind: str, method: str, seed: int) -> Path:
+        return self.out / kind / method / f"seed{seed}"
+
+    def _files(self, method: str, seed: int) -> list[Path]:
+        return [self._dir("retarget", method, seed) / f"{d.stem}.retarget.npz" for d in self.inputs]
+
+    def _grasp(self, hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pose: np.ndarray, d: DemoInput,
+               mapping: np.ndarray) -> dict[str, Any]:
+        contacts = fingertip_contacts(hand, actuation, ee_pose, d.scene, self.cfg.contact)
+        grasp = evaluate_grasp(contacts, d.scene, self.cfg.contact)
+        grasp.pop("margins")
+        forces = force_error(contacts.force_on_finger, demo_finger_forces(d.demo, mapping), d.scene.end_frame)
+        return {**grasp, **{f"force_{k}": v for k, v in forces.items()}}
+
+    # -- stages ----------------------------------------------------------------------------
+    def stage_retarget(self, method: str, seed: int) -> str:
+        """Retarget every demo with ``method`` and seed ``seed``; returns the stage hash."""
+        rcfg = self.retarget_config(seed)
+        spec = {"stage": "retarget", "method": method, "seed": seed, "retarget": config_to_dict(rcfg),
+                "demos": {d.stem: d.digest for d in self.inputs}}
+        if method == "learned":
+            spec["regressor"] = {"samples": self.cfg.regressor_samples, "iterations": self.cfg.regressor_iterations}
+
+        def body(folder: Path, resume: bool) -> dict[str, Any]:
+            hand = QuasiStaticSpineHand(rcfg.hand)
+            reg = self.regressor(seed) if method == "learned" else None
+            rmse = {}
+            for d in self.inputs:
+                res = run_method(method, d.demo, hand, rcfg, regressor=reg, demo_path=str(d.path))
+                res.save(folder / f"{d.stem}.retarget.npz")
+                rmse[d.stem] = float(np.sqrt(np.mean(res.tracking_rmse**2)))
+            return {"nominal_rmse": rmse}
+
+        _, h = self.runner.run(f"retarget/{method}/seed{seed}", self._dir("retarget", method, seed), spec, body)
+        return h
+
+    def stage_replay(self, method: str, seed: int, upstream: str) -> str:
+        """Open-loop replay of every retargeted demo on the randomised hand of ``seed``: tracking, success, forces."""
+        spec = {"stage": "replay", "retarget": upstream, "seed": seed, "contact": config_to_dict(self.cfg.contact),
+                "perturbation": [self.cfg.stiffness_scale, self.cfg.length_scale, self.cfg.radius_scale]}
+
+        def body(folder: Path, resume: bool) -> dict[str, Any]:
+            from softact.retarget import load_result
+
+            hand = self.replay_hand(seed)
+            rows = []
+            for d, f in zip(self.inputs, self._files(method, seed)):
+                res = load_result(f)
+                replayed = hand.fingertip_positions(res.actuation)
+                row = {"demo": d.stem, "task": d.demo.task, "method": method, "seed": seed,
+                       "nominal_rmse": float(np.sqrt(np.mean(res.tracking_rmse**2))), "alignment_scale": res.alignment_scale,
+                       "mapping": res.finger_mapping.tolist(),
+                       **replay_metrics(replayed, res.fingertip_target, res.fingertip_reference),
+                       **self._grasp(hand, res.actuation, res.ee_pose, d, res.finger_mapping)}
+                rows.append(row)
+            write_json_atomic(folder / "metrics.json", {"rows": rows, "hand": config_to_dict(hand.config)})
+            return {"success": [r["success"] for r in rows]}
+
+        _, h = self.runner.run(f"replay/{method}/seed{seed}", self._dir("replay", method, seed), spec, body)
+        return h
+
+    def stage_dataset(self, method: str, seed: int, upstream: str) -> str:
+        """Perturbed re-retargeted copies of every demo with ``method`` (the dataset = sources + copies)."""
+        spec = {"stage": "dataset", "retarget": upstream, "augment": config_to_dict(self.cfg.augment)}
+
+        def body(folder: Path, resume: bool) -> dict[str, Any]:
+            from softact.policy.augment import perturb_demo, perturb_hand
+
+            rcfg = self.retarget_config(seed)
+            reg = self.regressor(seed) if method == "learned" else None
+            files = []
+            (folder / "episodes").mkdir(exist_ok=True)
+            for i, d in enumerate(self.inputs):
+                for k in range(self.cfg.augment.copies):
+                    rng = np.random.default_rng([self.cfg.augment.seed, seed, i, k])
+                    hand_cfg = perturb_hand(rcfg.hand, rng, self.cfg.augment)
+                    res = run_method(method, perturb_demo(d.demo, rng, self.cfg.augment), QuasiStaticSpineHand(hand_cfg),
+                                     dataclasses.replace(rcfg, hand=hand_cfg), regressor=reg, demo_path=str(d.path))
+                    path = folder / "episodes" / f"{d.stem}.aug{k}.retarget.npz"
+                    res.save(path)
+                    files.append(path.name)
+            return {"augmented": files}
+
+        _, h = self.runner.run(f"dataset/{method}/seed{seed}", self._dir("dataset", method, seed), spec, body)
+        return h
+
+    def episodes(self, method: str, seed: int) -> tuple[list[Any], list[str]]:
+        """Training episodes of (method, seed): sources named ``<demo>``, copies ``<demo>#augK``."""
+        from softact.policy.data import load_episode
+
+        eps, files = [], []
+        for d, f in zip(self.inputs, self._files(method, seed)):
+            ep = load_episode(f)
+            ep.name = d.stem
+            eps.append(ep)
+            files.append(str(f))
+        for d in self.inputs:
+            for k in range(self.cfg.augment.copies):
+                f = self._dir("dataset", method, seed) / "episodes" / f"{d.stem}.aug{k}.retarget.npz"
+                ep = load_episode(f)
+                ep.name = f"{d.stem}#aug{k}"
+                eps.append(ep)
+                files.append(str(f))
+        return eps, files
+
+    def train_config(self, seed: int) -> DiffusionTrainConfig:
+        """The diffusion config of policy seed ``seed`` (training seed offset by it, no augmentation inside)."""
+        dc = self.cfg.diffusion
+        return dataclasses.replace(dc, train=dataclasses.replace(dc.train, seed=dc.train.seed + seed),
+                                   augment=dataclasses.replace(dc.augment, copies=0))
+
+    def stage_train(self, method: str, seed: int, upstream: str) -> str:
+        """Train the diffusion policy of (method, seed) (resumes a partial run from its checkpoint)."""
+        tcfg = self.train_config(seed)
+        spec = {"stage": "train", "dataset": upstream, "diffusion": config_to_dict(tcfg)}
+
+        def body(folder: Path, resume: bool) -> dict[str, Any]:
+            from softact.policy.train import train
+
+            eps, files = self.episodes(method, seed)
+            resume = resume and (folder / "checkpoint").is_dir()
+            result = train(tcfg, eps, folder, resume=resume, data_files=files, progress=True)
+            return {"epochs": result.epochs, "steps": result.steps,
+                    "final_loss": result.train_loss[-1] if result.train_loss else None}
+
+        _, h = self.runner.run(f"train/{method}/seed{seed}", self._dir("train", method, seed), spec, body)
+        return h
+
+    def stage_eval(self, method: str, seed: int, upstream: str) -> str:
+        """Roll the policy out (receding horizon) on the randomised hands; tracking, success, forces per rollout."""
+        spec = {"stage": "eval", "train": upstream, "hands": self.cfg.eval_hands, "sampler": self.cfg.eval_sampler,
+                "steps": self.cfg.eval_steps, "init_noise": self.cfg.eval_init_noise, "contact": config_to_dict(self.cfg.contact),
+                "perturbation": [self.cfg.stiffness_scale, self.cfg.length_scale, self.cfg.radius_scale]}
+
+        def body(folder: Path, resume: bool) -> dict[str, Any]:
+            from softact.policy.data import load_episode
+            from softact.policy.evaluate import EvalConfig, PolicyController, evaluate
+            from softact.policy.policy import DiffusionPolicy
+            from softact.policy.train import resolve_device
+
+            policy = DiffusionPolicy.from_pretrained(self._dir("train", method, seed), device=resolve_device(self.cfg.diffusion.train.device))
+            policy.set_sampler(self.cfg.eval_sampler, self.cfg.eval_steps)
+            eps = [load_episode(f) for f in self._files(method, seed)]
+            n = len(eps)
+            hands = [self.replay_hand(e) for e in range(self.cfg.eval_hands) for _ in range(n)]
+            ecfg = EvalConfig(episodes=n * self.cfg.eval_hands, seed=10_000 * (seed + 1), init_noise=self.cfg.eval_init_noise)
+            rollouts, metrics = evaluate(PolicyController(policy), PlantOfHands(hands), eps, policy.obs_layout, ecfg,
+                                         batch_size=len(hands))
+            rows = []
+            for i, (r, m) in enumerate(zip(rollouts, metrics["per_episode"])):
+                d = self.inputs[i % n]
+                rows.append({"demo": d.stem, "task": d.demo.task, "method": method, "policy_seed": seed, "hand_seed": i // n,
+                             "rmse_target": m["rmse_target"], "rmse_reference": m["rmse_reference"],
+                             **self._grasp(hands[i], r.actuation, r.episode.ee_pose, d, r.episode.finger_mapping)})
+            write_json_atomic(folder / "metrics.json", {"rows": rows, "sampler": [self.cfg.eval_sampler, self.cfg.eval_steps]})
+            return {"success_rate": float(np.mean([r["success"] for r in rows]))}
+
+        _, h = self.runner.run(f"eval/{method}/seed{seed}", self._dir("eval", method, seed), spec, body)
+        return h
+
+    def stage_fem(self, upstream: dict[tuple[str, int], str]) -> str:
+        """Replay every retargeted trajectory of every method and seed in the FEM simulator, batched as worlds."""
+        spec = {"stage": "fem", "retarget": {f"{m}/{s}": h for (m, s), h in sorted(upstream.items())},
+                "fem": config_to_dict(self.cfg.fem)}
+
+        def body(folder: Path, resume: bool) -> dict[str, Any]:
+            from softact.retarget import load_result
+            from softact.study.fem import replay_fem
+
+            keys, results = [], []
+            for (m, s) in sorted(upstream):
+                for d, f in zip(self.inputs, self._files(m, s)):
+                    keys.append((m, s, d))
+                    results.append(load_result(f))
+            fps = {r.fps for r in results}
+            if len(fps) != 1:
+                raise InputError(f"FEM replay: the demos have different frame rates {sorted(fps)}; replay them separately")
+            tips, info = replay_fem([r.actuation for r in results], [r.ee_pose for r in results], fps.pop(), results[0].hand, self.cfg.fem)
+            rows = []
+            for (m, s, d), r, tip in zip(keys, results, tips):
+                n = tip.shape[0]
+                rows.append({"demo": d.stem, "task": d.demo.task, "method": m, "seed": s, "frames": n,
+                             **replay_metrics(tip, r.fingertip_target[:n], r.fingertip_reference[:n]),
+                             "quasi_static_rmse": float(np.sqrt(np.mean(np.sum((r.fingertip_actual[:n] - tip) ** 2, axis=-1))))})
+            write_json_atomic(folder / "metrics.json", {"rows": rows, "info": info})
+            return {"device": info["device"], "worlds": info["worlds"], "replay_s": info["replay_s"]}
+
+        _, h = self.runner.run("fem", self.out / "fem", spec, body)
+        return h
+
+    # -- the run ---------------------------------------------------------------------------
+    def run(self, stages: Sequence[str] = STAGES) -> dict[str, Any]:
+        """Run the requested stage kinds (in pipeline order; each reads its inputs from earlier stages' folders).
+
+        Returns:
+            ``{"records": [...], "report": path or None, "seconds": wall time}``.
+
+        Raises:
+            InputError: An unknown stage kind, or a stage whose inputs are missing.
+        """
+        from tqdm import tqdm
+
+        unknown = sorted(set(stages) - set(STAGES))
+        if unknown:
+            raise InputError(f"--stages: unknown {unknown}; choose from {list(STAGES)}")
+        want = set(stages)
+        cfg = self.cfg
+        t0 = time.perf_counter()
+        self.out.mkdir(parents=True, exist_ok=True)
+        with run_logging(self.out / "pipeline.log"):
+            write_json_atomic(self.out / "config.json", {"config": config_to_dict(cfg), "demos": [str(d.path) for d in self.inputs],
+                                                          "command": self.command})
+            log.info("pipeline %s: %d demos, methods %s, %d seeds (%d with a policy)", self.out, len(self.inputs),
+                     list(cfg.methods), cfg.seeds, cfg.policy_seeds)
+            jobs = [(m, s) for m in cfg.methods for s in range(cfg.seeds)]
+            n_jobs = len(jobs) * (("retarget" in want) + ("replay" in want)) + \
+                cfg.policy_seeds * len(cfg.methods) * sum(k in want for k in ("dataset", "train", "eval"))
+            bar = tqdm(total=n_jobs + ("fem" in want and cfg.replay == "fem"), desc="pipeline", unit="stage")
+            retarget_hash: dict[tuple[str, int], str] = {}
+            for m, s in jobs:
+                bar.set_postfix_str(f"retarget {m} seed {s}")
+                retarget_hash[(m, s)] = self._need("retarget", m, s, self.stage_retarget, "retarget" in want)
+                bar.update("retarget" in want)
+                if "replay" in want:
+                    bar.set_postfix_str(f"replay {m} seed {s}")
+                    self.stage_replay(m, s, retarget_hash[(m, s)])
+                    bar.update(1)
+            for m in cfg.methods:
+                for s in range(cfg.policy_seeds):
+                    h = retarget_hash[(m, s)]
+                    for kind, fn in (("dataset", self.stage_dataset), ("train", self.stage_train), ("eval", self.stage_eval)):
+                        if kind in want:
+                            bar.set_postfix_str(f"{kind} {m} seed {s}")
+                            h = fn(m, s, h)
+                            bar.update(1)
+                        else:
+                            h = self._done_hash(kind, m, s)
+            if "fem" in want and cfg.replay == "fem":
+                bar.set_postfix_str("fem replay")
+                self.stage_fem(retarget_hash)
+                bar.update(1)
+            bar.close()
+            seconds = time.perf_counter() - t0
+            report_path = None
+            if "report" in want:
+                from softact.study.report import write_report
+
+                report_path = write_report(self, seconds)
+            log.info("pipeline finished in %.1f s", seconds)
+        return {"records": self.runner.records, "report": report_path, "seconds": seconds}
+
+    def _done_hash(self, kind: str, method: str, seed: int) -> str:
+        """Hash of a completed stage run earlier (for stages not run now), or '' when absent."""
+        marker = self._dir(kind, method, seed) / "DONE.json"
+        return str(json.loads(marker.read_text(encoding="utf-8")).get("hash", "")) if marker.is_file() else ""
+
+    def _need(self, kind: str, method: str, seed: int, fn: Any, run: bool) -> str:
+        if run:
+            return str(fn(method, seed))
+        h = self._done_hash(kind, method, seed)
+        if not h:
+            raise InputError(f"stage {kind}/{method}/seed{seed} has not completed in {self.out}; include '{kind}' in --stages")
+        return h
+
+
+def spec_of(cfg: PipelineConfig) -> str:
+    """Hash of a whole pipeline config (recorded in the report)."""
+    return spec_hash(config_to_dict(cfg))

@@ -1,0 +1,490 @@
+"""The study's report: ``results.md`` (tables mean ± std, plots, command, versions), written by ``softact pipeline``.
+
+Reads the per-stage ``metrics.json`` files of a run folder, aggregates them per (task, method)
+and writes ``report/metrics.json``, ``report/results.md`` and ``report/figures/results_*.png``
+(and the same ``results.md`` + figures into ``--docs DIR`` when given).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import platform
+from collections.abc import Sequence
+from importlib import metadata
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from softact.config import config_to_dict
+from softact.fileio import atomic_path, write_json_atomic, write_text_atomic
+from softact.study.methods import METHODS
+
+if TYPE_CHECKING:
+    from softact.study.pipeline import Pipeline
+
+log = logging.getLogger(__name__)
+
+PAPER_RMSE_REDUCTION = 0.55
+"""SoftAct's claim: up to 55 % lower fingertip tracking RMSE than kinematic and learned baselines."""
+PAPER_VARIANCE_REDUCTION = 0.69
+"""SoftAct's claim: up to 69 % lower tracking variance."""
+
+FIGURES = ("results_tracking_rmse.png", "results_tracking_var.png", "results_contact.png", "results_fem_rmse.png")
+
+
+def _rows(paths: Sequence[Path]) -> list[dict[str, Any]]:
+    out: list[dict[str, Any]] = []
+    for p in paths:
+        out += json.loads(p.read_text(encoding="utf-8"))["rows"]
+    return out
+
+
+def collect(pipe: Pipeline) -> dict[str, list[dict[str, Any]]]:
+    """Every replay, policy-evaluation and FEM row of the run (the stages that have completed)."""
+    cfg, out = pipe.cfg, pipe.out
+
+    def done(kind: str, m: str, s: int) -> Path | None:
+        d = out / kind / m / f"seed{s}"
+        return d / "metrics.json" if (d / "DONE.json").is_file() else None
+
+    replay = [p for m in cfg.methods for s in range(cfg.seeds) if (p := done("replay", m, s))]
+    policy = [p for m in cfg.methods for s in range(cfg.policy_seeds) if (p := done("eval", m, s))]
+    fem = [out / "fem" / "metrics.json"] if (out / "fem" / "DONE.json").is_file() else []
+    return {"replay": _rows(replay), "policy": _rows(policy), "fem": _rows(fem)}
+
+
+def aggregate(rows: Sequence[dict[str, Any]], keys: Sequence[str]) -> list[dict[str, Any]]:
+    """Mean, std (ddof 1) and count of each metric in ``keys`` per (task, method), in first-seen order."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["task"], r["method"]), []).append(r)
+    out = []
+    for (task, method), sel in groups.items():
+        entry: dict[str, Any] = {"task": task, "method": method, "n": len(sel)}
+        for k in keys:
+            v = np.array([float(r[k]) for r in sel], dtype=float)
+            entry[k] = {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if v.size > 1 else 0.0}
+        out.append(entry)
+    return out
+
+
+def _fmt(e: dict[str, Any] | None, key: str, scale: float = 1.0, digits: int = 2) -> str:
+    if e is None:
+        return "—"
+    return f"{scale * e[key]['mean']:.{digits}f} ± {scale * e[key]['std']:.{digits}f}"
+
+
+def _delta(e: dict[str, Any], base: dict[str, Any] | None, key: str) -> str:
+    if base is None or e["method"] == base["method"] or base[key]["mean"] <= 0:
+        return "—"
+    return f"{100 * (e[key]['mean'] / base[key]['mean'] - 1):+.0f} %"
+
+
+def _lookup(summary: Sequence[dict[str, Any]]) -> dict[tuple[str, str], dict[str, Any]]:
+    return {(e["task"], e["method"]): e for e in summary}
+
+
+def _bars(path: Path, summary: Sequence[dict[str, Any]], key: str, scale: float, ylabel: str, title: str, ax: Any = None) -> None:
+    import matplotlib.pyplot as plt
+
+    tasks = list(dict.fromkeys(e["task"] for e in summary))
+    methods = list(dict.fromkeys(e["method"] for e in summary))
+    look = _lookup(summary)
+    own = ax is None
+    if own:
+        fig, ax = plt.subplots(figsize=(max(6.0, 1.8 * len(tasks)), 3.4))
+    width = 0.8 / max(len(methods), 1)
+    for k, m in enumerate(methods):
+        vals = [look.get((t, m)) for t in tasks]
+        ax.bar(np.arange(len(tasks)) + k * width, [scale * v[key]["mean"] if v else np.nan for v in vals], width,
+               yerr=[scale * v[key]["std"] if v else 0.0 for v in vals], capsize=2, label=m)
+    ax.set_xticks(np.arange(len(tasks)) + 0.4 - width / 2)
+    ax.set_xticklabels([t.replace("_", " ") for t in tasks], fontsize=8)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=7)
+    if own:
+        fig.tight_layout()
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=80)
+        plt.close(fig)
+
+
+def plot_figures(folder: Path, tables: dict[str, list[dict[str, Any]]]) -> list[str]:
+    """Write the report's PNGs into ``folder``; return their file names."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = []
+    if tables["replay"]:
+        _bars(folder / FIGURES[0], tables["replay"], "tracking_rmse", 1e3, "tracking RMSE (mm)",
+              "open-loop replay on randomised quasi-static hands (mean ± std over seeds)")
+        _bars(folder / FIGURES[1], tables["replay"], "tracking_var", 1e6, "tracking variance (mm²)",
+              "variance over frames of the mean fingertip error")
+        fig, axes = plt.subplots(1, 2, figsize=(12, 3.4))
+        _bars(folder / FIGURES[2], tables["replay"], "force_rmse", 1.0, "contact-force error (N)", "replay: force error vs demo", ax=axes[0])
+        _bars(folder / FIGURES[2], tables["replay"], "geometric_hold_fraction", 1.0, "fraction of load frames",
+              "replay: pads could hold with unbounded squeeze", ax=axes[1])
+        fig.tight_layout()
+        with atomic_path(folder / FIGURES[2]) as tmp:
+            fig.savefig(tmp, dpi=80)
+        plt.close(fig)
+        names += list(FIGURES[:3])
+    if tables["fem"]:
+        _bars(folder / FIGURES[3], tables["fem"], "tracking_rmse", 1e3, "tracking RMSE (mm)", "open-loop replay in the FEM simulator")
+        names.append(FIGURES[3])
+    return names
+
+
+def versions(fem: bool) -> dict[str, str]:
+    """Versions of Python and the packages the study uses."""
+    out = {"python": platform.python_version()}
+    pkgs = ["softact", "numpy", "scipy", "scikit-learn", "torch", "diffusers"] + (["warp-lang", "newton"] if fem else [])
+    for name in pkgs:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def machine() -> str:
+    """CPU model and core count (plus the torch thread count)."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text(encoding="utf-8").splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import torch
+
+    return f"{model}, {os.cpu_count()} cores, torch threads {torch.get_num_threads()}"
+
+
+def stage_times(pipe: Pipeline) -> dict[str, float]:
+    """Wall seconds per stage kind summed over the run folder's completed stages (from the markers)."""
+    out: dict[str, float] = {}
+    for marker in sorted(pipe.out.glob("**/DONE.json")):
+        kind = marker.relative_to(pipe.out).parts[0]
+        if kind == "report":
+            continue
+        out[kind] = out.get(kind, 0.0) + float(json.loads(marker.read_text(encoding="utf-8")).get("seconds", 0.0))
+    return out
+
+
+def paper_comparison(replay: Sequence[dict[str, Any]], key: str) -> dict[str, dict[str, Any]]:
+    """SoftAct's relative change of ``key`` against each baseline: per task, best (most negative) and mean."""
+    look = _lookup(replay)
+    tasks = list(dict.fromkeys(e["task"] for e in replay))
+    out = {}
+    for base in ("kinematic", "learned"):
+        per = {t: look[(t, "softact")][key]["mean"] / look[(t, base)][key]["mean"] - 1 for t in tasks
+               if (t, "softact") in look and (t, base) in look and look[(t, base)][key]["mean"] > 0}
+        if per:
+            out[base] = {"per_task": per, "best": min(per.values()), "mean": float(np.mean(list(per.values()))),
+                         "better": sum(v < 0 for v in per.values()), "tasks": len(per)}
+    return out
+
+
+REPLAY_KEYS = ("tracking_rmse", "tracking_var", "reference_rmse", "success", "hold_fraction", "geometric_hold_fraction",
+               "contact_fingers_mean", "normal_force_median", "one_sided_fraction", "force_rmse", "force_relative", "force_rmse_magnitude")
+POLICY_KEYS = ("rmse_target", "rmse_reference", "success", "hold_fraction", "geometric_hold_fraction", "force_rmse", "force_relative")
+FEM_KEYS = ("tracking_rmse", "tracking_var", "reference_rmse", "quasi_static_rmse")
+
+
+def write_report(pipe: Pipeline, seconds: float) -> Path:
+    """Aggregate the run's metrics and write the report (and the docs copy); returns ``report/results.md``."""
+    rows = collect(pipe)
+    tables = {"replay": aggregate(rows["replay"], REPLAY_KEYS), "policy": aggregate(rows["policy"], POLICY_KEYS),
+              "fem": aggregate(rows["fem"], FEM_KEYS)}
+    folder = pipe.out / "report"
+    fem_info = json.loads((pipe.out / "fem" / "metrics.json").read_text(encoding="utf-8"))["info"] if rows["fem"] else None
+    facts = {"versions": versions(bool(rows["fem"])), "machine": machine(), "stage_seconds": stage_times(pipe),
+             "run_seconds": seconds, "command": pipe.command, "fem": fem_info,
+             "rmse_vs_baselines": paper_comparison(tables["replay"], "tracking_rmse") if tables["replay"] else {},
+             "variance_vs_baselines": paper_comparison(tables["replay"], "tracking_var") if tables["replay"] else {}}
+    write_json_atomic(folder / "metrics.json", {"tables": tables, "rows": rows, "facts": facts, "config": config_to_dict(pipe.cfg)})
+    targets = [folder] + ([pipe.docs] if pipe.docs is not None else [])
+    for target in targets:
+        figs = plot_figures(target / "figures", tables)
+        write_text_atomic(target / "results.md", render(pipe, tables, facts, figs))
+    log.info("report written to %s", folder / "results.md")
+    return folder / "results.md"
+
+
+def _table_tracking(replay: Sequence[dict[str, Any]]) -> list[str]:
+    look = _lookup(replay)
+    lines = ["| task | method | tracking RMSE (mm) | Δ vs kinematic | Δ vs learned | tracking variance (mm²) | Δ vs kinematic | Δ vs learned | deviation from demo path (mm) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for e in replay:
+        kin, lrn = look.get((e["task"], "kinematic")), look.get((e["task"], "learned"))
+        lines.append(f"| {e['task']} | {e['method']} | {_fmt(e, 'tracking_rmse', 1e3)} | {_delta(e, kin, 'tracking_rmse')} | "
+                     f"{_delta(e, lrn, 'tracking_rmse')} | {_fmt(e, 'tracking_var', 1e6)} | {_delta(e, kin, 'tracking_var')} | "
+                     f"{_delta(e, lrn, 'tracking_var')} | {_fmt(e, 'reference_rmse', 1e3)} |")
+    return lines
+
+
+def _table_success(replay: Sequence[dict[str, Any]], policy: Sequence[dict[str, Any]]) -> list[str]:
+    pol = _lookup(policy)
+    lines = [("| task | method | replay success | replay: frames held | replay: geometric hold | touching pads | pad normal force (N) | "
+             "policy success | policy: frames held | policy RMSE vs target (mm) |"), "|---|---|---|---|---|---|---|---|---|---|"]
+    for e in replay:
+        p = pol.get((e["task"], e["method"]))
+        ps = f"{round(p['success']['mean'] * p['n'])}/{p['n']}" if p else "—"
+        lines.append(f"| {e['task']} | {e['method']} | {round(e['success']['mean'] * e['n'])}/{e['n']} | {_fmt(e, 'hold_fraction')} | "
+                     f"{_fmt(e, 'geometric_hold_fraction')} | {_fmt(e, 'contact_fingers_mean', digits=1)} | "
+                     f"{_fmt(e, 'normal_force_median')} | {ps} | {_fmt(p, 'hold_fraction')} | {_fmt(p, 'rmse_target', 1e3)} |")
+    return lines
+
+
+def _table_forces(replay: Sequence[dict[str, Any]], policy: Sequence[dict[str, Any]]) -> list[str]:
+    pol = _lookup(policy)
+    lines = ["| task | method | replay force error (N) | relative | magnitude part (N) | policy force error (N) | policy relative |",
+             "|---|---|---|---|---|---|---|"]
+    for e in replay:
+        p = pol.get((e["task"], e["method"]))
+        lines.append(f"| {e['task']} | {e['method']} | {_fmt(e, 'force_rmse')} | {_fmt(e, 'force_relative')} | "
+                     f"{_fmt(e, 'force_rmse_magnitude')} | {_fmt(p, 'force_rmse')} | {_fmt(p, 'force_relative')} |")
+    return lines
+
+
+def _table_fem(fem: Sequence[dict[str, Any]]) -> list[str]:
+    look = _lookup(fem)
+    lines = ["| task | method | FEM tracking RMSE (mm) | Δ vs kinematic | FEM tracking variance (mm²) | Δ vs kinematic | FEM vs quasi-static fingertips (mm) |",
+             "|---|---|---|---|---|---|---|"]
+    for e in fem:
+        kin = look.get((e["task"], "kinematic"))
+        lines.append(f"| {e['task']} | {e['method']} | {_fmt(e, 'tracking_rmse', 1e3)} | {_delta(e, kin, 'tracking_rmse')} | "
+                     f"{_fmt(e, 'tracking_var', 1e6)} | {_delta(e, kin, 'tracking_var')} | {_fmt(e, 'quasi_static_rmse', 1e3)} |")
+    return lines
+
+
+def finger_stiffness(pipe: Pipeline) -> tuple[float, float]:
+    """Range of the two soft Cartesian stiffnesses of a spine finger's pad, straight and half curled, N/m (from J K⁻¹ Jᵀ)."""
+    from softact.hands.spine import QuasiStaticSpineHand
+    from softact.study.contact import pad_hand
+
+    hand = QuasiStaticSpineHand(pipe.cfg.retarget.hand)
+    centre = pad_hand(hand, pipe.cfg.contact.tip_radius)
+    curled = hand.rest_actuation()
+    curled[:, 0::2] = 0.5 * hand.config.torque_limit  # half-way flexion on every joint
+    k = hand.config.joint_stiffness
+    stiff = []
+    for act in (hand.rest_actuation(), curled):
+        _, jac = centre.fingertip_positions_and_jacobian(act)
+        eig = np.sort(np.linalg.eigvalsh(k * jac[0] @ jac[0].T))[-2:]  # the two soft directions
+        stiff += [1 / eig[0], 1 / eig[1]]
+    return float(min(stiff)), float(max(stiff))
+
+
+def _task_lines(pipe: Pipeline) -> list[str]:
+    from softact.study.contact import LOAD_AXIAL_TORQUE, LOAD_CARRIED
+
+    lines = ["| task | object | carried frames | twist frames | lift at the end of the hold (cm) | rotation at the end of the hold (°) | hold phase ends |",
+             "|---|---|---|---|---|---|---|"]
+    for d in pipe.inputs:
+        sc = d.scene
+        o = sc.obj
+        size = ", ".join(f"{k} {100 * v:.1f} cm" if isinstance(v, float) else f"{k} {v}" for k, v in o.params.items()
+                         if k in ("radius", "height", "globe_radius", "base_radius", "base_height"))
+        if o.kind == "box":
+            size = f"side {200 * o.params['half_extents'][0]:.1f} cm"
+        rot = sc.rotation
+        ang = np.degrees(np.arccos(np.clip((np.trace(rot[0].T @ rot[sc.end_frame]) - 1) / 2, -1, 1)))
+        lift = 100 * (sc.object_pose[sc.end_frame, 2] - sc.object_pose[0, 2])
+        lines.append(f"| {d.demo.task} | {o.kind} ({size}), {1000 * o.mass:.0f} g | {int(np.sum(sc.load[: sc.end_frame + 1] == LOAD_CARRIED))} | "
+                     f"{int(np.sum(sc.load[: sc.end_frame + 1] == LOAD_AXIAL_TORQUE))} | {lift:.1f} | {ang:.0f} | "
+                     f"frame {sc.end_frame} of {sc.num_frames} |")
+    return lines
+
+
+def _policy_lines(pipe: Pipeline) -> list[str]:
+    lines = ["| method | policy seed | epochs | optimiser steps | final training loss | wall time (s) |", "|---|---|---|---|---|---|"]
+    for m in pipe.cfg.methods:
+        for s in range(pipe.cfg.policy_seeds):
+            marker = pipe.out / "train" / m / f"seed{s}" / "DONE.json"
+            if marker.is_file():
+                done = json.loads(marker.read_text(encoding="utf-8"))
+                r = done.get("result", {})
+                loss = r.get("final_loss")
+                lines.append(f"| {m} | {s} | {r.get('epochs')} | {r.get('steps')} | {loss:.4f} | {done.get('seconds', 0):.0f} |"
+                             if loss is not None else f"| {m} | {s} | — | — | — | — |")
+    return lines
+
+
+def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any], rows: dict[str, Any], pipe: Pipeline) -> list[str]:
+    out = []
+    for key, label, claim in (("rmse_vs_baselines", "tracking RMSE", PAPER_RMSE_REDUCTION),
+                              ("variance_vs_baselines", "tracking variance", PAPER_VARIANCE_REDUCTION)):
+        for base, c in facts[key].items():
+            best_task = min(c["per_task"], key=c["per_task"].get)
+            out.append(f"- **{label[0].upper() + label[1:]}, SoftAct vs {base}:** lower on {c['better']} of {c['tasks']} tasks; best "
+                       f"{100 * c['best']:+.0f} % ({best_task}), mean over tasks {100 * c['mean']:+.0f} %. The paper claims up to "
+                       f"−{100 * claim:.0f} %.")
+    rep = rows["replay"]
+    if rep:
+        n_ok = sum(bool(r["success"]) for r in rep)
+        pol = rows["policy"]
+        p_ok = sum(bool(r["success"]) for r in pol)
+        geo = np.mean([r["geometric_hold_fraction"] for r in rep])
+        scales = [r["alignment_scale"] for r in rep]
+        lo, hi = finger_stiffness(pipe)
+        out.append(f"- **Task success.** {n_ok} of {len(rep)} open-loop replays and {p_ok} of {len(pol)} policy rollouts pass the "
+                   "success test. The paper reports successful replays and policies; here the contact model explains why they fail:")
+        out.append(f"  - *Contact geometry.* Averaged over all replays, the touching pads could hold the object with unbounded squeeze "
+                   f"on only {100 * geo:.0f} % of the load frames. The retargeter scales the human fingertip paths by the "
+                   f"alignment scale s = {min(scales):.2f}–{max(scales):.2f} about their centroid to fit the smaller robot "
+                   "hand, which can pull the targets into the object; the pads then meet the surface nearest to them instead of "
+                   "enclosing the object as the human fingers do: on "
+                   f"{100 * np.mean([r['one_sided_fraction'] for r in rep]):.0f} % of the load frames with contact, all "
+                   "touching pads' normals lie within 90° of each other (the pads press on one side of the object).")
+        weights = {d.demo.task: d.scene.obj.mass * 9.81 for d in pipe.inputs}
+        per_task = {}
+        for e in tables["replay"]:
+            per_task.setdefault(e["task"], []).append(e["normal_force_median"]["mean"])
+        forces = ", ".join(f"{t}: {max(v):.2f} N vs {weights[t]:.2f} N" for t, v in per_task.items() if t in weights)
+        out.append(f"  - *Grip force.* The spine finger is soft sideways: its pad's stiffness across the finger is {lo:.0f}–{hi:.0f} N/m "
+                   f"(straight to half curled; J K⁻¹ Jᵀ with {pipe.cfg.retarget.hand.joint_stiffness} N·m/rad joints), so a pad "
+                   f"pushed a centimetre past the surface presses with {lo / 100:.2f}–{hi / 100:.2f} N; only pads pressed along "
+                   "the finger axis (where the spine is stiff) reach newtons. "
+                   f"Largest median summed pad force per task vs the object's weight: {forces}. Holding against gravity with "
+                   f"μ = {pipe.cfg.contact.friction} needs a summed squeeze of at least weight / μ.")
+    if not rows["fem"]:
+        out.append("- **FEM replay.** Not part of this report: `--replay fem` replays every trajectory in the Newton FEM "
+                   "simulator (batched worlds, GPU); on this CPU one 1 ms step of one hand costs 0.1–0.3 s, so the tracking "
+                   "numbers above come from the randomised quasi-static hand, not from the FEM hand as in the paper.")
+    else:
+        info = facts["fem"]
+        out.append(f"- **FEM replay.** {info['worlds']} trajectories × {info['frames']} frames replayed on {info['device']} "
+                   f"({info['ms_per_step']:.1f} ms per 1 ms step for all worlds); see the FEM table for the tracking error on the soft hand.")
+    return out
+
+
+def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any], figs: Sequence[str]) -> str:
+    """The markdown of ``results.md``."""
+    cfg = pipe.cfg
+    rows = collect(pipe)
+    dc = cfg.diffusion
+    v = facts["versions"]
+    times = facts["stage_seconds"]
+    total = sum(times.values())
+    cc = cfg.contact
+    lines = [
+        "# Results: the SoftAct study in simulation (issue 7)",
+        "",
+        ("Generated by `softact pipeline` (`softact/study/report.py`); rerun the command below to regenerate this page "
+        "and its figures. The study: every retargeting method on every demo and seed → open-loop replay on a randomised "
+        "hand (tracking, task success, contact forces) → a dataset of episodes → a diffusion policy per method → "
+        "receding-horizon rollouts (task success, tracking)."),
+        "",
+        "## How it was made",
+        "",
+        "```",
+        facts["command"] or "softact pipeline ...",
+        "```",
+        "",
+        f"Machine: {facts['machine']}. Versions: " + ", ".join(f"{k} {val}" for k, val in v.items()) + ".",
+        "",
+        (f"Wall time of the stages (sum over the run folder's completion markers): **{total / 60:.1f} min** "
+        f"({', '.join(f'{k} {s:.0f} s' for k, s in times.items())}); this invocation took {facts['run_seconds'] / 60:.1f} min"
+        " (less when it resumed completed stages)."),
+        "",
+        (f"Settings: methods {', '.join(cfg.methods)}; {cfg.seeds} seeds for retargeting and replay; {cfg.policy_seeds} policy "
+        f"seed(s) per method, each rolled out once per demo on {cfg.eval_hands} randomised hands; datasets of the "
+        f"{len(pipe.inputs)} retargeted demos + {cfg.augment.copies} perturbed re-retargeted copies each; UNet down_dims "
+        f"{list(dc.policy.down_dims)}, step embedding {dc.policy.diffusion_step_embed_dim}, {dc.train.epochs} epochs"
+        f"{f' (at most {dc.train.max_steps} steps)' if dc.train.max_steps else ''}, batch {dc.train.batch_size}, lr "
+        f"{dc.train.lr:g}; evaluation sampler {cfg.eval_sampler}"
+        f"{f'-{cfg.eval_steps}' if cfg.eval_steps else ''}; replay hands: joint stiffness ±{100 * cfg.stiffness_scale:.0f} %, "
+        f"capsule length ±{100 * cfg.length_scale:.0f} %, base radius ±{100 * cfg.radius_scale:.0f} %. The full config is "
+        "`config.json` in the run folder; each stage's own config is its `stage.json`."),
+        "",
+        "## Methods",
+        "",
+    ]
+    lines += [f"- `{m}` — {METHODS[m]}" for m in cfg.methods]
+    lines += [
+        "",
+        "## Tasks and their success tests",
+        "",
+        ("The FEM simulator costs 0.1–0.3 s per 1 ms step on this CPU, so success is judged with a quasi-static contact "
+        "model of the spine hand (`softact/study/contact.py`) against the task's object, whose pose follows the demo:"),
+        "",
+        (f"1. The fingertip is a sphere of radius {1e3 * cc.tip_radius:.0f} mm (the FEM finger's domed tip) on the last capsule. "
+        "It touches the object when the centre that the commanded actuation reaches in free space is closer than the "
+        "radius to the surface; the penetration d, the object normal n and the nearest surface point follow from the "
+        "object's signed distance."),
+        (f"2. The normal force is N = d / (nᵀ C n + 1/k_pad): C = J_θ K⁻¹ J_θᵀ is the finger's Cartesian compliance at the pad "
+        f"from the hand Jacobian and the {cfg.retarget.hand.joint_stiffness} N·m/rad joints, in series with a {cc.pad_stiffness:.0f} N/m "
+        "pad (the soft cap)."),
+        (f"3. A frame **holds** when forces inside friction cones (μ = {cc.friction}, {cc.pyramid_edges}-edge inscribed pyramids) "
+        "with normal parts 0 … N_i can balance the required wrench: an LP maximising the wrench scale s (held: s ≥ 1). "
+        "While the object is carried the wrench is gravity plus inertia (m(a − g), I α + ω × I ω, from the demo's object "
+        "pose); while the bulb is twisted in its socket only the torque about its axis must balance (socket torque 0.02 N·m "
+        "plus inertia)."),
+        (f"4. A trajectory **succeeds** when it holds on ≥ {100 * cc.hold_fraction:.0f} % of the load frames up to the end of the "
+        f"hold phase and the object's pose there is within {100 * cc.position_tolerance:.0f} cm and {cc.angle_tolerance_deg:.0f}° "
+        f"of the demo's. The object pose is not simulated: it follows the demo while held and is dropped at the first run of "
+        f"more than {cc.max_slip_frames} failing load frames (a carried object falls back to the table, a twisted bulb "
+        "stays at its angle), so the pose test fails when a slip interrupts the lift, twist or reorientation."),
+        "",
+        ("Tests with known answers (`tests/study/test_contact.py`): an antipodal pinch holds with the analytic margin, one "
+        "pad or zero friction or pads all on top do not, the compliance equals an energy minimisation of the spine, a "
+        "finger pressed along its axis gives depth × pad stiffness, the required wrench equals the demo's net contact force, "
+        "and the drop model fails a 5-frame slip mid-lift but tolerates a 2-frame one."),
+        "",
+    ]
+    lines += _task_lines(pipe)
+    lines += [
+        "",
+        ("Diagnostics in the tables: *frames held* = fraction of load frames with s ≥ 1; *geometric hold* = the same with "
+        f"every touching pad allowed {cc.closure_force:.0f} N (is the contact geometry able to hold at all?); *touching pads* = "
+        "mean number of pads in contact over load frames; *pad normal force* = median over load frames of the summed pad "
+        "normal forces."),
+        "",
+        ("**Contact-force error** (`softact/study/forces.py`): per frame and robot finger, the model's pad force N n (force "
+        "on the finger) against the demo's contact forces on the human finger that robot finger tracks (summed over that "
+        "finger's contacts, split evenly among robot fingers sharing it; palm contacts and untracked fingers are not "
+        "attributed); RMS of the vector difference over fingers and the frames up to the end of the hold phase where either "
+        "force is non-zero, in N; *relative* divides by the RMS demo force (1 = no better than touching nothing)."),
+        "",
+        ("**Tracking metrics** (as in `softact compare-retarget`): tracking RMSE = RMS distance of the replayed fingertip to "
+        "the method's own target (SoftAct: the contact-refined target; the others: the mapped human fingertip); tracking "
+        "variance = variance over frames of the per-frame mean fingertip error; deviation from demo path = RMS distance to "
+        "the mapped human fingertip. Mean ± std over seeds (replay) or over rollouts (policy)."),
+        "",
+        "## Results",
+        "",
+        "### Fingertip tracking (open-loop replay on randomised quasi-static hands)",
+        "",
+    ]
+    lines += _table_tracking(tables["replay"]) if tables["replay"] else ["(no replay stage in this run)"]
+    for name in figs:
+        if name in FIGURES[:2]:
+            lines += ["", f"![{name}](figures/{name})"]
+    lines += ["", "### Task success (replay and trained policy)", ""]
+    lines += _table_success(tables["replay"], tables["policy"]) if tables["replay"] else ["(no replay stage in this run)"]
+    lines += ["", "Policies (training through `softact.policy.train`):", ""] + _policy_lines(pipe)
+    lines += ["", "### Contact-force error against the demonstration", ""]
+    lines += _table_forces(tables["replay"], tables["policy"]) if tables["replay"] else ["(no replay stage in this run)"]
+    if FIGURES[2] in figs:
+        lines += ["", f"![contact forces and geometric hold](figures/{FIGURES[2]})"]
+    lines += ["", "### Open-loop replay in the FEM simulator", ""]
+    if tables["fem"]:
+        lines += _table_fem(tables["fem"])
+        if FIGURES[3] in figs:
+            lines += ["", f"![FEM tracking RMSE](figures/{FIGURES[3]})"]
+    else:
+        lines.append("Not run here (`--replay fem`, see below).")
+    lines += ["", "## Where our numbers differ from the paper", ""]
+    lines += _paper_bullets(tables, facts, rows, pipe)
+    lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,147 @@
+"""`softact pipeline`: stages end to end on a tiny demo, resume after interruption, redo on config change."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from softact.cli import main
+from softact.config import load_config
+from softact.demo import save_demo
+from softact.study.pipeline import Pipeline, PipelineConfig
+from softact.study.stages import MARKER, STAGE_FILE, StageRunner
+from softact.synth.virtual_demo import make_demo
+
+REPO = Path(__file__).resolve().parents[2]
+TINY = ["methods=[softact,kinematic]", "seeds=2", "augment.copies=1", "diffusion.policy.down_dims=[88]",
+        "diffusion.policy.diffusion_step_embed_dim=16", "diffusion.train.epochs=1", "eval_hands=1", "eval_steps=2"]
+
+
+@pytest.fixture(scope="module")
+def pinch(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 2 s, 12 fps tripod pinch by the small hand (24 frames)."""
+    return save_demo(make_demo("tripod_pinch_sphere", hand="small", fps=12, duration=2.0), tmp_path_factory.mktemp("demo") / "pinch.npz")
+
+
+def test_presets_load_and_validate() -> None:
+    """Both presets are valid PipelineConfigs with at least 5 seeds; bad values name the field."""
+    quick = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml")
+    full = load_config(PipelineConfig, REPO / "configs" / "pipeline_full.yaml")
+    assert quick.seeds >= 5 and full.seeds >= 5 and full.replay == "fem"
+    assert full.diffusion.policy.down_dims == (256, 512, 1024) and full.diffusion.train.epochs == 3000
+    with pytest.raises(ValueError, match="policy_seeds"):
+        PipelineConfig(seeds=2, policy_seeds=3)
+
+
+def test_stage_runner_markers_and_resume(tmp_path: Path) -> None:
+    """A completed stage is skipped; an interrupted one resumes; a changed spec is redone from an empty folder."""
+    runner = StageRunner()
+    calls: list[bool] = []
+
+    def failing(folder: Path, resume: bool) -> dict:
+        calls.append(resume)
+        (folder / "partial.txt").write_text("x")
+        raise RuntimeError("interrupted")
+
+    with pytest.raises(RuntimeError):
+        runner.run("s", tmp_path / "s", {"a": 1}, failing)
+    assert (tmp_path / "s" / STAGE_FILE).is_file() and not (tmp_path / "s" / MARKER).exists()
+
+    def body(folder: Path, resume: bool) -> dict:
+        calls.append(resume)
+        return {"partial_kept": (folder / "partial.txt").exists()}
+
+    result, h = runner.run("s", tmp_path / "s", {"a": 1}, body)
+    assert calls == [False, True] and result == {"partial_kept": True}
+    again, h2 = runner.run("s", tmp_path / "s", {"a": 1}, body)
+    assert h2 == h and again == result and calls == [False, True] and runner.records[-1].ran is False
+    changed, _ = runner.run("s", tmp_path / "s", {"a": 2}, body)
+    assert changed == {"partial_kept": False} and calls[-1] is False
+
+
+def _ran(result: dict) -> set[str]:
+    return {r.name for r in result["records"] if r.ran}
+
+
+def test_replay_stages_resume_after_interruption(pinch: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Interrupted in the third replay, a rerun redoes no completed stage; a contact change redoes only the replays."""
+    cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY)
+    out = tmp_path / "run"
+    real = Pipeline.stage_replay
+    calls = {"n": 0}
+
+    def flaky(self: Pipeline, method: str, seed: int, upstream: str) -> str:
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(self, method, seed, upstream)
+
+    stages = ("retarget", "replay", "report")
+    monkeypatch.setattr(Pipeline, "stage_replay", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        Pipeline([pinch], cfg, out).run(stages)
+    monkeypatch.setattr(Pipeline, "stage_replay", real)
+    done = {p.parent.relative_to(out).as_posix() for p in out.glob("**/" + MARKER)}
+    assert done == {"retarget/softact/seed0", "replay/softact/seed0", "retarget/softact/seed1", "replay/softact/seed1",
+                    "retarget/kinematic/seed0"}
+    mtime = (out / "retarget" / "softact" / "seed0" / "pinch.retarget.npz").stat().st_mtime_ns
+    second = Pipeline([pinch], cfg, out).run(stages)
+    assert _ran(second) == {"replay/kinematic/seed0", "retarget/kinematic/seed1", "replay/kinematic/seed1"}
+    assert (out / "retarget" / "softact" / "seed0" / "pinch.retarget.npz").stat().st_mtime_ns == mtime
+    assert _ran(Pipeline([pinch], cfg, out).run(stages)) == set()
+    changed = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY + ["contact.friction=0.3"])
+    assert _ran(Pipeline([pinch], changed, out).run(stages)) == {f"replay/{m}/seed{s}" for m in ("softact", "kinematic") for s in (0, 1)}
+    rows = json.loads((out / "report" / "metrics.json").read_text())["rows"]["replay"]
+    assert len(rows) == 4 and all(np.isfinite(r["tracking_rmse"]) and isinstance(r["success"], bool) for r in rows)
+    with pytest.raises(ValueError, match="has not completed"):
+        Pipeline([pinch], cfg, tmp_path / "empty").run(("replay",))
+
+
+@pytest.mark.slow
+def test_pipeline_end_to_end_resume_and_redo(pinch: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Interrupted in training, a rerun does not redo retarget/replay/dataset; a second rerun runs nothing; a contact change redoes replay and eval only."""
+    cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY)
+    out = tmp_path / "run"
+    import softact.policy.train as train_module
+
+    real_train = train_module.train
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(train_module, "train", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        Pipeline([pinch], cfg, out).run()
+    assert (out / "dataset" / "softact" / "seed0" / MARKER).is_file()
+    assert not (out / "train" / "softact" / "seed0" / MARKER).exists()
+    monkeypatch.setattr(train_module, "train", real_train)
+
+    first = Pipeline([pinch], cfg, out, docs=tmp_path / "docs").run()
+    assert _ran(first) == {"train/softact/seed0", "eval/softact/seed0", "dataset/kinematic/seed0", "train/kinematic/seed0",
+                           "eval/kinematic/seed0"}
+    report = json.loads((out / "report" / "metrics.json").read_text())
+    assert len(report["rows"]["replay"]) == 2 * 2 and len(report["rows"]["policy"]) == 2
+    assert all(np.isfinite(r["tracking_rmse"]) and isinstance(r["success"], bool) for r in report["rows"]["replay"])
+    text = (tmp_path / "docs" / "results.md").read_text()
+    assert "| tripod_pinch_sphere | softact |" in text and "Where our numbers differ from the paper" in text
+    assert (tmp_path / "docs" / "figures" / "results_tracking_rmse.png").stat().st_size > 3000
+    assert (out / "train" / "softact" / "seed0" / "model.safetensors").is_file()
+
+    second = Pipeline([pinch], cfg, out).run()
+    assert _ran(second) == set()
+
+    changed = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY + ["contact.friction=0.3"])
+    third = Pipeline([pinch], changed, out).run()
+    assert _ran(third) == {f"{k}/{m}/seed{s}" for k in ("replay",) for m in ("softact", "kinematic") for s in (0, 1)} | \
+        {"eval/softact/seed0", "eval/kinematic/seed0"}
+
+
+def test_pipeline_command_errors(pinch: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Bad config values and unknown stages give exit code 2 and a message naming the field."""
+    assert main(["pipeline", str(pinch), "--out", str(tmp_path / "r"), "--set", "seeds=0"]) == 2
+    assert "seeds" in capsys.readouterr().err
+    assert main(["pipeline", str(pinch), "--out", str(tmp_path / "r"), "--stages", "retarget,bogus"]) == 2
+    assert "bogus" in capsys.readouterr().err
