@@ -160,9 +160,7 @@ def add_hand(builder, cfg: HandSimConfig) -> WorldLayout:  # builder: newton.Mod
     fc = cfg.finger
     mat = cfg.material
     sc = cfg.solver
-    mesh = rounded_cylinder_mesh(fc.radius, fc.length, fc.cell)
-    if not fc.soft_body:
-        mesh = TetMesh(np.zeros((0, 3)), np.zeros((0, 4), dtype=np.int64))
+    mesh = finger_mesh(fc)
     masses = mesh.node_masses(mat.density)
     fixed_mask = mesh.vertices[:, 2] < fc.fixed_base_height
     if fc.soft_body and not fixed_mask.any():
@@ -177,6 +175,12 @@ def add_hand(builder, cfg: HandSimConfig) -> WorldLayout:  # builder: newton.Mod
     )
     finger_particles, fixed_particles, fixed_local, spine_bodies, base_local, jt_index = [], [], [], [], [], []
     nodes_c, caps_c = _coupling(mesh, fc, ~fixed_mask)
+    if fc.soft_body:
+        loose = sorted(set(range(1, fc.num_capsules)) - set(caps_c.tolist()))
+        if loose:
+            raise ValueError(f"finger: spine capsule(s) {loose} have no FEM node within coupling_radius="
+                             f"{fc.coupling_radius} m (mesh {fc.mesh or 'built-in'}, cell {fc.cell} m); "
+                             "use a smaller finger.cell or a larger finger.coupling_radius")
     half = fc.capsule_length / 2.0
     for k in range(cfg.num_fingers):
         r_f = ee_r @ frames[k]  # finger frame in world
@@ -246,6 +250,26 @@ def add_hand(builder, cfg: HandSimConfig) -> WorldLayout:  # builder: newton.Mod
         tip_point=np.array([0.0, 0.0, half + fc.tip_offset]),
         mesh=mesh,
     )
+
+
+def finger_mesh(fc: FingerConfig) -> TetMesh:
+    """The finger's tet mesh in its local frame: from ``fc.mesh`` or the built-in rounded cylinder.
+
+    Raises:
+        ValueError: The soft body would not enclose the spine (shorter than ``fc.spine_length``).
+    """
+    if not fc.soft_body:
+        return TetMesh(np.zeros((0, 3)), np.zeros((0, 4), dtype=np.int64))
+    if fc.mesh is None:
+        return rounded_cylinder_mesh(fc.radius, fc.length, fc.cell)
+    from softact.sim.mesh_io import load_finger_mesh
+
+    mesh = load_finger_mesh(fc.mesh, fc.cell)
+    top = float(mesh.vertices[:, 2].max())
+    if top < fc.spine_length:
+        raise ValueError(f"finger.mesh {fc.mesh}: the soft body ends at z = {top:.4f} m, short of the "
+                         f"{fc.spine_length:.4f} m spine")
+    return mesh
 
 
 def add_tet_body(builder, vertices: np.ndarray, tets: np.ndarray, masses: np.ndarray, fixed: np.ndarray,

@@ -51,12 +51,19 @@ class FingerConfig:
 
     soft_body: bool = True
     """Include the FEM body (False: the bare capsule spine, for spine-only validation)."""
+    mesh: str | None = None
+    """Finger body from a file instead of the built-in rounded cylinder (then ``radius`` and
+    ``length`` are not used): a closed triangle surface (``.obj``, or ``.npz`` with ``vertices``
+    and ``faces``) tetrahedralised on a grid of at most ``cell``, or a tet mesh (``.npz`` with
+    ``vertices`` and ``tets``); finger frame in metres, base plane z = 0, axis +z (see
+    :mod:`softact.sim.mesh_io`). Relative paths are tried from the working directory, then the
+    repository root, e.g. ``meshes/finger_tapered.obj``."""
     radius: float = 0.008
-    """Radius of the soft finger body, m."""
+    """Radius of the built-in rounded-cylinder soft body, m."""
     length: float = 0.088
-    """Length of the soft body from its base (z = 0) to the apex of its domed tip, m."""
+    """Length of the built-in soft body from its base (z = 0) to the apex of its domed tip, m."""
     cell: float = 0.0053
-    """Target tet-grid edge length, m (the cross-section gets round(2·radius/cell) cells)."""
+    """Target tet-grid edge length, m (the built-in cross-section gets round(2·radius/cell) cells)."""
     num_capsules: int = 8
     """Spine capsules, the first (base) one fixed in all 6 DoF."""
     capsule_length: float = 0.010
@@ -90,6 +97,8 @@ class FingerConfig:
             require(getattr(self, name) > 0, name, f"must be > 0 (SI units), got {getattr(self, name)}")
         for name in ("tip_offset", "joint_damping", "coupling_stiffness", "coupling_damping"):
             require(getattr(self, name) >= 0, name, f"must be >= 0 (SI units), got {getattr(self, name)}")
+        require(self.mesh is None or (isinstance(self.mesh, str) and self.mesh.strip() != ""), "mesh",
+                f"must be a file path or null, got {self.mesh!r}")
         require(self.num_capsules >= 2, "num_capsules", f"must be >= 2 (one fixed, one moving), got {self.num_capsules}")
         require(2 * self.capsule_radius <= self.capsule_length, "capsule_radius",
                 f"a capsule of length {self.capsule_length} m needs radius <= {self.capsule_length / 2} m")

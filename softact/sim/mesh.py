@@ -77,11 +77,17 @@ def boundary_faces(tets: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     return faces
 
 
-def _grid_tets(nx: int, ny: int, nz: int) -> np.ndarray:
-    """Tets of an ``nx × ny × nz``-cell grid whose nodes are numbered ``i + (nx+1)(j + (ny+1) k)``."""
+def _grid_tets(nx: int, ny: int, nz: int, cells: np.ndarray | None = None) -> np.ndarray:
+    """Tets of an ``nx × ny × nz``-cell grid whose nodes are numbered ``i + (nx+1)(j + (ny+1) k)``.
+
+    ``cells`` optionally selects cells: a boolean ``(nx · ny · nz,)`` mask in ``(i, j, k)``
+    C order (k fastest); the split of each kept cell is unchanged, so the result stays conforming.
+    """
     i, j, k = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
     base = (i + (nx + 1) * (j + (ny + 1) * k)).ravel()
     parity = ((i + j + k) % 2).ravel()
+    if cells is not None:
+        base, parity = base[cells], parity[cells]
     corner = np.array([dx + (nx + 1) * (dy + (ny + 1) * dz) for dz in (0, 1) for dy in (0, 1) for dx in (0, 1)])
     cells = base[:, None] + corner[None, :]  # (C, 8) in x + 2y + 4z corner order
     even = cells[parity == 0][:, _FIVE_TETS_EVEN].reshape(-1, 4)
@@ -130,14 +136,47 @@ def rounded_cylinder_mesh(radius: float, length: float, cell: float, min_tip_sca
         raise ValueError(f"rounded_cylinder_mesh: need radius > 0, length >= radius, cell > 0 (m); got {radius}, {length}, {cell}")
     n_xy = max(2, int(round(2 * radius / cell)))
     n_z = max(2, int(round(length / cell)))
+
+    def section_radius(theta: np.ndarray, z: np.ndarray) -> np.ndarray:
+        s = np.clip((z - (length - radius)) / radius, 0.0, 1.0)
+        return radius * np.maximum(np.sqrt(1.0 - s**2), min_tip_scale) + 0.0 * theta
+
+    return mapped_finger_mesh(n_xy, n_z, length, section_radius)
+
+
+def mapped_finger_mesh(n_xy: int, n_z: int, length: float, section_radius) -> TetMesh:
+    """Tet mesh of a finger whose cross-sections are star-shaped about the z axis.
+
+    An ``n_xy × n_xy × n_z`` hex grid, five tets per cell: each layer's square grid is mapped onto
+    the unit disk (Fong's elliptical grid mapping: a node at polar position (ρ, θ), ρ <= 1), then
+    scaled radially to the cross-section, ``ρ · section_radius(θ, z)``, at layers ``z`` evenly
+    spaced over ``[0, length]``.
+
+    Args:
+        n_xy: Cells across the cross-section (>= 2).
+        n_z: Cells along the finger (>= 2).
+        length: Height of the top layer, m.
+        section_radius: ``(theta (N,), z (N,)) -> (N,)`` radius of the cross-section at height z
+            in direction theta (angle from local x), m; must be > 0.
+    """
     u = np.linspace(-1.0, 1.0, n_xy + 1)
     z = np.linspace(0.0, length, n_z + 1)
     zz, vv, uu = np.meshgrid(z, u, u, indexing="ij")
-    # Square -> disk (elliptical grid mapping), then dome near the tip.
-    dx = uu * np.sqrt(1.0 - vv**2 / 2.0)
+    dx = uu * np.sqrt(1.0 - vv**2 / 2.0)  # square -> disk
     dy = vv * np.sqrt(1.0 - uu**2 / 2.0)
-    s = np.clip((zz - (length - radius)) / radius, 0.0, 1.0)
-    scale = np.maximum(np.sqrt(1.0 - s**2), min_tip_scale)
-    verts = np.stack([radius * scale * dx, radius * scale * dy, zz], axis=-1).reshape(-1, 3)
-    tets = _orient(verts, _grid_tets(n_xy, n_xy, n_z))
+    theta = np.arctan2(dy, dx).ravel()
+    rho = np.hypot(dx, dy).ravel()
+    r = np.asarray(section_radius(theta, zz.ravel()), dtype=float)
+    if r.shape != theta.shape or not np.all(r > 0):
+        raise ValueError("mapped_finger_mesh: section_radius must return positive radii (m), one per node")
+    # rho * r * (cos, sin) equals r * (dx, dy) exactly where r does not depend on theta.
+    verts = np.stack([r * rho * np.cos(theta), r * rho * np.sin(theta), zz.ravel()], axis=-1)
+    verts[rho == 0.0, :2] = 0.0
+    # Orient on the unit-disk grid (never inverted), then check the radial scaling kept every tet.
+    reference = np.stack([dx.ravel(), dy.ravel(), zz.ravel()], axis=-1)
+    tets = _orient(reference, _grid_tets(n_xy, n_xy, n_z))
+    inverted = int(np.sum(tet_volumes(verts, tets) <= 0))
+    if inverted:
+        raise ValueError(f"mapped_finger_mesh: the radial scaling inverts {inverted} tets (cross-section too far "
+                         "from round, e.g. sharp corners; use a smoother surface or another cell)")
     return TetMesh(verts, tets)
