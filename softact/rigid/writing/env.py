@@ -146,7 +146,10 @@ class WritingVecEnv:
         else:
             self.sim = WritingSim(E, cfg.hand, cfg.tactile, cfg.sim, cfg.randomisation)
         self.proc = TactileProcessor(cfg.tactile, (E, 3), calibration=calib)
-        self.est = ExtrinsicEstimator(cfg.estimator, cfg.hand, E, cfg.tactile.taxel_radius, cfg.sim.plane_height)
+        est_cfg = cfg.estimator
+        if est_cfg.pd_position_delay is None:
+            est_cfg = dataclasses.replace(est_cfg, pd_position_delay=cfg.newton.dt if cfg.backend == "newton" else 0.0)
+        self.est = ExtrinsicEstimator(est_cfg, cfg.hand, E, cfg.tactile.taxel_radius, cfg.sim.plane_height)
         self.ft = WristForceSensor(cfg.wrist, E)
         self.rng = np.random.default_rng(0)
         self.t = np.zeros(E, dtype=np.int64)
@@ -290,7 +293,7 @@ class WritingVecEnv:
 
 def _merge_frame(old: TactileFrame, new: TactileFrame, mask: np.ndarray) -> TactileFrame:
     pick = lambda a, b: np.where(mask.reshape(mask.shape + (1,) * (a.ndim - 1)), b, a)  # noqa: E731
-    return TactileFrame(*(pick(getattr(old, f), getattr(new, f)) for f in ("position", "force", "magnitude", "in_contact", "valid", "active")))
+    return TactileFrame(*(pick(getattr(old, f), getattr(new, f)) for f in ("position", "force", "magnitude", "in_contact", "valid", "active", "pressure_centre")))
 
 
 def _merge_est(old: Estimate, new: Estimate, mask: np.ndarray) -> Estimate:

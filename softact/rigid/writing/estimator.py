@@ -23,6 +23,7 @@ torques), finger kinematics, the plane height and nominal pen properties. Per st
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -64,11 +65,25 @@ class EstimatorConfig:
     """Estimated tip force above which the tip is taken to be on the paper, N."""
     length_smoothing: float = 0.5
     """Blend factor of the re-estimated tip length per step (1 = replace)."""
+    lever_point: Literal["pressure_centre", "mean"] = "pressure_centre"
+    """Point of application of each pad force in the torque and moment rows: the tactile centre of
+    pressure (force-weighted taxel mean), or the unweighted mean of the active taxels (the
+    observation ``x_int``). The tip force is the small difference of large pad forces: an error of
+    1 mm in a contact's height along the finger moves the estimated tip force by ~0.4 N per finger
+    at a 2 N grip, and the unweighted mean strays from the force centroid when the patch is lopsided."""
+    pd_position_delay: float | None = None
+    """Age of the joint angle inside the actuator's position term, s: the estimated PD torque is
+    ``Kp (q* − (q − delay·q̇)) − Kd q̇ − I q̈``. 0 for an actuator implicit in position (the NumPy
+    backend's joint); one physics step for MuJoCo's ``implicitfast`` integrator (the Newton backend),
+    whose position term uses the angle at the start of the step. None: the environment picks the
+    value of its backend (0, or the Newton backend's physics step)."""
 
     def __post_init__(self) -> None:
         for n in ("pen_radius", "pen_mass", "pen_length", "tip_length", "torque_lever"):
             require(getattr(self, n) > 0, n, f"must be > 0, got {getattr(self, n)}")
         require(0 < self.length_smoothing <= 1, "length_smoothing", f"must be in (0, 1], got {self.length_smoothing}")
+        require(self.lever_point in ("pressure_centre", "mean"), "lever_point", f"must be 'pressure_centre' or 'mean', got {self.lever_point!r}")
+        require(self.pd_position_delay is None or self.pd_position_delay >= 0, "pd_position_delay", f"must be >= 0 s or None, got {self.pd_position_delay}")
 
 
 @dataclass(frozen=True)
@@ -182,6 +197,7 @@ class ExtrinsicEstimator:
         fhat = frame.force / np.maximum(mag, 1e-12)[..., None]
         fhat = np.where(contact[..., None], fhat, 0.0)
         w = contact.astype(float)
+        point = frame.pressure_centre if cfg.lever_point == "pressure_centre" else frame.position
         # Force least squares: unknowns [F0, F1, F2 (3 each), f_ext, t_x, t_y].
         rows: list[np.ndarray] = []
         rhs: list[np.ndarray] = []
@@ -192,7 +208,8 @@ class ExtrinsicEstimator:
             rhs.append(b)
 
         _, waxis = finger_axes()
-        tau_pd = self.kp * (q_target - q) - self.kd * qd
+        delay = cfg.pd_position_delay or 0.0
+        tau_pd = self.kp * (q_target - (q - delay * qd)) - self.kd * qd
         if qdd is not None:
             tau_pd = tau_pd - self.hand.joint_inertia * qdd
         L = cfg.torque_lever
@@ -208,7 +225,7 @@ class ExtrinsicEstimator:
                 add(r0, np.zeros(E))
             for j, joint in enumerate((pose.mpp, pose.dip)):
                 r1 = np.zeros((E, n_unk))
-                lever = cross(np.broadcast_to(waxis[f], (E, 3)), frame.position[:, f] - joint[:, f])
+                lever = cross(np.broadcast_to(waxis[f], (E, 3)), point[:, f] - joint[:, f])
                 r1[:, sl] = lever / L * w[:, f, None]
                 add(r1, tau_pd[:, f, j] / L * w[:, f])
         weight = cfg.pen_mass * GRAVITY
@@ -226,7 +243,7 @@ class ExtrinsicEstimator:
         for k in range(3):
             r3 = np.zeros((E, n_unk))
             for f in range(3):
-                rvec = frame.position[:, f] - x_tip
+                rvec = point[:, f] - x_tip
                 # (r × F)_k = Σ_j eps_kij r_i F_j
                 sk = _skew_rows(rvec)[:, k]
                 r3[:, 3 * f: 3 * f + 3] = sk / L

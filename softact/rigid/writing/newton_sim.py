@@ -62,6 +62,8 @@ log = logging.getLogger(__name__)
 _PAD_GROUP = _PEN_GROUP = 1
 _TIP_GROUP = _PAPER_GROUP = 2
 _ROLE_PAD0, _ROLE_CAPSULE, _ROLE_TIP, _ROLE_PAPER = 0, 3, 4, 5
+_PARAM_FIELDS = ("mass", "radius", "grasp_offset", "tip_height", "mu_static", "mu_sliding", "mu_tip")
+_TRUTH_FIELDS = ("pen_axis", "tip", "tip_force", "pen_centre", "finger_force", "finger_normal", "finger_point")
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -111,6 +113,9 @@ class NewtonSimConfig:
     """Distal link mass, kg."""
     scene_spacing: float = 0.3
     """Distance between neighbouring environments in the shared world, m."""
+    scratch_resets: int = 3
+    """Resets of at most this many environments (and not all) settle in a one-scene scratch
+    simulator instead of stepping the whole batch (0 = never)."""
 
     def __post_init__(self) -> None:
         require(self.dt > 0, "dt", f"must be > 0 s, got {self.dt}")
@@ -125,6 +130,7 @@ class NewtonSimConfig:
         require(self.skin_depth > 0, "skin_depth", f"must be > 0 m, got {self.skin_depth}")
         for n in ("wrist_mass", "wrist_stiffness", "wrist_damping", "proximal_mass", "distal_mass"):
             require(getattr(self, n) > 0, n, f"must be > 0, got {getattr(self, n)}")
+        require(self.scratch_resets >= 0, "scratch_resets", f"must be >= 0, got {self.scratch_resets}")
         require(self.scene_spacing >= 0.2, "scene_spacing", f"must be >= 0.2 m (a hand spans ~0.1 m), got {self.scene_spacing}")
 
 
@@ -207,6 +213,7 @@ class NewtonWritingSim:
         self._qdd = np.zeros((num_envs, 3, 2))
         self._time = np.zeros(num_envs)
         self.truth: GroundTruth | None = None
+        self._scratch: NewtonWritingSim | None = None
         self._newton.eval_fk(self.model, self._s0.joint_q, self._s0.joint_qd, self._s0)
         self._last_contacts = self._read_contacts()
         self._refresh(self._last_contacts)
@@ -365,16 +372,52 @@ class NewtonWritingSim:
     def reset(self, rng: np.random.Generator, mask: np.ndarray | None = None) -> None:
         """Re-draw parameters and reset the environments where ``mask`` (``(E,)`` bool) is true, then settle.
 
-        All environments share one MuJoCo model, so the settle phase (``settle_time``, wrist
-        still, fingers at their squeeze targets) steps every environment; the others are saved
-        before and restored after it, so they are not advanced.
+        All environments share one MuJoCo model. When at most ``scratch_resets`` of them (and not
+        all) are reset, each is settled (``settle_time``, wrist still, fingers at their squeeze
+        targets) in a one-scene scratch simulator and its settled state copied in, so the others
+        are not advanced and the cost does not grow with the batch. Otherwise the whole batch
+        steps through the settle phase, with the other environments saved and restored around it.
         """
         mask = np.ones(self.E, bool) if mask is None else np.asarray(mask, bool)
         idx = np.flatnonzero(mask)
         if idx.size == 0:
             return
         fresh = PenParams.sample(rng, idx.size, self.dr)
-        for f in ("mass", "radius", "grasp_offset", "tip_height", "mu_static", "mu_sliding", "mu_tip"):
+        if idx.size <= self.ncfg.scratch_resets and idx.size < self.E:
+            self._reset_via_scratch(idx, fresh)
+        else:
+            self._reset_in_place(mask, fresh)
+
+    def _reset_via_scratch(self, idx: np.ndarray, fresh: PenParams) -> None:
+        if self._scratch is None:
+            self._scratch = NewtonWritingSim(1, self.hand, self.tac, self.cfg, self.dr, dataclasses.replace(self.ncfg, scratch_resets=0))
+        sc = self._scratch
+        for f in _PARAM_FIELDS:
+            getattr(self.params, f)[idx] = getattr(fresh, f)
+        self._apply_params(idx)
+        jq, jqd = self._s0.joint_q.numpy(), self._s0.joint_qd.numpy()
+        assert self.truth is not None
+        truth = {f: getattr(self.truth, f).copy() for f in _TRUTH_FIELDS}
+        for j, e in enumerate(idx):
+            sc._reset_in_place(np.ones(1, bool), PenParams(**{f: getattr(fresh, f)[j:j + 1].copy() for f in _PARAM_FIELDS}))
+            sjq, sjqd = sc._s0.joint_q.numpy(), sc._s0.joint_qd.numpy()
+            jq[self._iq[e]], jq[self._iw[e]] = sjq[sc._iq[0]], sjq[sc._iw[0]]
+            jq[self._ipen[e]] = sjq[sc._ipen[0]] + np.concatenate([self.origins[e] - sc.origins[0], np.zeros(4)])
+            jqd[self._iqd[e]], jqd[self._iwd[e]], jqd[self._ipend[e]] = sjqd[sc._iqd[0]], sjqd[sc._iwd[0]], sjqd[sc._ipend[0]]
+            self.sensors.state[e], self.readings[e] = sc.sensors.state[0], sc.readings[0]
+            self._wrist_target[e], self._q_target[e], self._qdd[e] = sc._wrist_target[0], sc._q_target[0], sc._qdd[0]
+            self._wrist_vel[e], self._time[e] = 0.0, 0.0
+            for f in _TRUTH_FIELDS:
+                truth[f][e] = getattr(sc.truth, f)[0]
+        self._s0.joint_q.assign(jq)
+        self._s0.joint_qd.assign(jqd)
+        self._newton.eval_fk(self.model, self._s0.joint_q, self._s0.joint_qd, self._s0)
+        self._refresh(self._last_contacts)
+        self.truth = GroundTruth(**truth)
+
+    def _reset_in_place(self, mask: np.ndarray, fresh: PenParams) -> None:
+        idx = np.flatnonzero(mask)
+        for f in _PARAM_FIELDS:
             getattr(self.params, f)[idx] = getattr(fresh, f)
         self._apply_params(idx)
         q0, qt, wrist0, pen_c0 = initial_configuration(self.hand, self.tac, self.cfg, fresh)
@@ -418,7 +461,7 @@ class NewtonWritingSim:
         truth_old = self.truth
         self._refresh(self._last_contacts)
         if truth_old is not None and keep.size:
-            for f in ("pen_axis", "tip", "tip_force", "pen_centre", "finger_force", "finger_normal", "finger_point"):
+            for f in _TRUTH_FIELDS:
                 getattr(self.truth, f)[keep] = getattr(truth_old, f)[keep]
 
     # ------------------------------------------------------------- commands

@@ -156,6 +156,8 @@ class TactileFrame:
         in_contact: ``(*B, F)`` true where at least one taxel is active this frame.
         valid: ``(*B, F)`` true where ``position`` is current or held (within ``hold_frames``).
         active: ``(*B, F, T)`` active-taxel mask.
+        pressure_centre: ``(*B, F, 3)`` force-weighted mean of the active taxel positions (the
+            centre of pressure), world m; equals ``position`` where the pad has no active taxel.
     """
 
     position: np.ndarray
@@ -164,6 +166,7 @@ class TactileFrame:
     in_contact: np.ndarray
     valid: np.ndarray
     active: np.ndarray
+    pressure_centre: np.ndarray
 
 
 class TactileProcessor:
@@ -237,6 +240,9 @@ class TactileProcessor:
         self._age, self._last_pos = age, last
         valid = self._age <= self.cfg.hold_frames
         position = np.where(valid[..., None], self._last_pos, 0.0)
+        fw = f * w
+        fsum = fw.sum(axis=-1)
+        cop = (fw[..., None] * taxel_pos).sum(axis=-2) / np.maximum(fsum, 1e-12)[..., None]
         return TactileFrame(
             position=position,
             force=force,
@@ -244,6 +250,7 @@ class TactileProcessor:
             in_contact=in_contact,
             valid=valid,
             active=active,
+            pressure_centre=np.where((fsum > 0)[..., None], cop, position),
         )
 
 
