@@ -6,7 +6,10 @@ stepped alone in the same process. Wall and process CPU times are both shown: on
 machine the CPU time is the cleaner number. ``--cartpole`` adds the PPO cross-check on gymnasium's CartPole-v1 (CleanRL's settings,
 150 k steps) and prints its learning curve.
 
-Usage: ``python benchmarks/bench_writing.py [--repeats 5] [--cartpole]``
+``--backend both`` (default) times the NumPy and the Newton (SolverMuJoCo, MuJoCo C backend)
+simulators in the same process; every throughput ratio is against the NumPy backend's one scene.
+
+Usage: ``python benchmarks/bench_writing.py [--repeats 5] [--backend numpy|newton|both] [--cartpole]``
 """
 
 from __future__ import annotations
@@ -52,6 +55,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--steps", type=int, default=5, help="env steps per repeat")
     ap.add_argument("--cartpole", action="store_true", help="also run the PPO CartPole-v1 cross-check")
+    ap.add_argument("--backend", choices=("numpy", "newton", "both"), default="both")
     args = ap.parse_args()
 
     import torch
@@ -65,33 +69,37 @@ def main() -> None:
     print(f"{'case':44s} {'wall s':>9s} {'cpu s':>9s} {'cpu ms/transition':>18s} {'transitions/cpu s':>18s} {'ratio':>7s}")
     rng = np.random.default_rng(0)
     base_rate: float | None = None
-    for E in (1, 4, 12):
-        env = WritingVecEnv(WritingEnvConfig(num_envs=E))
+    backends = ("numpy", "newton") if args.backend == "both" else (args.backend,)
+    for backend in backends:
+        for E in (1, 4, 12):
+            env = WritingVecEnv(WritingEnvConfig(num_envs=E, backend=backend))
+            env.reset(seed=0)
+
+            def run(env: WritingVecEnv = env, E: int = E) -> None:
+                for _ in range(args.steps):
+                    env.step(np.zeros((E, ACT_DIM)))  # hold action: steady stepping, no resets
+
+            t = _median(run, args.repeats)
+            c = _CPU[-1]
+            rate = E * args.steps / c
+            base_rate = base_rate or rate
+            n_phys = int(round(env.cfg.control_dt / env.cfg.physics_dt))
+            label = f"{backend}: env step, {E} scene(s), {n_phys} x {env.cfg.physics_dt * 1000:g} ms"
+            print(f"{label:44s} {t / args.steps:9.4f} {c / args.steps:9.4f} {1000 * c / (E * args.steps):18.2f} {rate:18.1f} {rate / base_rate:7.2f}")
+
+        env = WritingVecEnv(WritingEnvConfig(num_envs=12, backend=backend))
         env.reset(seed=0)
-
-        def run(env: WritingVecEnv = env, E: int = E) -> None:
-            for _ in range(args.steps):
-                env.step(np.zeros((E, ACT_DIM)))  # hold action: steady stepping, no resets
-
-        t = _median(run, args.repeats)
-        c = _CPU[-1]
-        rate = E * args.steps / c
-        base_rate = base_rate or rate
-        print(f"{'env step, ' + str(E) + ' scene(s), 25 x 2 ms physics':44s} {t / args.steps:9.4f} {c / args.steps:9.4f} {1000 * c / (E * args.steps):18.2f} {rate:18.1f} {rate / base_rate:7.2f}")
-
-    env = WritingVecEnv(WritingEnvConfig(num_envs=12))
-    env.reset(seed=0)
-    env.step(np.zeros((12, ACT_DIM)))
-    for label, fn, n in (
-        ("physics substep (12 scenes, 384 taxels each)", lambda: env.sim.advance(env.cfg.sim.dt), args.repeats * 4),
-        ("tactile processing + estimator (12 scenes)", lambda: env._sense(None), args.repeats * 4),
-    ):
-        t = _median(fn, n)
-        print(f"{label:44s} {t:9.5f} {_CPU[-1]:9.5f} {1000 * _CPU[-1] / 12:18.3f}")
-    one = np.zeros(12, bool)
-    one[0] = True
-    t = _median(lambda: env.sim.reset(rng, one), args.repeats)
-    print(f"{'reset + 0.5 s settle of 1 of 12 scenes':44s} {t:9.4f} {_CPU[-1]:9.4f}")
+        env.step(np.zeros((12, ACT_DIM)))
+        for label, fn, n in (
+            (f"{backend}: one physics step, 12 scenes", lambda: env.sim.advance(env.cfg.physics_dt), args.repeats * 4),
+            (f"{backend}: tactile + estimator, 12 scenes", lambda: env._sense(None), args.repeats * 4),
+        ):
+            t = _median(fn, n)
+            print(f"{label:44s} {t:9.5f} {_CPU[-1]:9.5f} {1000 * _CPU[-1] / 12:18.3f}")
+        one = np.zeros(12, bool)
+        one[0] = True
+        t = _median(lambda: env.sim.reset(rng, one), args.repeats)
+        print(f"{backend + ': reset + 0.5 s settle, 1 of 12 scenes':44s} {t:9.4f} {_CPU[-1]:9.4f}")
 
     agent = Agent(OBS_DIM, ACT_DIM, hidden=256)
     opt = torch.optim.Adam(agent.parameters(), lr=3e-4)
