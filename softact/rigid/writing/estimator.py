@@ -53,10 +53,14 @@ class EstimatorConfig:
     by several degrees when the three contacts sit at one height."""
     prior_weight: float = 0.05
     """Weight ``λ`` keeping the direction near the previous estimate."""
-    tactile_weight: float = 0.1
-    """Weight of the rows equating each pad force's normal component to its tactile reading (the
-    joint torques fix the in-plane pad forces better: a 5 % tactile error on the normal force
-    moves the implied vertical friction by tenths of a newton)."""
+    tactile_weight: float = 0.01
+    """Weight of the rows equating each pad force's normal component to its tactile magnitude. The
+    joint torques determine the in-plane pad forces exactly, but a pad's vertical force only weakly
+    (the horizontal levers from the joints to the contact are 6–22 mm), while the tactile magnitude
+    is biased (vector sum over a curved pad, per-taxel saturation, threshold and dead zones). At 0.1
+    these rows dragged the vertical forces and under-read the tip force on the paper by 0.67 N on
+    average under random finger motion (90th-percentile error 1.18 N); at 0.01 the 90th percentile
+    is 0.38 N (NumPy backend)."""
     torque_lever: float = 0.05
     """Length used to scale torque rows into newtons, m."""
     tip_friction_weight: float = 0.3
