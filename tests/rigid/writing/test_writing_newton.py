@@ -71,6 +71,28 @@ def test_newton_tip_contacts_the_plane_and_balances() -> None:
     np.testing.assert_allclose(g.finger_force[0, :, 2].sum() + g.tip_force[0], sim.params.mass[0] * GRAVITY, rtol=0.03)
 
 
+def test_newton_pd_torque_model_needs_the_position_delay() -> None:
+    """While the fingers move, the joint torque implied by MuJoCo's implicitfast PD (position term from the
+    start of the step) matches the contact torques; the implicit-in-position formula misses Kp·dt·q̇."""
+    from softact.rigid.writing.hand import cross, finger_axes
+
+    sim = _sim(1, 5, **IN_AIR)
+    _, w = finger_axes()
+    rng = np.random.default_rng(1)
+    res = {0.0: [], sim.cfg.dt: []}
+    for _ in range(8):
+        sim.set_targets(sim.state.q_target + rng.choice([-0.5, 0.5], (1, 3, 2)) * 0.25 * 0.05)
+        sim.advance(0.05)
+        s, g, pose = sim.state, sim.ground_truth(), sim.pose()
+        tau_c = np.stack([(cross(g.finger_point - j, g.finger_force) * w).sum(-1) for j in (pose.mpp, pose.dip)], -1)
+        for delay in res:
+            tau_pd = sim.kp * (s.q_target - (s.q - delay * s.qd)) - sim.kd * s.qd - sim.hand.joint_inertia * s.qdd
+            res[delay].append(np.abs(tau_pd - tau_c).max())
+    good, naive = np.median(res[sim.cfg.dt]), np.median(res[0.0])
+    assert good < 1e-3, good
+    assert naive > 10 * good, (naive, good)
+
+
 def test_newton_env_runs_and_resets_scenes_independently() -> None:
     """The environment on the Newton backend steps, and resetting one scene leaves the other's state untouched."""
     env = WritingVecEnv(WritingEnvConfig(num_envs=2, backend="newton"))

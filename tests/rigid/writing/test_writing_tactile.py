@@ -72,6 +72,19 @@ def test_threshold_mean_position_and_vector_sum() -> None:
     assert not fr2.in_contact[0] and fr2.magnitude[0] == 0.0
 
 
+def test_pressure_centre_is_the_force_weighted_mean() -> None:
+    """The centre of pressure weights active taxels by force (the observation's position does not)."""
+    cfg = TactileConfig(force_resolution=0.0)
+    pos, nrm = taxel_layout(cfg)
+    r = np.zeros(128)
+    r[[5, 40, 41]] = [0.6, 0.2, 0.2]
+    fr = _frame(TactileProcessor(cfg, (1,)), r, pos, nrm)
+    np.testing.assert_allclose(fr.pressure_centre[0], (0.6 * pos[5] + 0.2 * pos[40] + 0.2 * pos[41]) / 1.0)
+    np.testing.assert_allclose(fr.position[0], (pos[5] + pos[40] + pos[41]) / 3)
+    empty = _frame(TactileProcessor(cfg, (1,)), np.zeros(128), pos, nrm)
+    np.testing.assert_allclose(empty.pressure_centre, empty.position)
+
+
 def test_hold_last_valid_position_for_hold_frames() -> None:
     """After contact vanishes the last position is held exactly ``hold_frames`` frames, then dropped."""
     cfg = TactileConfig(hold_frames=20)
