@@ -2,9 +2,9 @@
 
 Rows: ReliableGMR.predict per query (plain GMR and with projection) against the ``gmr`` package's
 ``GMM.condition`` + mean on the same model (baseline); the force-closure LP against Ferrari–Canny
-(qhull); one simulator control period (10 ms of physics) and one recorded second of a model-run
-trial; the Newton backend's control period with and without Warp graph capture (ratios against
-the NumPy simulator's period).
+(qhull); one control period (10 ms of physics) of the NumPy stand-in (baseline) and of the Newton
+backend (Steel with and without Warp graph capture, at two substeps, and CPU MuJoCo), and one
+recorded second of a model-run trial on the default Newton backend.
 
 Run: ``python benchmarks/bench_grasp.py [--repeats 7]``.
 """
@@ -37,8 +37,12 @@ def main() -> None:
     from softact.rigid.grasp.episode import ModelPolicy, NoTeacher
     from softact.rigid.grasp.force_closure import ferrari_canny, force_closure_lp
     from softact.rigid.grasp.learning import GraspLab, LearningConfig
+    from softact.rigid.grasp.newton_sim import NewtonGraspSim, NewtonSimConfig
     from softact.rigid.grasp.objects import get_object
+    from softact.rigid.grasp.sim import PenaltyGraspSim
+    from softact.sim.warp_setup import init_warp
 
+    init_warp()
     rng = np.random.default_rng(0)
     cfg = LearningConfig(demo_duration=3.0)
     lab = GraspLab(get_object("small_can"), cfg, seed=0)
@@ -68,26 +72,24 @@ def main() -> None:
     rows.append(("force_closure_lp, 3 contacts x 6 edges (baseline)", t_lp, 1.0))
     t = _median_time(lambda: ferrari_canny(pts, nrm, 0.5, num_edges=6), args.repeats, 50)
     rows.append(("ferrari_canny (qhull), same grasp", t, t / t_lp))
-    sim = lab.sim
+    sim = PenaltyGraspSim(cfg.sim, lab.hand)
     sim.reset(lab.obj, lab.theta_squeeze, lab.x0, rng)
     t_step = _median_time(lambda: sim.step(np.zeros(7)), args.repeats, 50)
     rows.append((f"PenaltyGraspSim.step ({sim.config.control_dt * 1e3:.0f} ms of physics, baseline)", t_step, 1.0))
-    try:
-        import warp as wp
-
-        wp.config.quiet = True
-        from softact.rigid.grasp.newton_sim import NewtonGraspSim
-
-        for graph in (False, True):
-            nsim = NewtonGraspSim(cfg.sim, lab.hand, graph_capture=graph)
-            nsim.reset(lab.obj, lab.theta_squeeze, lab.x0, rng)
-            nsim.step(np.zeros(7))  # capture / warm-up
-            t = _median_time(lambda s=nsim: s.step(np.zeros(7)), args.repeats, 10 if not graph else 50)
-            rows.append((f"NewtonGraspSim.step, Featherstone, graph={graph}", t, t / t_step))
-    except ImportError as exc:  # pragma: no cover - newton is a core dependency
-        print(f"newton unavailable: {exc}")
-    t_trial = _median_time(lambda: lab._run(ModelPolicy(model, sigma_floor=np.deg2rad(5.0)), NoTeacher(), 1.0, pre_grasp=False), max(3, args.repeats // 2), 1)
-    rows.append(("model-run trial, per simulated second", t_trial, t_trial / (t_step * 100)))
+    for label, ncfg in (
+        ("Steel + pads, dt 5 ms, no graph capture", NewtonSimConfig(graph_capture=False)),
+        ("Steel + pads, dt 5 ms, Warp CPU graph (default)", NewtonSimConfig()),
+        ("Steel + pads, dt 2 ms, Warp CPU graph", NewtonSimConfig(dt=0.002)),
+        ("MuJoCo CPU, elliptic, impratio 100, dt 2 ms", NewtonSimConfig(solver="mujoco", dt=0.002, compliant_pads=False)),
+    ):
+        nsim = NewtonGraspSim(cfg.sim, lab.hand, ncfg)
+        nsim.reset(lab.obj, lab.theta_squeeze, lab.x0, rng)
+        nsim.step(np.zeros(7))  # graph capture / warm-up
+        t = _median_time(lambda s=nsim: s.step(np.zeros(7)), args.repeats, 20)
+        rows.append((f"NewtonGraspSim.step, {label}", t, t / t_step))
+    model_run = (lambda: lab._run(ModelPolicy(model, sigma_floor=np.deg2rad(5.0)), NoTeacher(), 1.0, pre_grasp=False))
+    t_trial = _median_time(model_run, max(3, args.repeats // 2), 1)
+    rows.append(("model-run trial on Newton (default), per simulated second", t_trial, t_trial / (t_step * 100)))
     print(f"device: CPU ({platform.processor() or platform.machine()}), numpy {np.__version__}")
     print(f"{'case':<58s} {'median':>12s} {'ratio':>8s}")
     for name, sec, ratio in rows:

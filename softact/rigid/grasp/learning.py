@@ -22,6 +22,7 @@ from softact.rigid.grasp.episode import (
 from softact.rigid.grasp.gmr import ReliableGMR
 from softact.rigid.grasp.hand import ThreeDigitHand
 from softact.rigid.grasp.metrics import GROUPS, contact_error, range_of_motion, shakiness, time_in_force_closure, within_model
+from softact.rigid.grasp.newton_sim import NewtonSimConfig
 from softact.rigid.grasp.objects import GraspObject
 from softact.rigid.grasp.scene import nominal_pose, object_start
 from softact.rigid.grasp.sim import PenaltyGraspSim, SimConfig
@@ -35,8 +36,11 @@ class LearningConfig:
 
     sim: SimConfig = field(default_factory=SimConfig)
     """Simulator parameters."""
-    simulator: Literal["numpy", "newton"] = "numpy"
-    """Backend: the NumPy penalty simulator (fast, used by the study) or Newton/Featherstone."""
+    simulator: Literal["numpy", "newton"] = "newton"
+    """Backend: Newton (default; solver and substep in ``newton``) or the NumPy penalty simulator
+    (a fast stand-in for unit tests)."""
+    newton: NewtonSimConfig = field(default_factory=NewtonSimConfig)
+    """Newton solver settings (used when ``simulator`` is ``newton``)."""
     gains: ControllerGains = field(default_factory=ControllerGains)
     """Controller gains (Eq. 9)."""
     sample_dt: float = 0.02
@@ -114,7 +118,7 @@ class GraspLab:
         if config.simulator == "newton":
             from softact.rigid.grasp.newton_sim import NewtonGraspSim
 
-            self.sim = NewtonGraspSim(config.sim, self.hand)
+            self.sim = NewtonGraspSim(config.sim, self.hand, config.newton)
         else:
             self.sim = PenaltyGraspSim(config.sim, self.hand)
         self.rng = np.random.default_rng(seed)

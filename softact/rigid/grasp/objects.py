@@ -1,8 +1,8 @@
 """Grasped objects of the study (Sauser et al. §4.3) as signed-distance shapes.
 
 Each object is a rigid body with a closest-point query in its own frame: cylinders (cans) have
-their axis along local z, boxes are axis-aligned in the local frame. Masses are light enough for
-fingertip friction (empty cans, a cardboard box, a wooden ruler).
+their axis along local z, boxes are axis-aligned in the local frame. Masses are those of empty
+cans, a cardboard box and a plastic ruler (30 g; the paper gives none).
 """
 
 from __future__ import annotations
@@ -32,6 +32,11 @@ class GraspObject:
     """Axis of the pitching torque in the palm frame (cans and box: forward/backward about y)."""
     pitch_scale: float = 1.0
     """Multiplier on the study's pitching torque amplitude for this object."""
+    held_at_centre: bool = False
+    """Grip the object at its centre of mass (the fingertip contact height) instead of standing it
+    just above the palm. Used for the ruler: gripped near its lower end under gravity it is an
+    inverted pendulum whose centre of mass sits 11 cm above the contacts. The palm has no collision
+    shape, so the ruler's lower half passes through the palm plane."""
 
     def inertia(self) -> np.ndarray:
         """Principal moments of inertia in the local frame, kg·m² (solid shape)."""
@@ -84,12 +89,12 @@ OBJECTS: dict[str, GraspObject] = {
     "small_can": GraspObject(name="small_can", kind="cylinder", size=(0.0285, 0.0285, 0.146), mass=0.04, perturbations=("sweep", "pitch")),
     "big_can": GraspObject(name="big_can", kind="cylinder", size=(0.0325, 0.0325, 0.117), mass=0.045, perturbations=("sweep", "pitch")),
     "box": GraspObject(name="box", kind="box", size=(0.06, 0.03, 0.06), mass=0.03, perturbations=("sweep", "pitch")),
-    "ruler": GraspObject(name="ruler", kind="box", size=(0.014, 0.03, 0.316), mass=0.08, perturbations=("pitch",), pitch_axis=(1.0, 0.0, 0.0), pitch_scale=0.4),
+    "ruler": GraspObject(name="ruler", kind="box", size=(0.014, 0.03, 0.316), mass=0.03, perturbations=("pitch",), pitch_axis=(1.0, 0.0, 0.0), pitch_scale=0.4, held_at_centre=True),
 }
 """The paper's four objects. The box stands on a 6 × 3 cm face and is held across a 6 cm side
 (similar in size to the small can, as the paper's reuse pairs assume); the ruler (1.4 × 31.6 cm,
-3 cm wide assumed) is held vertically across its 1.4 cm side and pitched to either side (about the
-grip axis x, resisted by the index–middle pair), with a smaller torque than the cans."""
+3 cm wide assumed) is held vertically at its middle across its 1.4 cm side and pitched to either side
+(about the grip axis x, resisted by the index–middle pair), with a smaller torque than the cans."""
 
 
 def get_object(name: str) -> GraspObject:

@@ -14,7 +14,13 @@ CLEARANCE = 0.005
 
 
 def object_start(obj: GraspObject) -> np.ndarray:
-    """Centre of the upright object at the start of an episode, m (lower end ``CLEARANCE`` above the palm)."""
+    """Centre of the upright object at the start of an episode, m.
+
+    The lower end sits ``CLEARANCE`` above the palm, or the centre at the contact height when that
+    is higher or the object is ``held_at_centre``.
+    """
+    if obj.held_at_centre:
+        return np.array([0.0, 0.0, CONTACT_HEIGHT])
     return np.array([0.0, 0.0, max(obj.size[2] / 2 + CLEARANCE, CONTACT_HEIGHT)])
 
 

@@ -1,8 +1,8 @@
 """A light-weight rigid-hand grasp simulator (penalty contacts, NumPy), behind :class:`GraspSimulator`.
 
-**This is not Newton.** The issue asks for a Newton simulation; this module is the documented
-simpler stand-in the study runs on (see ``docs/grasp.md``), written so a Newton-backed class with
-the same three methods (``reset``, ``step``, ``observe``) can replace it.
+**This is not Newton.** The study runs on :class:`~softact.rigid.grasp.newton_sim.NewtonGraspSim`;
+this module is the documented fast stand-in behind the same :class:`GraspSimulator` protocol
+(``reset``, ``step``) that the unit tests of the learning loop use (see ``docs/grasp.md``).
 
 Model (SI units):
 
@@ -61,10 +61,9 @@ class SimConfig:
     """Object linear drag, N·s/m."""
     object_angular_drag: float = 5e-4
     """Object angular drag, N·m·s/rad."""
-    gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Gravity in the palm frame, m/s². Off by default: the object's weight is taken as supported
-    (the study measures compliance to the teacher's perturbations, as in the paper, and the
-    simplified hand has no palm to rest the object on)."""
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    """Gravity in the palm frame, m/s² (palm up: the fingertips' friction carries the object's
+    weight; the palm has no collision shape, so an object that slips falls through it)."""
     num_taxels: int = 12
     """Taxels per fingertip."""
     sensor_gain: float = 20.0
@@ -130,7 +129,7 @@ class TeacherInput:
 
 
 class GraspSimulator(Protocol):
-    """What the learning loop needs from a simulator (a Newton backend would implement this)."""
+    """What the learning loop needs from a simulator (:class:`PenaltyGraspSim`, ``NewtonGraspSim``)."""
 
     control_dt: float
 

@@ -21,6 +21,7 @@ from softact.rigid.grasp.gmr import ReliableGMR
 from softact.rigid.grasp.learning import GraspLab, LearningConfig
 from softact.rigid.grasp.metrics import GROUPS
 from softact.rigid.grasp.objects import get_object
+from softact.rigid.grasp.stats import format_checks, study_checks
 
 log = logging.getLogger(__name__)
 
@@ -146,7 +147,7 @@ class Study:
                     bar.update(1)
         bar.close()
         results = self.collect()
-        write_json_atomic(self.out / "results.json", results)
+        write_json_atomic(self.out / "results.json", results | {"checks": study_checks(results)})
         write_text_atomic(self.out / "tables.md", format_tables(results))
         plot_results(results, self.out)
         return results
@@ -234,7 +235,8 @@ def _fmt(vals: list[float], metric: str) -> str:
 
 
 def format_tables(results: dict) -> str:
-    """Markdown tables shaped like the paper's Tables 1 and 2 and the Fig. 12 summary."""
+    """Markdown tables shaped like the paper's Tables 1 and 2 and the Fig. 12 summary, then the
+    statistical checks of :func:`~softact.rigid.grasp.stats.study_checks`."""
     lines: list[str] = []
     drr = results["drr"]
     if drr:
@@ -264,6 +266,9 @@ def format_tables(results: dict) -> str:
         for kind in sorted(corrupt):
             lines.append(f"| {kind} | {_fmt(corrupt[kind]['time_in_fc'], 'time_in_fc')} | {_fmt(corrupt[kind]['shakiness'], 'shakiness')} |")
         lines.append("")
+    checks = format_checks(study_checks(results))
+    if checks:
+        lines.append(checks)
     return "\n".join(lines)
 
 

@@ -14,7 +14,7 @@ def test_grasp_eval_omega0_writes_metrics_and_config(tmp_path: Path) -> None:
     """A demonstration-only model evaluated for 1 s writes metrics.json (finite, in range) and config.json."""
     out = tmp_path / "ev"
     rc = main(["grasp", "eval", "--object", "box", "--phase", "Omega0", "--out", str(out),
-               "learning.demo_duration=1.0", "learning.eval_duration=1.0", "learning.pre_grasp_duration=0.5"])
+               "learning.simulator=numpy", "learning.demo_duration=1.0", "learning.eval_duration=1.0", "learning.pre_grasp_duration=0.5"])
     assert rc == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert 0.0 <= metrics["time_in_fc"] <= 100.0

@@ -7,7 +7,8 @@ import numpy as np
 from softact.rigid.grasp.learning import GraspLab, LearningConfig
 from softact.rigid.grasp.objects import get_object
 
-SHORT = dict(demo_duration=1.0, correction_duration=1.0, eval_duration=1.0, pre_grasp_duration=0.5, k_max=2)
+SHORT = dict(simulator="numpy", demo_duration=1.0, correction_duration=1.0, eval_duration=1.0, pre_grasp_duration=0.5, k_max=2)
+"""Very short phases on the NumPy stand-in (the fast backend of the unit tests)."""
 
 
 def test_teacher_touch_pollutes_correction_pressures() -> None:

@@ -35,5 +35,5 @@ def test_collect_tables_plots_and_docs(tmp_path: Path) -> None:
     doc.write_text("intro\n<!-- grasp-study:begin -->\nold\n<!-- grasp-study:end -->\noutro\n")
     write_docs_tables(doc, out, res)
     body = doc.read_text()
-    assert "old" not in body and body.startswith("intro") and body.rstrip().endswith("outro") and "Table 1" in body
+    assert "\nold\n" not in body and body.startswith("intro") and body.rstrip().endswith("outro") and "Table 1" in body
     assert json.loads((out / "config.json").read_text())["learning"]["eval_duration"] == 3.0

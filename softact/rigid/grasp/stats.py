@@ -1,0 +1,195 @@
+"""Statistical checks of the study's expected shapes (paired over (object, repetition) units).
+
+Each check compares two phases on the same units (every DRR unit gives all five phases, every reuse
+unit its two models), so the tests are paired:
+
+* **grows** (range of motion over refinement, Ω0 → Ω1 → Ω2): one-sided paired t-test and Wilcoxon
+  signed-rank test of ``later − earlier > 0``.
+* **beats** (contact error of Ω_i against the correction-only Ω̃_i): one-sided paired tests of
+  ``Ω̃_i − Ω_i > 0``.
+* **does not drop** (time in force closure): non-inferiority. The claim holds when the upper end of
+  the one-sided 95 % t-confidence bound on the mean drop ``earlier − later`` stays below the margin
+  (``NONINFERIORITY_MARGIN`` percentage points); with no variance at all (e.g. 100 % everywhere)
+  the bound is the mean drop itself.
+* **near** (reuse Ω1^{B←A} against Ω1^B from scratch, range summed over the four groups): these
+  come from separate developments, so the comparison is unpaired: the ratio of means with a
+  bootstrap 95 % interval (each sample resampled on its own) and a two-sided Welch t-test. "Near"
+  when the interval lies within ``NEAR_RATIO`` (a band of 3/4 to 4/3, my choice: the paper gives
+  no criterion).
+
+The paper (Sauser et al. 2012) reports ANOVA/t-tests on its iCub data; these checks use the same
+paired logic on the simulated units. With 3 repetitions × 4 objects, n = 12 per refinement check
+and n = 9 per reuse check, so only large effects reach significance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from softact.errors import InputError
+
+ALPHA = 0.05
+"""Significance level of every check."""
+NONINFERIORITY_MARGIN = 5.0
+"""Largest mean drop in time in force closure that still counts as "does not drop", percentage points."""
+NEAR_RATIO = (0.75, 1.333)
+"""Band for the ratio of reuse to scratch ranges that counts as "near"."""
+
+
+def paired_greater(later: np.ndarray, earlier: np.ndarray) -> dict[str, float]:
+    """One-sided paired tests of ``mean(later − earlier) > 0``.
+
+    Args:
+        later, earlier: ``(n,)`` paired samples (NaNs drop the pair).
+
+    Returns:
+        ``n``, ``mean_diff``, ``ci_low`` (one-sided 95 % lower t-bound on the mean difference),
+        ``p_t`` (paired t-test) and ``p_wilcoxon`` (signed-rank; NaN when every difference is 0).
+    """
+    from scipy import stats
+
+    d = _diffs(later, earlier)
+    n = d.size
+    out = {"n": float(n), "mean_diff": float(d.mean()) if n else float("nan")}
+    if n < 2:
+        return out | {"ci_low": float("nan"), "p_t": float("nan"), "p_wilcoxon": float("nan")}
+    sd = float(d.std(ddof=1))
+    if sd == 0.0:
+        p_t = 0.0 if d.mean() > 0 else 1.0
+        ci_low = float(d.mean())
+    else:
+        p_t = float(stats.ttest_1samp(d, 0.0, alternative="greater").pvalue)
+        ci_low = float(d.mean() - stats.t.ppf(1 - ALPHA, n - 1) * sd / np.sqrt(n))
+    p_w = float(stats.wilcoxon(d, alternative="greater").pvalue) if np.any(d != 0) else float("nan")
+    return out | {"ci_low": ci_low, "p_t": p_t, "p_wilcoxon": p_w}
+
+
+def noninferior(later: np.ndarray, earlier: np.ndarray, margin: float = NONINFERIORITY_MARGIN) -> dict[str, float]:
+    """Non-inferiority of ``later`` to ``earlier``: the upper 95 % t-bound on ``mean(earlier − later)`` below ``margin``.
+
+    Returns:
+        ``n``, ``mean_drop``, ``drop_upper`` (one-sided 95 % upper bound), ``margin`` and ``holds`` (1.0 or 0.0).
+    """
+    from scipy import stats
+
+    d = _diffs(earlier, later)
+    n = d.size
+    if n == 0:
+        return {"n": 0.0, "mean_drop": float("nan"), "drop_upper": float("nan"), "margin": margin, "holds": 0.0}
+    sd = float(d.std(ddof=1)) if n > 1 else 0.0
+    upper = float(d.mean() + (stats.t.ppf(1 - ALPHA, n - 1) * sd / np.sqrt(n) if n > 1 and sd > 0 else 0.0))
+    return {"n": float(n), "mean_drop": float(d.mean()), "drop_upper": upper, "margin": margin, "holds": float(upper < margin)}
+
+
+def ratio_near(a: np.ndarray, b: np.ndarray, *, band: tuple[float, float] = NEAR_RATIO, resamples: int = 4000, seed: int = 0) -> dict[str, float]:
+    """Ratio ``mean(a) / mean(b)`` of two independent positive samples with a bootstrap 95 % interval.
+
+    Returns:
+        ``n`` (size of ``a``), ``ratio``, ``ci_low``, ``ci_high``, ``p_t`` (two-sided Welch t-test
+        of the means) and ``holds`` (1.0 when the interval lies within ``band``).
+    """
+    from scipy import stats
+
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+    if a.size < 2 or b.size < 2 or b.mean() <= 0:
+        return {"n": float(a.size), "ratio": float("nan"), "ci_low": float("nan"), "ci_high": float("nan"), "p_t": float("nan"), "holds": 0.0}
+    rng = np.random.default_rng(seed)
+    boot = a[rng.integers(0, a.size, size=(resamples, a.size))].mean(axis=1) / np.maximum(b[rng.integers(0, b.size, size=(resamples, b.size))].mean(axis=1), 1e-12)
+    lo, hi = (float(v) for v in np.quantile(boot, [ALPHA / 2, 1 - ALPHA / 2]))
+    if a.std() > 0 or b.std() > 0:
+        p_t = float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+    else:
+        p_t = 1.0 if a.mean() == b.mean() else 0.0
+    return {"n": float(a.size), "ratio": float(a.mean() / b.mean()), "ci_low": lo, "ci_high": hi, "p_t": p_t, "holds": float(band[0] <= lo and hi <= band[1])}
+
+
+def study_checks(results: dict) -> list[dict]:
+    """The expected shapes of the issue tested on a study's aggregated results (see module docstring).
+
+    Args:
+        results: ``Study.collect()`` output: ``drr[obj][phase][metric]`` lists in unit order,
+            ``reuse[pair][model][metric]`` and ``corrupt[kind][metric]``.
+
+    Returns:
+        Rows with ``claim``, ``comparison``, ``kind`` (``grows``/``beats``/``noninferior``/``near``)
+        and the numbers of :func:`paired_greater`, :func:`noninferior` or :func:`ratio_near`, plus
+        ``verdict`` (``"holds"`` or ``"not shown"``).
+    """
+    from softact.rigid.grasp.metrics import GROUPS
+
+    drr = results.get("drr", {})
+    objs = sorted(drr)
+
+    def pooled(phase: str, metric: str) -> np.ndarray:
+        return np.concatenate([np.asarray(drr[o].get(phase, {}).get(metric, []), dtype=float) for o in objs]) if objs else np.zeros(0)
+
+    rows: list[dict] = []
+    if objs:
+        for g in GROUPS:
+            for a, b in (("Omega0", "Omega1"), ("Omega1", "Omega2")):
+                r = paired_greater(pooled(b, f"rom_{g}"), pooled(a, f"rom_{g}"))
+                rows.append({"claim": f"range of motion grows ({g.replace('_', ' ')})", "comparison": f"{b} > {a}", "kind": "grows", **r,
+                             "verdict": "holds" if r.get("p_t", 1.0) < ALPHA else "not shown"})
+        for a, b in (("Omega0", "Omega1"), ("Omega1", "Omega2"), ("Omega0", "Omega2")):
+            r = noninferior(pooled(b, "time_in_fc"), pooled(a, "time_in_fc"))
+            rows.append({"claim": "time in force closure does not drop", "comparison": f"{b} vs {a} (margin {r['margin']:.0f} pp)", "kind": "noninferior", **r,
+                         "verdict": "holds" if r["holds"] else "not shown"})
+        for i in (1, 2):
+            r = paired_greater(pooled(f"Omega{i}~", "contact_error"), pooled(f"Omega{i}", "contact_error"))
+            rows.append({"claim": "self-demonstration beats correction-only on contact error", "comparison": f"Omega{i} < Omega{i}~", "kind": "beats", **r,
+                         "verdict": "holds" if r.get("p_t", 1.0) < ALPHA else "not shown"})
+    reuse = results.get("reuse", {})
+    if reuse:
+        def summed(d: dict) -> np.ndarray:
+            return np.sum([np.asarray(d.get(f"rom_{g}", []), dtype=float) for g in GROUPS], axis=0)
+
+        pairs = [p for p in sorted(reuse) if "Omega1B" in reuse[p] and "Omega1BA" in reuse[p]]
+        for p in pairs + (["all pairs"] if len(pairs) > 1 else []):
+            src = pairs if p == "all pairs" else [p]
+            a = np.concatenate([summed(reuse[q]["Omega1BA"]) for q in src])
+            b = np.concatenate([summed(reuse[q]["Omega1B"]) for q in src])
+            r = ratio_near(a, b)
+            rows.append({"claim": "reuse reaches ranges near Omega1 from scratch", "comparison": f"{p}: Omega1^(B<-A) / Omega1^B (summed range)", "kind": "near", **r,
+                         "verdict": "holds" if r["holds"] else "not shown"})
+    corrupt = results.get("corrupt", {})
+    if "augmented" in corrupt and "plain" in corrupt:
+        r = paired_greater(np.asarray(corrupt["plain"]["shakiness"]), np.asarray(corrupt["augmented"]["shakiness"]))
+        rows.append({"claim": "reliability makes a corrupted grasp less shaky", "comparison": "shakiness plain > augmented", "kind": "beats", **r,
+                     "verdict": "holds" if r.get("p_t", 1.0) < ALPHA else "not shown"})
+        r = noninferior(np.asarray(corrupt["augmented"]["time_in_fc"]), np.asarray(corrupt["plain"]["time_in_fc"]))
+        rows.append({"claim": "reliability keeps force closure with a corrupted finger", "comparison": f"augmented vs plain (margin {r['margin']:.0f} pp)", "kind": "noninferior", **r,
+                     "verdict": "holds" if r["holds"] else "not shown"})
+    return rows
+
+
+def format_checks(rows: list[dict]) -> str:
+    """Markdown table of :func:`study_checks` rows."""
+    if not rows:
+        return ""
+
+    def f(v: float, d: int = 2) -> str:
+        return "n/a" if v is None or not np.isfinite(v) else f"{v:.{d}f}"
+
+    lines = ["### Statistical checks (paired over object × repetition units unless noted)", "",
+             "| claim | comparison | n | effect | 95 % bound | p (t) | p (Wilcoxon) | verdict |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        n = int(r["n"])
+        if r["kind"] in ("grows", "beats"):
+            eff, bound, pw = f"mean diff {f(r['mean_diff'])}", f"≥ {f(r['ci_low'])}", f(r["p_wilcoxon"], 3)
+            pt = f(r["p_t"], 3)
+        elif r["kind"] == "noninferior":
+            eff, bound, pt, pw = f"mean drop {f(r['mean_drop'])}", f"≤ {f(r['drop_upper'])}", "", ""
+        else:
+            eff, bound, pt, pw = f"ratio {f(r['ratio'])}", f"[{f(r['ci_low'])}, {f(r['ci_high'])}]", f(r["p_t"], 3), ""
+        lines.append(f"| {r['claim']} | {r['comparison']} | {n} | {eff} | {bound} | {pt} | {pw} | {r['verdict']} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def _diffs(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x.shape != y.shape:
+        raise InputError(f"paired samples need equal shapes, got {x.shape} and {y.shape}")
+    d = x - y
+    return d[np.isfinite(d)]
