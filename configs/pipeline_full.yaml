@@ -74,3 +74,4 @@ fem:
   follow_ee: true
   gravity: true
   settle_time: 0.3
+torch_threads: null

@@ -74,3 +74,5 @@ fem:
   follow_ee: true
   gravity: true
   settle_time: 0.3
+# One torch thread: on the shared 2-core machine two threads made a training step 12x slower.
+torch_threads: 1

@@ -25,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stages", default=None, metavar="LIST",
                    help="comma-separated stage kinds to run (default all): retarget,replay,dataset,train,eval,fem,report")
     p.add_argument("--docs", default=None, metavar="DIR", help="also write results.md and figures/results_*.png into DIR (e.g. docs)")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (same as --set torch_threads=N)")
     p.set_defaults(func=run)
 
 
@@ -37,12 +37,9 @@ def run(args: argparse.Namespace) -> int:
     from softact.config import load_config
     from softact.study.pipeline import STAGES, Pipeline, PipelineConfig
 
-    if args.threads is not None:
-        import torch
-
-        torch.set_num_threads(max(1, args.threads))
     path = args.config or Path(__file__).resolve().parents[2] / "configs" / f"pipeline_{args.preset}.yaml"
-    overrides = list(args.overrides) + ([f"replay={args.replay}"] if args.replay else [])
+    overrides = list(args.overrides) + ([f"replay={args.replay}"] if args.replay else []) + \
+        ([f"torch_threads={args.threads}"] if args.threads is not None else [])
     cfg = load_config(PipelineConfig, path, overrides)
     stages = tuple(s.strip() for s in args.stages.split(",") if s.strip()) if args.stages else STAGES
     command = "softact pipeline " + " ".join(shlex.quote(a) for a in _argv(args))

@@ -11,7 +11,13 @@ Import :mod:`.pipeline` directly (it pulls in torch).
 """
 
 from softact.study.compare import CompareConfig, compare_methods
-from softact.study.contact import ContactConfig, evaluate_grasp, fingertip_contacts, task_scene, wrench_margin
+from softact.study.contact import (
+    ContactConfig,
+    evaluate_grasp,
+    fingertip_contacts,
+    task_scene,
+    wrench_margin,
+)
 from softact.study.learned import KeypointRegressor
 from softact.study.methods import METHODS, run_method
 

@@ -376,7 +376,7 @@ def _one_sided(contacts: FingertipContacts, frames: np.ndarray) -> float:
     for t in frames:
         n = contacts.normal[t, contacts.active[t]]
         if len(n):
-            flags.append(bool(np.min(n @ n.T) > 0.0))
+            flags.append(bool(np.min(n @ n.T) >= -1e-6))  # no two pads more than 90° apart: none opposes another
     return float(np.mean(flags)) if flags else 0.0
 
 

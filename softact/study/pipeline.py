@@ -19,6 +19,10 @@ retargeted demos plus ``augment.copies`` perturbed re-retargeted copies per demo
 same method), a policy (training seed ``diffusion.train.seed + p``) and an evaluation on the
 replay hands of seeds ``0 … eval_hands−1``, so a policy's rollout on hand ``e`` meets the same
 model mismatch as the replay of seed ``e``.
+
+A stage is identified by its configuration and inputs (the demos' bytes, the upstream stages'
+hashes), not by the code: after changing the code, use a new run folder or delete the stage
+folders it affects.
 """
 
 from __future__ import annotations
@@ -54,7 +58,7 @@ from softact.study.fem import FemReplayConfig
 from softact.study.forces import demo_finger_forces, force_error
 from softact.study.learned import KeypointRegressor
 from softact.study.methods import run_method
-from softact.study.stages import StageRunner, file_digest, spec_hash
+from softact.study.stages import StageRunner, file_digest
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +91,9 @@ class PipelineConfig(CompareConfig):
     """``fem`` adds the replay of every retargeted trajectory in the Newton FEM simulator."""
     fem: FemReplayConfig = field(default_factory=FemReplayConfig)
     """FEM replay settings."""
+    torch_threads: int | None = None
+    """torch CPU threads for training and rollouts (None = torch's choice). On a shared CPU use 1:
+    at load average 10 on the 2-core machine a training step took 3.6 s with 2 threads, 0.28 s with 1."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -94,6 +101,7 @@ class PipelineConfig(CompareConfig):
         require(self.eval_hands >= 1, "eval_hands", f"must be >= 1, got {self.eval_hands}")
         require(self.eval_steps is None or self.eval_steps >= 1, "eval_steps", f"must be >= 1, got {self.eval_steps}")
         require(self.eval_init_noise >= 0, "eval_init_noise", f"must be >= 0 N·m, got {self.eval_init_noise}")
+        require(self.torch_threads is None or self.torch_threads >= 1, "torch_threads", f"must be >= 1, got {self.torch_threads}")
 
 
 @dataclass(eq=False)
@@ -410,6 +418,10 @@ class Pipeline:
             raise InputError(f"--stages: unknown {unknown}; choose from {list(STAGES)}")
         want = set(stages)
         cfg = self.cfg
+        if cfg.torch_threads is not None:
+            import torch
+
+            torch.set_num_threads(cfg.torch_threads)
         t0 = time.perf_counter()
         self.out.mkdir(parents=True, exist_ok=True)
         with run_logging(self.out / "pipeline.log"):
@@ -466,8 +478,3 @@ class Pipeline:
         if not h:
             raise InputError(f"stage {kind}/{method}/seed{seed} has not completed in {self.out}; include '{kind}' in --stages")
         return h
-
-
-def spec_of(cfg: PipelineConfig) -> str:
-    """Hash of a whole pipeline config (recorded in the report)."""
-    return spec_hash(config_to_dict(cfg))

@@ -169,14 +169,15 @@ def machine() -> str:
     return f"{model}, {os.cpu_count()} cores, torch threads {torch.get_num_threads()}"
 
 
-def stage_times(pipe: Pipeline) -> dict[str, float]:
-    """Wall seconds per stage kind summed over the run folder's completed stages (from the markers)."""
-    out: dict[str, float] = {}
+def stage_times(pipe: Pipeline) -> dict[str, dict[str, float]]:
+    """Wall and CPU seconds per stage kind, summed over the run folder's completed stages (from the markers)."""
+    out: dict[str, dict[str, float]] = {}
     for marker in sorted(pipe.out.glob("**/DONE.json")):
         kind = marker.relative_to(pipe.out).parts[0]
-        if kind == "report":
-            continue
-        out[kind] = out.get(kind, 0.0) + float(json.loads(marker.read_text(encoding="utf-8")).get("seconds", 0.0))
+        done = json.loads(marker.read_text(encoding="utf-8"))
+        entry = out.setdefault(kind, {"wall": 0.0, "cpu": 0.0})
+        entry["wall"] += float(done.get("seconds", 0.0))
+        entry["cpu"] += float(done.get("cpu_seconds", 0.0))
     return out
 
 
@@ -357,6 +358,23 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                    "the finger axis (where the spine is stiff) reach newtons. "
                    f"Largest median summed pad force per task vs the object's weight: {forces}. Holding against gravity with "
                    f"μ = {pipe.cfg.contact.friction} needs a summed squeeze of at least weight / μ.")
+    if rows["policy"]:
+        losses = []
+        for m in pipe.cfg.methods:
+            for sd in range(pipe.cfg.policy_seeds):
+                marker = pipe.out / "train" / m / f"seed{sd}" / "DONE.json"
+                if marker.is_file():
+                    r = json.loads(marker.read_text(encoding="utf-8")).get("result", {})
+                    if r.get("final_loss") is not None:
+                        losses.append((r["final_loss"], r["steps"]))
+        pol_rmse = 1e3 * np.mean([r["rmse_target"] for r in rows["policy"]])
+        rep_rmse = 1e3 * np.mean([r["tracking_rmse"] for r in rows["replay"]]) if rows["replay"] else float("nan")
+        if losses:
+            out.append(f"- **Policies.** Each policy here trained for {min(s for _, s in losses)}–{max(s for _, s in losses)} "
+                       f"optimiser steps to a final diffusion loss of {min(x for x, _ in losses):.2f}–{max(x for x, _ in losses):.2f}; "
+                       f"their rollouts miss the retargeted targets by {pol_rmse:.1f} mm RMS on average, against {rep_rmse:.1f} mm "
+                       "for open-loop replay of the same trajectories. The paper trains 3000 epochs of a 256-512-1024 UNet "
+                       "(the `full` preset); policy numbers from a CPU-sized run measure the pipeline more than the method.")
     if not rows["fem"]:
         out.append("- **FEM replay.** Not part of this report: `--replay fem` replays every trajectory in the Newton FEM "
                    "simulator (batched worlds, GPU); on this CPU one 1 ms step of one hand costs 0.1–0.3 s, so the tracking "
@@ -375,7 +393,8 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
     dc = cfg.diffusion
     v = facts["versions"]
     times = facts["stage_seconds"]
-    total = sum(times.values())
+    total = sum(t["wall"] for t in times.values())
+    total_cpu = sum(t["cpu"] for t in times.values())
     cc = cfg.contact
     lines = [
         "# Results: the SoftAct study in simulation (issue 7)",
@@ -393,9 +412,11 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
         "",
         f"Machine: {facts['machine']}. Versions: " + ", ".join(f"{k} {val}" for k, val in v.items()) + ".",
         "",
-        (f"Wall time of the stages (sum over the run folder's completion markers): **{total / 60:.1f} min** "
-        f"({', '.join(f'{k} {s:.0f} s' for k, s in times.items())}); this invocation took {facts['run_seconds'] / 60:.1f} min"
-        " (less when it resumed completed stages)."),
+        (f"Time of the stages (sum over the run folder's completion markers): **{total / 60:.1f} min wall, "
+         f"{total_cpu / 60:.1f} min CPU** (wall / CPU per stage kind: "
+         + ", ".join(f"{k} {t['wall']:.0f} / {t['cpu']:.0f} s" for k, t in times.items())
+         + f"); this invocation took {facts['run_seconds'] / 60:.1f} min wall (less when it resumed completed stages). "
+         "CPU time is that of the pipeline process (all its threads); wall time depends on what else the machine runs."),
         "",
         (f"Settings: methods {', '.join(cfg.methods)}; {cfg.seeds} seeds for retargeting and replay; {cfg.policy_seeds} policy "
         f"seed(s) per method, each rolled out once per demo on {cfg.eval_hands} randomised hands; datasets of the "

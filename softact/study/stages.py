@@ -64,6 +64,8 @@ class StageRecord:
     """False when it was skipped as already complete."""
     seconds: float
     """Wall time of the stage when it ran (this run or, if skipped, the run that completed it), s."""
+    cpu_seconds: float = 0.0
+    """CPU time of this process during the stage (all its threads), s."""
     resumed: bool = False
     """True when a partial run of the same specification was continued."""
 
@@ -94,7 +96,8 @@ class StageRunner:
             done = json.loads(marker.read_text(encoding="utf-8"))
             if done.get("hash") == h:
                 log.info("stage %s: complete (hash %s), skipped", name, h)
-                self.records.append(StageRecord(name, folder, h, False, float(done.get("seconds", 0.0))))
+                self.records.append(StageRecord(name, folder, h, False, float(done.get("seconds", 0.0)),
+                                                float(done.get("cpu_seconds", 0.0))))
                 return dict(done.get("result") or {}), h
             log.warning("stage %s: its specification changed since it completed (hash %s -> %s); redoing it",
                         name, done.get("hash"), h)
@@ -110,11 +113,11 @@ class StageRunner:
         folder.mkdir(parents=True, exist_ok=True)
         write_json_atomic(folder / STAGE_FILE, {"stage": name, "hash": h, "spec": spec})
         log.info("stage %s: running (hash %s)", name, h)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = dict(fn(folder, resume) or {})
-        seconds = time.perf_counter() - t0
-        write_json_atomic(marker, {"stage": name, "hash": h, "seconds": seconds, "result": result,
+        seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+        write_json_atomic(marker, {"stage": name, "hash": h, "seconds": seconds, "cpu_seconds": cpu, "result": result,
                                    "finished": datetime.now(timezone.utc).isoformat(timespec="seconds")})
-        log.info("stage %s: done in %.1f s", name, seconds)
-        self.records.append(StageRecord(name, folder, h, True, seconds, resumed=resume))
+        log.info("stage %s: done in %.1f s (%.1f s CPU)", name, seconds, cpu)
+        self.records.append(StageRecord(name, folder, h, True, seconds, cpu, resumed=resume))
         return result, h

@@ -147,6 +147,8 @@ def test_drop_model_and_pose_tolerance() -> None:
     forces[20:22] = 0.0
     short = evaluate_grasp(_contacts(rel, pose[:, :3], forces), scene, cfg)
     assert short["drop_frame"] is None and short["success"] and short["hold_fraction"] == pytest.approx(33 / 35)
+    corner = evaluate_grasp(_contacts(np.array([[0, 0, 0.02], [0.02, 0, 0]]), pose[:, :3], np.ones((t, 2))), scene, cfg)
+    assert corner["one_sided_fraction"] == 1.0 and not corner["success"]  # top + side pads: nothing opposes them
     # Zero friction: the same pinch never holds.
     slick = evaluate_grasp(_contacts(rel, pose[:, :3], np.ones((t, 2))), scene, ContactConfig(friction=0.0))
     assert not slick["success"] and slick["hold_fraction"] == 0.0 and slick["drop_frame"] == 5

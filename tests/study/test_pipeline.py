@@ -145,3 +145,17 @@ def test_pipeline_command_errors(pinch: Path, tmp_path: Path, capsys: pytest.Cap
     assert "seeds" in capsys.readouterr().err
     assert main(["pipeline", str(pinch), "--out", str(tmp_path / "r"), "--stages", "retarget,bogus"]) == 2
     assert "bogus" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_pipeline_fem_stage_on_cpu(pinch: Path, tmp_path: Path) -> None:
+    """With replay = fem every trajectory is replayed as one world of one model; the report gets the FEM table."""
+    over = TINY + ["replay=fem", "fem.device=cpu", "fem.max_frames=2", "fem.settle_time=0.01", "fem.cell=0.008"]
+    cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", over)
+    out = tmp_path / "run"
+    res = Pipeline([pinch], cfg, out).run(("retarget", "replay", "fem", "report"))
+    assert "fem" in _ran(res)
+    fem = json.loads((out / "fem" / "metrics.json").read_text())
+    assert fem["info"]["worlds"] == 4 and fem["info"]["frames"] == 2 and len(fem["rows"]) == 4
+    assert all(np.isfinite(r["tracking_rmse"]) and r["frames"] == 2 for r in fem["rows"])
+    assert "FEM tracking RMSE" in (out / "report" / "results.md").read_text()
