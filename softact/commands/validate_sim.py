@@ -34,6 +34,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     c.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default)")
     c.add_argument("--json", action="store_true", help="print the result as JSON")
     c.set_defaults(func=_cantilever)
+    f = sub.add_parser(
+        "finger",
+        help="one finger's torque-driven bend and own-weight sag, per substep count",
+        description="Settle one finger (gravity off) under tau_x on every joint and compare the fingertip "
+        "displacement with the bare quasi-static spine; settle it horizontal under its own weight and report the "
+        "tip's sag. Repeated for each --substeps value, to check that the solver settings are converged for the "
+        "mesh (compare against the largest substep count).",
+    )
+    f.add_argument("--config", default=None, help="HandSimConfig YAML whose finger, material and solver are used")
+    f.add_argument("--cell", type=float, default=None, help="finger mesh cell, m (default: the config's)")
+    f.add_argument("--mesh", default=None, help="finger mesh file (.obj/.npz) instead of the built-in rounded cylinder")
+    f.add_argument("--substeps", type=int, nargs="+", default=None, help="VBD substeps per step (several: a sweep)")
+    f.add_argument("--iterations", type=int, default=None, help="VBD iterations per substep (default: the config's)")
+    f.add_argument("--bend-torque", type=float, default=0.01, help="tau_x on every joint, N·m (default 0.01)")
+    f.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default)")
+    f.add_argument("--json", action="store_true", help="print the results as a JSON list")
+    f.set_defaults(func=_finger)
 
 
 def _cantilever(args: argparse.Namespace) -> int:
@@ -61,4 +78,43 @@ def _cantilever(args: argparse.Namespace) -> int:
               f"{'' if r.settled else '  (NOT settled within --max-duration)'}")
         print(f"Euler-Bernoulli qL^4/8EI : {r.euler_bernoulli * 1e3:.3f} mm")
         print(f"ratio sim / EB           : {r.ratio:.3f}")
+    return 0
+
+
+def _finger(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
+    from softact.config import load_config
+    from softact.errors import ConfigError, InputError
+    from softact.sim.config import HandSimConfig
+    from softact.sim.finger_check import check_finger
+    from softact.sim.warp_setup import init_warp
+
+    init_warp()
+    try:
+        cfg = load_config(HandSimConfig, args.config)
+        finger = cfg.finger
+        if args.cell is not None:
+            finger = dataclasses.replace(finger, cell=args.cell)
+        if args.mesh is not None:
+            finger = dataclasses.replace(finger, mesh=args.mesh)
+        solver = cfg.solver
+        if args.iterations is not None:
+            solver = dataclasses.replace(solver, iterations=args.iterations)
+        substeps = args.substeps or [solver.substeps]
+        solvers = [dataclasses.replace(solver, substeps=s) for s in substeps]
+    except ConfigError as exc:
+        raise InputError(f"validate-sim finger: {exc}") from exc
+    results = [check_finger(finger, s, bend_torque=args.bend_torque, device=args.device).to_dict() for s in solvers]
+    if args.json:
+        print(json.dumps(results, indent=2))
+        return 0
+    r0 = results[0]
+    print(f"finger {r0['mesh'] or 'built-in'}, cell {r0['cell'] * 1e3:g} mm: {r0['num_nodes']} nodes, {r0['num_tets']} tets, "
+          f"soft body {r0['soft_mass'] * 1e3:.2f} g; bend torque {r0['bend_torque'] * 1e3:g} mN·m on every joint")
+    print("substeps x iterations | bend mm | quasi-static mm | ratio | sag mm")
+    for r in results:
+        print(f"{r['substeps']:>8d} x {r['iterations']:<10d} | {r['bend'] * 1e3:7.3f} | {r['bend_quasi_static'] * 1e3:15.3f} | "
+              f"{r['bend_ratio']:.3f} | {r['sag'] * 1e3:.3f}")
     return 0

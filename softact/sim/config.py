@@ -147,6 +147,9 @@ class SolverConfig:
     """Rigid shape contact damping, N·s/m."""
     graph_capture: bool = True
     """Record one ``dt`` of kernels as a Warp graph and replay it (CPU and CUDA)."""
+    tile_solve: bool = True
+    """SolverVBD's tiled particle solve (``particle_enable_tile_solve``: one thread block per node
+    sums its tets' forces and Hessians); False uses one thread per node."""
 
     def __post_init__(self) -> None:
         require(self.dt > 0, "dt", f"must be > 0 s, got {self.dt}")

@@ -117,7 +117,8 @@ class HandSim:
         model.soft_contact_ke = sc.soft_contact_ke
         model.soft_contact_kd = sc.soft_contact_kd
         model.soft_contact_mu = config.friction
-        self.solver = newton.solvers.SolverVBD(model, iterations=sc.iterations, particle_enable_self_contact=False)
+        self.solver = newton.solvers.SolverVBD(model, iterations=sc.iterations, particle_enable_self_contact=False,
+                                               particle_enable_tile_solve=sc.tile_solve)
         self.pipeline = newton.CollisionPipeline(model, broad_phase="nxn", soft_contact_gap=sc.rigid_gap)
         self.contacts = self.pipeline.contacts()
         # The solver evaluates every contact's wrench (normal and friction, its own force law) at
