@@ -5,6 +5,8 @@ Subcommands:
     run one perturbation trial, writing metrics JSON and the config.
     ``softact grasp study [--quick] [--config F.yaml] --out DIR`` — the refinement / reuse /
     corrupted-finger study (resumable), writing tables.md, results.json and PNG plots.
+    ``softact grasp hold [--object small_can] [--solver steel] [--friction 1.0]`` — the friction
+    check: squeeze, then load the object with its weight and a sweep; prints how far it moved.
 """
 
 from __future__ import annotations
@@ -36,6 +38,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     st.add_argument("--docs", default=None, help="also write the tables into this markdown file between the study markers")
     st.add_argument("overrides", nargs="*", help="KEY=VALUE config overrides")
     st.set_defaults(func=_study)
+    ho = sub.add_parser("hold", help="friction check: does the squeezed object stay under its weight and a sweep?")
+    ho.add_argument("--object", default="small_can", help="small_can, big_can, box or ruler")
+    ho.add_argument("--solver", default="steel", help="Newton solver (steel, mujoco, featherstone, xpbd) or numpy (the NumPy stand-in)")
+    ho.add_argument("--friction", type=float, default=1.0, help="Coulomb friction coefficient of the pads")
+    ho.add_argument("--dt", type=float, default=None, help="Newton substep, s (default: the NewtonSimConfig default)")
+    ho.add_argument("--no-pads", action="store_true", help="fingertip spheres rigid on the distal links (no soft pads)")
+    ho.add_argument("--out", default=None, help="also write result.json and config.json into this folder")
+    ho.set_defaults(func=_hold)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
@@ -85,4 +95,40 @@ def _study(args: argparse.Namespace) -> int:
     if args.docs:
         write_docs_tables(Path(args.docs), Path(args.out), results)
     print((Path(args.out) / "tables.md").read_text())
+    return 0
+
+
+def _hold(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+    from pathlib import Path
+
+    from softact.errors import InputError
+    from softact.fileio import write_json_atomic
+    from softact.rigid.grasp.hold import hold_trial
+    from softact.rigid.grasp.newton_sim import SOLVERS, NewtonSimConfig
+    from softact.rigid.grasp.objects import get_object
+    from softact.rigid.grasp.sim import PenaltyGraspSim, SimConfig
+
+    obj = get_object(args.object)
+    sim_cfg = SimConfig(friction=args.friction, gravity=(0.0, 0.0, 0.0))
+    config: dict = {"object": args.object, "solver": args.solver, "sim": dataclasses.asdict(sim_cfg)}
+    if args.solver == "numpy":
+        sim = PenaltyGraspSim(sim_cfg)
+    elif args.solver in SOLVERS:
+        from softact.rigid.grasp.newton_sim import NewtonGraspSim
+
+        kw: dict = {"solver": args.solver, "compliant_pads": not args.no_pads}
+        if args.dt is not None:
+            kw["dt"] = args.dt
+        ncfg = NewtonSimConfig(**kw)
+        config["newton"] = dataclasses.asdict(ncfg)
+        sim = NewtonGraspSim(sim_cfg, newton_config=ncfg)
+    else:
+        raise InputError(f"--solver: expected numpy or one of {SOLVERS}, got {args.solver!r}")
+    result = dataclasses.asdict(hold_trial(sim, obj))
+    if args.out:
+        write_json_atomic(Path(args.out) / "config.json", config)
+        write_json_atomic(Path(args.out) / "result.json", result)
+    print(json.dumps(result))
     return 0

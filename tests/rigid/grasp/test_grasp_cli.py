@@ -31,3 +31,14 @@ def test_grasp_eval_bad_inputs(tmp_path: Path, capsys) -> None:
     assert "nope" in capsys.readouterr().err
     assert main(["grasp", "eval", "--model", str(tmp_path / "missing.npz"), "--out", str(tmp_path)]) == 2
     assert "missing.npz" in capsys.readouterr().err
+
+
+def test_grasp_hold_reports_held_and_slipping(tmp_path: Path, capsys) -> None:
+    """`softact grasp hold` on the NumPy stand-in: the box is held with μ = 1, falls with μ = 0; a bad solver exits 2."""
+    assert main(["grasp", "hold", "--solver", "numpy", "--object", "box", "--out", str(tmp_path / "h1")]) == 0
+    held = json.loads(capsys.readouterr().out)
+    assert held["held"] and json.loads((tmp_path / "h1" / "result.json").read_text()) == held
+    assert main(["grasp", "hold", "--solver", "numpy", "--object", "box", "--friction", "0"]) == 0
+    assert not json.loads(capsys.readouterr().out)["held"]
+    assert main(["grasp", "hold", "--solver", "bullet"]) == 2
+    assert "bullet" in capsys.readouterr().err
