@@ -11,11 +11,16 @@ unit its two models), so the tests are paired:
   the one-sided 95 % t-confidence bound on the mean drop ``earlier − later`` stays below the margin
   (``NONINFERIORITY_MARGIN`` percentage points); with no variance at all (e.g. 100 % everywhere)
   the bound is the mean drop itself.
-* **near** (reuse Ω1^{B←A} against Ω1^B from scratch, range summed over the four groups): these
-  come from separate developments, so the comparison is unpaired: the ratio of means with a
-  bootstrap 95 % interval (each sample resampled on its own) and a two-sided Welch t-test. "Near"
-  when the interval lies within ``NEAR_RATIO`` (a band of 3/4 to 4/3, my choice: the paper gives
-  no criterion).
+* **near** (reuse Ω1^{B←A}, and the immediate reuse Ω2^A, against Ω1^B from scratch, range summed
+  over the four groups): these come from separate developments, so the comparison is unpaired:
+  the ratio of means with a bootstrap 95 % interval (each sample resampled on its own) and a
+  two-sided Welch t-test. The paper reads "reached" as similar or larger (its UR models exceed
+  the scratch ones, significantly for thumb opposition), so the claim holds when the interval's
+  lower end is at least ``NEAR_RATIO[0]`` = 3/4 (my threshold: the paper gives none); an interval
+  entirely above ``NEAR_RATIO[1]`` is flagged as "above".
+
+The grows/beats rows also give the paper's own test: a two-way ANOVA (object × phase) on the pair
+of phases, p of the phase factor (:func:`two_way_anova`).
 
 The paper (Sauser et al. 2012) reports ANOVA/t-tests on its iCub data; these checks use the same
 paired logic on the simulated units. With 3 repetitions × 4 objects, n = 12 per refinement check
@@ -86,14 +91,16 @@ def ratio_near(a: np.ndarray, b: np.ndarray, *, band: tuple[float, float] = NEAR
 
     Returns:
         ``n`` (size of ``a``), ``ratio``, ``ci_low``, ``ci_high``, ``p_t`` (two-sided Welch t-test
-        of the means) and ``holds`` (1.0 when the interval lies within ``band``).
+        of the means) and ``holds`` (1.0 when the interval's lower end reaches ``band[0]``: ``a``
+        is at least near ``b``; ``band[1]`` is reported as ``above`` = 1.0 when the whole interval
+        exceeds it).
     """
     from scipy import stats
 
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     a, b = a[np.isfinite(a)], b[np.isfinite(b)]
     if a.size < 2 or b.size < 2 or b.mean() <= 0:
-        return {"n": float(a.size), "ratio": float("nan"), "ci_low": float("nan"), "ci_high": float("nan"), "p_t": float("nan"), "holds": 0.0}
+        return {"n": float(a.size), "ratio": float("nan"), "ci_low": float("nan"), "ci_high": float("nan"), "p_t": float("nan"), "holds": 0.0, "above": 0.0}
     rng = np.random.default_rng(seed)
     boot = a[rng.integers(0, a.size, size=(resamples, a.size))].mean(axis=1) / np.maximum(b[rng.integers(0, b.size, size=(resamples, b.size))].mean(axis=1), 1e-12)
     lo, hi = (float(v) for v in np.quantile(boot, [ALPHA / 2, 1 - ALPHA / 2]))
@@ -101,7 +108,45 @@ def ratio_near(a: np.ndarray, b: np.ndarray, *, band: tuple[float, float] = NEAR
         p_t = float(stats.ttest_ind(a, b, equal_var=False).pvalue)
     else:
         p_t = 1.0 if a.mean() == b.mean() else 0.0
-    return {"n": float(a.size), "ratio": float(a.mean() / b.mean()), "ci_low": lo, "ci_high": hi, "p_t": p_t, "holds": float(band[0] <= lo and hi <= band[1])}
+    return {"n": float(a.size), "ratio": float(a.mean() / b.mean()), "ci_low": lo, "ci_high": hi, "p_t": p_t, "holds": float(lo >= band[0]), "above": float(lo > band[1])}
+
+
+def two_way_anova(groups: list[tuple[np.ndarray, np.ndarray]]) -> dict[str, float]:
+    """Two-way ANOVA with factors *object* and *phase* (two levels), as in the paper (footnote 16).
+
+    Args:
+        groups: One ``(phase_a, phase_b)`` pair of sample arrays per object; balanced (every array
+            the same length r ≥ 2) after NaNs are dropped.
+
+    Returns:
+        ``p_phase``, ``p_object``, ``p_interaction`` (F-tests against the within-cell variance);
+        NaN for an unbalanced or degenerate design.
+    """
+    from scipy import stats
+
+    cells = [[np.asarray(x, dtype=float)[np.isfinite(x)] for x in pair] for pair in groups]
+    sizes = {c.size for pair in cells for c in pair}
+    nan = {"p_phase": float("nan"), "p_object": float("nan"), "p_interaction": float("nan")}
+    if len(sizes) != 1 or min(sizes) < 2 or not cells:
+        return nan
+    r = sizes.pop()
+    y = np.array(cells)  # (objects a, phases 2, reps r)
+    a, b = y.shape[0], y.shape[1]
+    grand = y.mean()
+    m_obj, m_ph, m_cell = y.mean(axis=(1, 2)), y.mean(axis=(0, 2)), y.mean(axis=2)
+    ss_obj = b * r * ((m_obj - grand) ** 2).sum()
+    ss_ph = a * r * ((m_ph - grand) ** 2).sum()
+    ss_int = r * ((m_cell - m_obj[:, None] - m_ph[None, :] + grand) ** 2).sum()
+    ss_err = ((y - m_cell[..., None]) ** 2).sum()
+    df_err = a * b * (r - 1)
+    if ss_err <= 0:
+        return nan
+    mse = ss_err / df_err
+
+    def p(ss: float, df: int) -> float:
+        return float(stats.f.sf((ss / df) / mse, df, df_err)) if df > 0 else float("nan")
+
+    return {"p_phase": p(ss_ph, b - 1), "p_object": p(ss_obj, a - 1), "p_interaction": p(ss_int, (a - 1) * (b - 1))}
 
 
 def study_checks(results: dict) -> list[dict]:
@@ -124,11 +169,14 @@ def study_checks(results: dict) -> list[dict]:
     def pooled(phase: str, metric: str) -> np.ndarray:
         return np.concatenate([np.asarray(drr[o].get(phase, {}).get(metric, []), dtype=float) for o in objs]) if objs else np.zeros(0)
 
+    def anova(a: str, b: str, metric: str) -> float:
+        return two_way_anova([(np.asarray(drr[o].get(a, {}).get(metric, [])), np.asarray(drr[o].get(b, {}).get(metric, []))) for o in objs])["p_phase"]
+
     rows: list[dict] = []
     if objs:
         for g in GROUPS:
             for a, b in (("Omega0", "Omega1"), ("Omega1", "Omega2")):
-                r = paired_greater(pooled(b, f"rom_{g}"), pooled(a, f"rom_{g}"))
+                r = paired_greater(pooled(b, f"rom_{g}"), pooled(a, f"rom_{g}")) | {"p_anova": anova(a, b, f"rom_{g}")}
                 rows.append({"claim": f"range of motion grows ({g.replace('_', ' ')})", "comparison": f"{b} > {a}", "kind": "grows", **r,
                              "verdict": "holds" if r.get("p_t", 1.0) < ALPHA else "not shown"})
         for a, b in (("Omega0", "Omega1"), ("Omega1", "Omega2"), ("Omega0", "Omega2")):
@@ -136,7 +184,7 @@ def study_checks(results: dict) -> list[dict]:
             rows.append({"claim": "time in force closure does not drop", "comparison": f"{b} vs {a} (margin {r['margin']:.0f} pp)", "kind": "noninferior", **r,
                          "verdict": "holds" if r["holds"] else "not shown"})
         for i in (1, 2):
-            r = paired_greater(pooled(f"Omega{i}~", "contact_error"), pooled(f"Omega{i}", "contact_error"))
+            r = paired_greater(pooled(f"Omega{i}~", "contact_error"), pooled(f"Omega{i}", "contact_error")) | {"p_anova": anova(f"Omega{i}~", f"Omega{i}", "contact_error")}
             rows.append({"claim": "self-demonstration beats correction-only on contact error", "comparison": f"Omega{i} < Omega{i}~", "kind": "beats", **r,
                          "verdict": "holds" if r.get("p_t", 1.0) < ALPHA else "not shown"})
     reuse = results.get("reuse", {})
@@ -145,13 +193,14 @@ def study_checks(results: dict) -> list[dict]:
             return np.sum([np.asarray(d.get(f"rom_{g}", []), dtype=float) for g in GROUPS], axis=0)
 
         pairs = [p for p in sorted(reuse) if "Omega1B" in reuse[p] and "Omega1BA" in reuse[p]]
-        for p in pairs + (["all pairs"] if len(pairs) > 1 else []):
-            src = pairs if p == "all pairs" else [p]
-            a = np.concatenate([summed(reuse[q]["Omega1BA"]) for q in src])
-            b = np.concatenate([summed(reuse[q]["Omega1B"]) for q in src])
-            r = ratio_near(a, b)
-            rows.append({"claim": "reuse reaches ranges near Omega1 from scratch", "comparison": f"{p}: Omega1^(B<-A) / Omega1^B (summed range)", "kind": "near", **r,
-                         "verdict": "holds" if r["holds"] else "not shown"})
+        for model, label in (("Omega1BA", "Omega1^(B<-A)"), ("Omega2A", "Omega2^A on B")):
+            for p in pairs + (["all pairs"] if len(pairs) > 1 else []):
+                src = pairs if p == "all pairs" else [p]
+                a = np.concatenate([summed(reuse[q][model]) for q in src])
+                b = np.concatenate([summed(reuse[q]["Omega1B"]) for q in src])
+                r = ratio_near(a, b)
+                rows.append({"claim": "reuse reaches ranges near Omega1 from scratch", "comparison": f"{p}: {label} / Omega1^B (summed range)", "kind": "near", **r,
+                             "verdict": "holds" if r["holds"] else "not shown"})
     corrupt = results.get("corrupt", {})
     if "augmented" in corrupt and "plain" in corrupt:
         r = paired_greater(np.asarray(corrupt["plain"]["shakiness"]), np.asarray(corrupt["augmented"]["shakiness"]))
@@ -172,17 +221,18 @@ def format_checks(rows: list[dict]) -> str:
         return "n/a" if v is None or not np.isfinite(v) else f"{v:.{d}f}"
 
     lines = ["### Statistical checks (paired over object × repetition units unless noted)", "",
-             "| claim | comparison | n | effect | 95 % bound | p (t) | p (Wilcoxon) | verdict |", "|---|---|---|---|---|---|---|---|"]
+             "| claim | comparison | n | effect | 95 % bound | p (paired t) | p (Wilcoxon) | p (ANOVA, phase) | verdict |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         n = int(r["n"])
         if r["kind"] in ("grows", "beats"):
             eff, bound, pw = f"mean diff {f(r['mean_diff'])}", f"≥ {f(r['ci_low'])}", f(r["p_wilcoxon"], 3)
-            pt = f(r["p_t"], 3)
+            pt, pa = f(r["p_t"], 3), (f(r["p_anova"], 3) if "p_anova" in r else "")
         elif r["kind"] == "noninferior":
-            eff, bound, pt, pw = f"mean drop {f(r['mean_drop'])}", f"≤ {f(r['drop_upper'])}", "", ""
+            eff, bound, pt, pw, pa = f"mean drop {f(r['mean_drop'])}", f"≤ {f(r['drop_upper'])}", "", "", ""
         else:
-            eff, bound, pt, pw = f"ratio {f(r['ratio'])}", f"[{f(r['ci_low'])}, {f(r['ci_high'])}]", f(r["p_t"], 3), ""
-        lines.append(f"| {r['claim']} | {r['comparison']} | {n} | {eff} | {bound} | {pt} | {pw} | {r['verdict']} |")
+            eff, bound, pt, pw, pa = f"ratio {f(r['ratio'])}", f"[{f(r['ci_low'])}, {f(r['ci_high'])}]", f(r["p_t"], 3) + " (Welch)", "", ""
+        verdict = r["verdict"] + (" (above)" if r.get("above") else "")
+        lines.append(f"| {r['claim']} | {r['comparison']} | {n} | {eff} | {bound} | {pt} | {pw} | {pa} | {verdict} |")
     lines.append("")
     return "\n".join(lines)
 
