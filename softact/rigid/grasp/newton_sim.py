@@ -4,10 +4,12 @@ The hand and objects of :class:`~softact.rigid.grasp.sim.PenaltyGraspSim`, built
 articulations and stepped by one of Newton 1.8's rigid-body solvers on Warp's CPU (or CUDA) device:
 
 * each digit is a chain of revolute joints from the world (thumb: opposition about −z, then two
-  flexions about −y; index/middle: two flexions about +y), with an 8 mm fingertip sphere at the
-  end of the distal link. Motor torques go through ``control.joint_f``. The first-order joint
-  model of the NumPy simulator becomes joint damping ``target_kd = b`` with a rotor
-  ``armature``;
+  flexions about −y; index/middle: two flexions about +y). Motor torques go through
+  ``control.joint_f``. The first-order joint model of the NumPy simulator becomes joint damping
+  ``target_kd = b`` with a rotor ``armature``;
+* the 8 mm fingertip sphere sits at the end of the distal link on a soft pad: a D6 joint with
+  three linear axes whose drive stiffness and damping are ``SimConfig.contact_stiffness`` and
+  ``contact_damping`` (``compliant_pads``; otherwise the sphere is fixed to the link);
 * the object is a free body (box, or cylinder with its axis along local z);
 * contact and friction are the solver's own. The default, ``SolverSteel``, solves hard contacts
   with Coulomb friction by projected Gauss–Seidel, and its persistent friction patches carry the
@@ -16,10 +18,13 @@ articulations and stepped by one of Newton 1.8's rigid-body solvers on Warp's CP
   alternative; ``SolverFeatherstone`` and ``SolverXPBD`` are kept for the comparison in
   ``docs/grasp.md`` (Featherstone's penalty friction is viscous, ``kf·v_t``, and lets a held
   object slide under gravity).
-* taxels use the same response kernel as the NumPy simulator. The normal force per fingertip is
-  the solver's contact force (``SolverBase.ObservableKind.CONTACT_F``) projected on the contact
-  normal, and the contact direction is the force-weighted contact normal. Featherstone reports no
-  contact force: there the force is ``ke·δ`` from the penetration ``δ``.
+* taxels use the same response kernel as the NumPy simulator. With pads, the normal force per
+  fingertip is the pad spring's elastic force along the object normal, ``k·max(δ·n, 0)``, as a
+  capacitive skin measures pad compression (it equals the solver's contact force,
+  ``SolverBase.ObservableKind.CONTACT_F``, in a quasi-static squeeze; a test checks this). Without
+  pads it is that contact force projected on the contact normal, with the force-weighted contact
+  normal as direction; Featherstone reports no contact force, so there it is ``ke·δ`` from the
+  penetration ``δ``.
 
 Teacher actions: object force/torque enter through the free joint's ``joint_f`` (world frame,
 force first); fingertip forces are mapped to joint torques with the hand's Jacobian. The object's
@@ -146,8 +151,9 @@ class NewtonGraspSim:
     Args:
         config: Shared physics and sensor parameters (``friction``, ``joint_damping``,
             ``motor_gain``, ``torque_limit``, ``gravity``, object drag, taxel settings,
-            ``control_dt``; ``contact_stiffness``/``contact_damping`` only for Featherstone's
-            penalty contacts). ``SimConfig.dt`` is the NumPy simulator's step and is not used.
+            ``control_dt``; ``contact_stiffness``/``contact_damping`` are the pad spring, and
+            Featherstone's penalty contact). ``SimConfig.dt`` is the NumPy simulator's step and
+            is not used.
         hand: Hand kinematics; default geometry if None.
         newton_config: Solver settings.
 
