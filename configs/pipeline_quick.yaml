@@ -4,7 +4,9 @@
 # Retargeting uses the RetargetConfig defaults (= configs/retarget.yaml): the 3-finger spine hand.
 # CPU budget choices: 5 seeds for retargeting/replay (the metrics need >= 5), one policy per
 # method (seed 0), 2 perturbed copies per demo, a small UNet (first stage >= 2 Da = 84 channels,
-# see docs/policy.md) trained for 15 epochs, DDIM-10 rollouts on the 5 replay hands.
+# see docs/policy.md) trained for 15 epochs at batch 32 and lr 1e-3 (measured on the softact
+# dataset: final loss 0.34 in 77 CPU-s, against 0.67 in 57 CPU-s at batch 64 and lr 3e-4),
+# DDIM-10 rollouts on the 5 replay hands.
 methods: [softact, softact_no_refine, softact_uniform, kinematic, learned]
 seeds: 5
 policy_seeds: 1
@@ -52,11 +54,11 @@ diffusion:
     prediction_type: epsilon
   train:
     epochs: 15
-    batch_size: 64
-    lr: 3.0e-4
+    batch_size: 32
+    lr: 1.0e-3
     betas: [0.95, 0.999]
     weight_decay: 1.0e-6
-    warmup_steps: 100
+    warmup_steps: 50
     ema_decay: 0.999
     grad_clip_norm: 1.0
     val_fraction: 0.0

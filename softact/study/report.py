@@ -57,7 +57,7 @@ def collect(pipe: Pipeline) -> dict[str, list[dict[str, Any]]]:
 
 
 def aggregate(rows: Sequence[dict[str, Any]], keys: Sequence[str]) -> list[dict[str, Any]]:
-    """Mean, std (ddof 1) and count of each metric in ``keys`` per (task, method), in first-seen order."""
+    """Mean, std (ddof 1) and count of each metric in ``keys`` per (task, method); task-major, both in first-seen order."""
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["task"], r["method"]), []).append(r)
@@ -68,7 +68,9 @@ def aggregate(rows: Sequence[dict[str, Any]], keys: Sequence[str]) -> list[dict[
             v = np.array([float(r[k]) for r in sel], dtype=float)
             entry[k] = {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if v.size > 1 else 0.0}
         out.append(entry)
-    return out
+    tasks = list(dict.fromkeys(r["task"] for r in rows))
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    return sorted(out, key=lambda e: (tasks.index(e["task"]), methods.index(e["method"])))
 
 
 def _fmt(e: dict[str, Any] | None, key: str, scale: float = 1.0, digits: int = 2) -> str:
@@ -338,8 +340,17 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
         geo = np.mean([r["geometric_hold_fraction"] for r in rep])
         scales = [r["alignment_scale"] for r in rep]
         lo, hi = finger_stiffness(pipe)
-        out.append(f"- **Task success.** {n_ok} of {len(rep)} open-loop replays and {p_ok} of {len(pol)} policy rollouts pass the "
-                   "success test. The paper reports successful replays and policies; here the contact model explains why they fail:")
+        if n_ok == 0 and p_ok == 0:
+            out.append(f"- **Task success.** None of the {len(rep)} open-loop replays and {len(pol)} policy rollouts passes the "
+                       "success test, so the paper's claim that policies trained on SoftAct trajectories succeed more often "
+                       "than on the baselines' cannot be checked here. The contact model shows why nothing holds:")
+        else:
+            per = ", ".join(f"{m} {sum(r['success'] for r in rep if r['method'] == m)}/{sum(r['method'] == m for r in rep)} replays, "
+                            f"{sum(r['success'] for r in pol if r['method'] == m)}/{sum(r['method'] == m for r in pol)} rollouts"
+                            for m in pipe.cfg.methods)
+            out.append(f"- **Task success.** {n_ok} of {len(rep)} open-loop replays and {p_ok} of {len(pol)} policy rollouts pass "
+                       f"the success test ({per}); the paper claims that policies trained on SoftAct trajectories succeed more "
+                       "often than on the baselines'. Where trajectories fail, the contact model shows why:")
         out.append(f"  - *Contact geometry.* Averaged over all replays, the touching pads could hold the object with unbounded squeeze "
                    f"on only {100 * geo:.0f} % of the load frames. The retargeter scales the human fingertip paths by the "
                    f"alignment scale s = {min(scales):.2f}–{max(scales):.2f} about their centroid to fit the smaller robot "
