@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import os
 from dataclasses import dataclass
 from typing import Literal
 
@@ -78,9 +77,11 @@ class NewtonSimConfig:
     contacts are stiffer than the NumPy taxel penalties, so 0.2 mm gives the NumPy backend's ~2 N grip)."""
     pad_solref: tuple[float, float] = (0.01, 1.0)
     """MuJoCo ``solref`` (time constant s, damping ratio) of the pad–pen contacts (2·dt: as stiff as is stable)."""
-    tip_solref: tuple[float, float] = (0.012, 1.0)
-    """MuJoCo ``solref`` of the pen tip on the paper (softer: paper on a pad, and the compliant
-    wrist's admittance loop at 20 Hz needs a moderate contact stiffness)."""
+    tip_solref: tuple[float, float] = (0.02, 1.0)
+    """MuJoCo ``solref`` of the pen tip on the paper. (20 ms, 1) gives a paper stiffness of about
+    3.1 kN/m (measured: tip force against tip depth), the NumPy backend's 3 kN/m, for which the
+    compliant wrist's 20 Hz admittance loop was tuned; at 12 ms it was ~8.9 kN/m and the hold
+    policy's tip force averaged 1.28 N against the 0.5 N target."""
     solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.0002, 0.5, 2.0)
     """MuJoCo ``solimp`` of all contacts (d0, d_width, width m, midpoint, power): the impedance reaches
     0.99 within 0.2 mm of penetration (MuJoCo's default width of 1 mm is metre-scale)."""
@@ -186,10 +187,11 @@ class NewtonWritingSim:
     def __init__(self, num_envs: int, hand: HandConfig, tactile: TactileConfig, sim: SimConfig, randomisation: RandomisationConfig,
                  newton_cfg: NewtonSimConfig | None = None) -> None:
         require(num_envs >= 1, "num_envs", f"must be >= 1, got {num_envs}")
-        os.environ.setdefault("WARP_CACHE_PATH", os.path.join(os.getcwd(), ".warp_cache"))
         import warp as wp
 
-        wp.config.quiet = True
+        # Warp logs its banner and module loads to stdout at INFO level; keep ``--json`` output clean.
+        wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
+        wp.init()
         import newton
 
         self._wp, self._newton = wp, newton

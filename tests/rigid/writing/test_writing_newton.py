@@ -3,16 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-pytest.importorskip("mujoco")
-pytest.importorskip("mujoco_warp")
-
-from softact.rigid.writing.env import WritingEnvConfig, WritingVecEnv  # noqa: E402
-from softact.rigid.writing.hand import HandConfig  # noqa: E402
-from softact.rigid.writing.newton_sim import NewtonWritingSim  # noqa: E402
-from softact.rigid.writing.sim import GRAVITY, RandomisationConfig, SimConfig, initial_configuration  # noqa: E402
-from softact.rigid.writing.tactile import TactileConfig  # noqa: E402
+from softact.rigid.writing.env import WritingEnvConfig, WritingVecEnv
+from softact.rigid.writing.hand import HandConfig, cross, finger_axes
+from softact.rigid.writing.newton_sim import NewtonWritingSim
+from softact.rigid.writing.sim import GRAVITY, RandomisationConfig, SimConfig, initial_configuration
+from softact.rigid.writing.tactile import TactileConfig
 
 IN_AIR = dict(grasp_vertical=(0.010, 0.015))  # tip starts 10-15 mm above the paper
 
@@ -74,8 +70,6 @@ def test_newton_tip_contacts_the_plane_and_balances() -> None:
 def test_newton_pd_torque_model_needs_the_position_delay() -> None:
     """While the fingers move, the joint torque implied by MuJoCo's implicitfast PD (position term from the
     start of the step) matches the contact torques; the implicit-in-position formula misses Kp·dt·q̇."""
-    from softact.rigid.writing.hand import cross, finger_axes
-
     sim = _sim(1, 5, **IN_AIR)
     _, w = finger_axes()
     rng = np.random.default_rng(1)
