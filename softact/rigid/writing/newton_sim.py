@@ -114,6 +114,9 @@ class NewtonSimConfig:
     """Distal link mass, kg."""
     scene_spacing: float = 0.3
     """Distance between neighbouring environments in the shared world, m."""
+    contacts_per_scene: int = 16
+    """Contact capacity per environment (MuJoCo ``nconmax`` / exported contacts); a scene normally
+    has 3–4 (Newton's automatic estimate, 4, overflowed when a pad touched the pen twice)."""
     scratch_resets: int = 3
     """Resets of at most this many environments (and not all) settle in a one-scene scratch
     simulator instead of stepping the whole batch (0 = never)."""
@@ -131,6 +134,7 @@ class NewtonSimConfig:
         require(self.skin_depth > 0, "skin_depth", f"must be > 0 m, got {self.skin_depth}")
         for n in ("wrist_mass", "wrist_stiffness", "wrist_damping", "proximal_mass", "distal_mass"):
             require(getattr(self, n) > 0, n, f"must be > 0, got {getattr(self, n)}")
+        require(self.contacts_per_scene >= 4, "contacts_per_scene", f"must be >= 4, got {self.contacts_per_scene}")
         require(self.scratch_resets >= 0, "scratch_resets", f"must be >= 0, got {self.scratch_resets}")
         require(self.scene_spacing >= 0.2, "scene_spacing", f"must be >= 0.2 m (a hand spans ~0.1 m), got {self.scene_spacing}")
 
@@ -291,7 +295,8 @@ class NewtonWritingSim:
                                               cfg=shape_cfg(1e-4, _PAPER_GROUP, nc.tip_solref), custom_attributes=attrs(nc.tip_solref))
         self.model = b.finalize(device="cpu")
         self.solver = SolverMuJoCo(self.model, use_mujoco_cpu=True, solver="newton", integrator="implicitfast", cone=nc.cone,
-                                   iterations=nc.iterations, ls_iterations=nc.ls_iterations, impratio=nc.impratio)
+                                   iterations=nc.iterations, ls_iterations=nc.ls_iterations, impratio=nc.impratio,
+                                   nconmax=nc.contacts_per_scene * E)
         self.solver.mj_model.opt.noslip_iterations = nc.noslip_iterations
         mdl = self.model
         qs, qds, ts = mdl.joint_q_start.numpy(), mdl.joint_qd_start.numpy(), mdl.joint_target_q_start.numpy()
