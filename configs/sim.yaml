@@ -40,4 +40,4 @@ solver:
   shape_ke: 10000.0
   shape_kd: 10.0
   graph_capture: true
-  tile_solve: true
+  tile_solve: null

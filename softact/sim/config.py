@@ -123,6 +123,10 @@ class FingerConfig:
         return 2 * self.num_joints
 
 
+TILE_SOLVE_MAX_NODES = 100_000
+"""Largest model (FEM nodes, all worlds) for which ``SolverConfig.tile_solve = None`` picks the tiled solve."""
+
+
 @dataclass(kw_only=True, frozen=True)
 class SolverConfig:
     """Time stepping, VBD iterations and contact settings."""
@@ -147,9 +151,13 @@ class SolverConfig:
     """Rigid shape contact damping, N·s/m."""
     graph_capture: bool = True
     """Record one ``dt`` of kernels as a Warp graph and replay it (CPU and CUDA)."""
-    tile_solve: bool = True
+    tile_solve: bool | None = None
     """SolverVBD's tiled particle solve (``particle_enable_tile_solve``: one thread block per node
-    sums its tets' forces and Hessians); False uses one thread per node."""
+    sums its tets' forces and Hessians) or one thread per node (False). None (auto): tiled below
+    ``TILE_SOLVE_MAX_NODES`` FEM nodes in the model, one thread per node above. Measured on an
+    H200 with the 4-finger hand: tiled is ~1.2x faster at 1 and 64 worlds (432-27,648 nodes),
+    2.0-2.4x slower at 1024 and 4096 worlds (0.44-1.8 M nodes), and recompiles its kernels for
+    every new model size (30-75 s each); see docs/performance.md."""
 
     def __post_init__(self) -> None:
         require(self.dt > 0, "dt", f"must be > 0 s, got {self.dt}")

@@ -21,7 +21,7 @@ import numpy as np
 
 from softact.errors import InputError
 from softact.sim.builder import WorldLayout, add_hand, matrix_to_quat, quat_to_matrix
-from softact.sim.config import HandSimConfig
+from softact.sim.config import TILE_SOLVE_MAX_NODES, HandSimConfig
 
 log = logging.getLogger(__name__)
 
@@ -102,6 +102,8 @@ class HandSim:
         model: The ``newton.Model``.
         layout: Per-world entity indices.
         num_worlds: Number of independent worlds ``W``.
+        tile_solve: Whether VBD's tiled particle solve is used (``solver.tile_solve``, resolved;
+            CUDA only).
     """
 
     def __init__(self, config: HandSimConfig, model, layout: WorldLayout, num_worlds: int) -> None:
@@ -117,8 +119,10 @@ class HandSim:
         model.soft_contact_ke = sc.soft_contact_ke
         model.soft_contact_kd = sc.soft_contact_kd
         model.soft_contact_mu = config.friction
+        tile = sc.tile_solve if sc.tile_solve is not None else model.particle_count <= TILE_SOLVE_MAX_NODES
+        self.tile_solve = bool(tile) and model.device.is_cuda  # SolverVBD tiles on CUDA only
         self.solver = newton.solvers.SolverVBD(model, iterations=sc.iterations, particle_enable_self_contact=False,
-                                               particle_enable_tile_solve=sc.tile_solve)
+                                               particle_enable_tile_solve=self.tile_solve)
         self.pipeline = newton.CollisionPipeline(model, broad_phase="nxn", soft_contact_gap=sc.rigid_gap)
         self.contacts = self.pipeline.contacts()
         # The solver evaluates every contact's wrench (normal and friction, its own force law) at
