@@ -1,37 +1,65 @@
 """Diffusion-policy speed: training samples/s at batch 256 and action-generation latency at batch 1.
 
-Prints a table (median of repeats, device named) and writes the numbers as JSON (``--out``).
-Variants of batch-1 action generation (H = 16 steps of Da = 42 actions from To = 2 observations
-of Do = 65, the 3-finger spine hand's layout):
+Prints a table (median of repeats, device named) and writes the numbers as JSON (``--out``,
+rewritten after every measurement, so a run stopped early keeps what it measured). Action
+generation = one batch-1 sequence of H = 16 steps of Da = 42 actions from To = 2 observations of
+Do = 69 (the 3-finger spine hand's layout), for DDPM-100 and DDIM-10. Variants:
 
-- ``diffusers eager``: :meth:`DiffusionModel.conditional_sample` (``scheduler.step`` per step); the baseline.
-- ``unrolled eager``: :class:`softact.policy.sampling.UnrolledSampler` (same arithmetic, precomputed coefficients).
-- ``unrolled CUDA graph`` (CUDA only): the whole denoising loop captured once and replayed.
-- ``unrolled torch.compile`` (``--compile``): the UNet compiled (mode ``max-autotune-no-cudagraphs`` off GPU).
+- ``diffusers eager``: :meth:`DiffusionModel.conditional_sample` (``scheduler.step`` per step),
+  fp32 with TF32 off; **the baseline** of every ratio (same sampler, same process).
+- ``unrolled eager``: :class:`softact.policy.sampling.UnrolledSampler` (same arithmetic,
+  precomputed coefficients), fp32.
+- CUDA only, the whole unrolled loop captured once in a CUDA graph and replayed:
+  ``graph fp32`` (TF32 off), ``graph TF32`` (TF32 matmuls and cuDNN convolutions),
+  ``graph bf16 autocast`` (``torch.autocast`` inside the capture; the sampler arithmetic stays
+  fp32), ``graph bf16 weights`` (a bf16 copy of the UNet; its input and output are cast, the
+  sampler stays fp32).
+- ``--compile``: the UNet compiled by inductor (``--compile-mode``, default ``default``: fused
+  GroupNorm, Mish, FiLM and residual kernels; ``max-autotune-no-cudagraphs`` also autotunes the
+  1×1 convolutions and FiLM matmuls, the kernel-5 convolutions stay cuDNN either way), the loop
+  around it captured in one CUDA graph, TF32 and bf16 weights; on the CPU the compiled UNet is
+  timed eagerly.
+- ``--whole-loop-compile`` (CUDA, DDIM-10 only): ``torch.compile(mode="max-autotune",
+  fullgraph=True)`` of the whole unrolled DDIM-10 loop (bf16 weights): one graph of 10 UNets,
+  inductor's own CUDA graphs. DDPM-100 is not compiled whole (100 unrolled UNets).
 
-Ratios are against ``diffusers eager`` of the same sampler in the same process.
+For a deterministic sampler (DDIM) every CUDA variant also reports ``max_abs_diff`` of its
+output against the fp32 unrolled eager output for the same noise (normalised action units).
+
+``--warm-cache`` only compiles (no timing): run it once beforehand, e.g. while the GPU is busy
+with something else, so that the timed run finds inductor's on-disk caches warm.
 
 Usage:
-    python benchmarks/bench_policy.py --device cpu --train-repeats 3
-    python benchmarks/bench_policy.py --device cuda --out bench_policy_cuda.json
+    python benchmarks/bench_policy.py --device cpu --threads 1 --train-repeats 2 --latency-repeats 3
+    python benchmarks/bench_policy.py --device cuda --compile --whole-loop-compile --out bench_policy_cuda.json
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import platform
 import statistics
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import torch
+
+OBS_DIM, ACTION_DIM, N_OBS, HORIZON = 69, 42, 2, 16
 
 
 def _sync(device: torch.device) -> None:
     if device.type == "cuda":
         torch.cuda.synchronize(device)
+
+
+def set_tf32(on: bool) -> None:
+    """TF32 for fp32 matmuls and cuDNN convolutions (on Ampere and later)."""
+    torch.backends.cuda.matmul.allow_tf32 = on
+    torch.backends.cudnn.allow_tf32 = on
 
 
 def timeit(fn: Callable[[], object], device: torch.device, repeats: int, warmup: int = 2) -> list[float]:
@@ -48,112 +76,182 @@ def timeit(fn: Callable[[], object], device: torch.device, repeats: int, warmup:
     return out
 
 
-def build(device: torch.device, down_dims: tuple[int, ...], embed: int, obs_dim: int, action_dim: int) -> tuple[object, object]:
+def build(device: torch.device, down_dims: tuple[int, ...], embed: int) -> tuple[Any, Any]:
     """A policy config and its DiffusionModel on ``device``."""
     from softact.policy.config import DiffusionPolicyConfig
     from softact.policy.model import DiffusionModel
 
-    cfg = DiffusionPolicyConfig(down_dims=down_dims, diffusion_step_embed_dim=embed)
+    cfg = DiffusionPolicyConfig(down_dims=down_dims, diffusion_step_embed_dim=embed, n_obs_steps=N_OBS, horizon=HORIZON)
     torch.manual_seed(0)
-    return cfg, DiffusionModel(cfg, obs_dim, action_dim).to(device)
+    return cfg, DiffusionModel(cfg, OBS_DIM, ACTION_DIM).to(device)
 
 
-def bench_training(model: object, device: torch.device, batch: int, repeats: int, obs_dim: int, action_dim: int) -> dict[str, float]:
+def bench_training(model: Any, device: torch.device, batch: int, repeats: int, autocast: bool) -> dict[str, Any]:
     """One optimiser step = loss, backward, clip, AdamW, EMA; samples/s from the median step."""
     from diffusers.training_utils import EMAModel
 
-    params = list(model.parameters())  # type: ignore[attr-defined]
+    model = copy.deepcopy(model).train()
+    params = list(model.parameters())
     opt = torch.optim.AdamW(params, lr=1e-4, betas=(0.95, 0.999), weight_decay=1e-6)
-    ema = EMAModel(params, decay=0.999, use_ema_warmup=True, power=0.75)
-    obs = torch.randn(batch, 2, obs_dim, device=device)
-    act = torch.randn(batch, 16, action_dim, device=device).clamp(-1, 1)
+    ema = EMAModel(params, decay=0.999, use_ema_warmup=True, power=0.75, foreach=True)  # as softact.policy.train does
+    obs = torch.randn(batch, N_OBS, OBS_DIM, device=device)
+    act = torch.randn(batch, HORIZON, ACTION_DIM, device=device).clamp(-1, 1)
 
     def step() -> None:
-        loss = model.compute_loss(obs, act)  # type: ignore[attr-defined]
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
+            loss = model.compute_loss(obs, act)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(params, 1.0)
         opt.step()
         ema.step(params)
 
-    times = timeit(step, device, repeats, warmup=2)
-    med = statistics.median(times)
+    med = statistics.median(timeit(step, device, repeats, warmup=2))
     return {"batch": batch, "step_s_median": med, "samples_per_s": batch / med, "repeats": repeats}
 
 
-def graph_latency(unet: torch.nn.Module, sampler: object, cond: torch.Tensor, shape: tuple[int, ...], device: torch.device,
-                  repeats: int, dtype: torch.dtype = torch.float32) -> tuple[float, float | None]:
-    """Capture the unrolled loop in one CUDA graph; median replay latency (s) and, for a deterministic
-    sampler, the max |graph − eager| of one replay."""
-    ts = [torch.tensor(t, device=device) for t in sampler.timesteps]  # type: ignore[attr-defined]
-    static_x = torch.randn(shape, device=device, dtype=dtype)
-    static_cond = cond.to(dtype).clone()
+class Bf16Unet(torch.nn.Module):
+    """A bf16 copy of a UNet behind an fp32 interface (input and condition cast in, output cast out)."""
+
+    def __init__(self, unet: torch.nn.Module) -> None:
+        super().__init__()
+        self.unet = copy.deepcopy(unet).to(torch.bfloat16)
+
+    def forward(self, x: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """fp32 ``x (B, H, D)``, ``cond (B, C)`` → fp32 prediction."""
+        return self.unet(x.to(torch.bfloat16), t, cond.to(torch.bfloat16)).float()
+
+
+class Autocast(torch.nn.Module):
+    """Runs a UNet under ``torch.autocast(bfloat16)``; output cast back to fp32."""
+
+    def __init__(self, unet: torch.nn.Module, device_type: str) -> None:
+        super().__init__()
+        self.unet, self.device_type = unet, device_type
+
+    def forward(self, x: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """Same interface as the UNet."""
+        with torch.autocast(self.device_type, dtype=torch.bfloat16):
+            return self.unet(x, t, cond).float()
+
+
+def capture_loop(unet: Callable[..., torch.Tensor], sampler: Any, cond: torch.Tensor, noise: torch.Tensor) -> tuple[Callable[[torch.Tensor], torch.Tensor], float]:
+    """Capture ``sampler.sample`` (the whole loop) in one CUDA graph.
+
+    Returns:
+        ``run(noise) -> output`` (copies the noise in, replays, returns the static output) and the
+        seconds spent warming up and capturing (includes any compilation).
+    """
+    t0 = time.perf_counter()
+    device = noise.device
+    ts = [torch.tensor(t, device=device) for t in sampler.timesteps]
+    static_x, static_cond = noise.clone(), cond.clone()
     stream = torch.cuda.Stream(device)
     stream.wait_stream(torch.cuda.current_stream(device))
     with torch.cuda.stream(stream):
-        for _ in range(2):
-            sampler.sample(unet, static_cond, static_x, timestep_tensors=ts)  # type: ignore[attr-defined]
+        for _ in range(3):
+            sampler.sample(unet, static_cond, static_x, timestep_tensors=ts)
     torch.cuda.current_stream(device).wait_stream(stream)
     graph = torch.cuda.CUDAGraph()
     with torch.cuda.graph(graph):
-        static_out = sampler.sample(unet, static_cond, static_x, timestep_tensors=ts)  # type: ignore[attr-defined]
-    check = None
-    if sampler.kind == "ddim":  # type: ignore[attr-defined]
-        static_x.copy_(torch.randn(shape, device=device, dtype=dtype))
+        static_out = sampler.sample(unet, static_cond, static_x, timestep_tensors=ts)
+    torch.cuda.synchronize(device)
+
+    def run(x: torch.Tensor) -> torch.Tensor:
+        static_x.copy_(x)
         graph.replay()
-        ref = sampler.sample(unet, static_cond, static_x, timestep_tensors=ts)  # type: ignore[attr-defined]
-        check = float((static_out - ref).abs().max())
+        return static_out
 
-    def replay() -> None:
-        static_x.copy_(torch.randn(shape, device=device, dtype=dtype))
-        graph.replay()
-
-    return statistics.median(timeit(replay, device, repeats)), check
+    return run, time.perf_counter() - t0
 
 
-def bench_latency(cfg: object, model: object, device: torch.device, repeats: int, obs_dim: int, compile_unet: bool,
-                  bf16: bool = False) -> list[dict[str, object]]:
-    """Batch-1 action-generation latency of every variant, DDPM-100 and DDIM-10."""
+def bench_latency(cfg: Any, model: Any, device: torch.device, repeats: int, *, compile_unet: bool, compile_mode: str,
+                  whole_loop: bool, warm_only: bool, report: Callable[[dict[str, Any]], None]) -> None:
+    """Batch-1 action-generation latency of every variant, DDIM-10 and DDPM-100 (see the module docstring).
+
+    Order: the cheap variants of both samplers first, then the compiled ones, then the whole-loop
+    compile, so a run stopped by a time limit loses only the most expensive measurements.
+    """
     from softact.policy.model import make_inference_scheduler
     from softact.policy.sampling import UnrolledSampler
 
-    model.eval()  # type: ignore[attr-defined]
-    rows: list[dict[str, object]] = []
-    obs = torch.randn(1, 2, obs_dim, device=device)
-    cond = model.global_cond(obs)  # type: ignore[attr-defined]
-    shape = (1, 16, model.action_dim)  # type: ignore[attr-defined]
-    unet = model.unet  # type: ignore[attr-defined]
-    for kind, steps in (("ddpm", 100), ("ddim", 10)):
-        label = f"{kind.upper()}-{steps}"
-        model.set_sampler(kind, steps)  # type: ignore[attr-defined]
-        sched = make_inference_scheduler(cfg, kind, steps)  # type: ignore[arg-type]
-        sampler = UnrolledSampler(sched, "epsilon", True, 1.0)
+    model.eval()
+    cuda = device.type == "cuda"
+    gen = torch.Generator(device=device).manual_seed(0)
+    obs = torch.randn(1, N_OBS, OBS_DIM, device=device, generator=gen)
+    cond = model.global_cond(obs)
+    shape = (1, HORIZON, ACTION_DIM)
+    noise = torch.randn(shape, device=device, generator=gen)
+    unet = model.unet
+    bf16 = Bf16Unet(unet).eval() if cuda else None
+    runs: list[dict[str, Any]] = []
+    set_tf32(False)
+    for kind, steps in (("ddim", 10), ("ddpm", 100)):
+        sampler = UnrolledSampler(make_inference_scheduler(cfg, kind, steps), cfg.prediction_type, cfg.clip_sample, cfg.clip_sample_range)
         ts = [torch.tensor(t, device=device) for t in sampler.timesteps]
         with torch.no_grad():
-            base = timeit(lambda: model.conditional_sample(obs), device, repeats)  # type: ignore[attr-defined]
-            base_med = statistics.median(base)
-            rows.append({"sampler": label, "variant": "diffusers eager", "latency_ms": 1e3 * base_med, "ratio": 1.0})
-            unrolled = timeit(lambda: sampler.sample(unet, cond, torch.randn(shape, device=device), timestep_tensors=ts), device, repeats)
-            rows.append({"sampler": label, "variant": "unrolled eager", "latency_ms": 1e3 * statistics.median(unrolled),
-                         "ratio": base_med / statistics.median(unrolled)})
-            if device.type == "cuda":
-                g, check = graph_latency(unet, sampler, cond, shape, device, repeats)
-                rows.append({"sampler": label, "variant": "unrolled CUDA graph", "latency_ms": 1e3 * g,
-                             "ratio": base_med / g, "max_abs_diff_vs_eager": check})
-                if bf16:
-                    import copy
+            ref = sampler.sample(unet, cond, noise.clone(), timestep_tensors=ts) if kind == "ddim" else None
+        runs.append({"kind": kind, "steps": steps, "label": f"{kind.upper()}-{steps}", "sampler": sampler, "ts": ts, "ref": ref, "base": None})
 
-                    unet16 = copy.deepcopy(unet).to(torch.bfloat16)
-                    g16, check16 = graph_latency(unet16, sampler, cond, shape, device, repeats, torch.bfloat16)
-                    rows.append({"sampler": label, "variant": "unrolled CUDA graph, bf16 weights", "latency_ms": 1e3 * g16,
-                                 "ratio": base_med / g16, "max_abs_diff_vs_eager": check16})
-            if compile_unet:
-                mode = "reduce-overhead" if device.type == "cuda" else "default"
-                cunet = torch.compile(unet, mode=mode, fullgraph=True)
-                c = timeit(lambda: sampler.sample(cunet, cond, torch.randn(shape, device=device), timestep_tensors=ts), device, repeats, warmup=3)
-                rows.append({"sampler": label, "variant": f"unrolled torch.compile ({mode})", "latency_ms": 1e3 * statistics.median(c),
-                             "ratio": base_med / statistics.median(c)})
-    return rows
+    def row(run: dict[str, Any], variant: str, seconds: list[float], out: torch.Tensor | None = None, **extra: Any) -> None:
+        med = statistics.median(seconds)
+        if run["base"] is None:
+            run["base"] = med
+        r: dict[str, Any] = {"sampler": run["label"], "variant": variant, "latency_ms": 1e3 * med, "ratio": run["base"] / med, **extra}
+        if run["ref"] is not None and out is not None:
+            r["max_abs_diff"] = float((out.float() - run["ref"]).abs().max())
+        report(r)
+
+    def graph_row(run: dict[str, Any], variant: str, fn: Callable[..., torch.Tensor], tf32: bool) -> None:
+        set_tf32(tf32)
+        cap, setup = capture_loop(fn, run["sampler"], cond, noise)
+        out = cap(noise).clone()
+        if not warm_only:
+            row(run, variant, timeit(lambda: cap(torch.randn(shape, device=device)), device, repeats), out, setup_s=setup)
+        set_tf32(False)
+
+    with torch.no_grad():
+        if not warm_only:
+            for run in runs:
+                sampler, ts = run["sampler"], run["ts"]
+                model.set_sampler(run["kind"], run["steps"])
+                row(run, "diffusers eager (baseline)", timeit(lambda: model.conditional_sample(obs), device, repeats))
+                out = sampler.sample(unet, cond, noise.clone(), timestep_tensors=ts)
+                row(run, "unrolled eager", timeit(lambda: sampler.sample(unet, cond, torch.randn(shape, device=device), timestep_tensors=ts),
+                                                  device, repeats), out)
+                if cuda:
+                    for variant, fn, tf32 in (("graph fp32", unet, False), ("graph TF32", unet, True),
+                                              ("graph bf16 autocast", Autocast(unet, "cuda"), False), ("graph bf16 weights", bf16, False)):
+                        graph_row(run, variant, fn, tf32)
+        if compile_unet:
+            mode = compile_mode if cuda else "default"
+            t0 = time.perf_counter()
+            compiled = {"fp32": torch.compile(unet, mode=mode, fullgraph=True)}
+            if cuda:
+                compiled["bf16"] = torch.compile(bf16, mode=mode, fullgraph=True)
+            for run in runs:
+                if cuda:
+                    graph_row(run, f"compiled UNet ({mode}) + graph, TF32", compiled["fp32"], True)
+                    graph_row(run, f"compiled UNet ({mode}) + graph, bf16 weights", compiled["bf16"], False)
+                elif not warm_only:
+                    sampler, ts, fn = run["sampler"], run["ts"], compiled["fp32"]
+                    out = sampler.sample(fn, cond, noise.clone(), timestep_tensors=ts)
+                    row(run, "compiled UNet, eager loop", timeit(lambda: sampler.sample(fn, cond, torch.randn(shape, device=device), timestep_tensors=ts),
+                                                                 device, repeats, warmup=3), out)
+            print(f"compiled variants done in {time.perf_counter() - t0:.0f} s (compilation included)", flush=True)
+        if cuda and whole_loop:
+            run = runs[0]  # DDIM-10 only: DDPM-100 would unroll 100 UNets into one graph
+            sampler, ts = run["sampler"], run["ts"]
+            t0 = time.perf_counter()
+            loop = torch.compile(lambda x: sampler.sample(bf16, cond, x, timestep_tensors=ts), mode="max-autotune", fullgraph=True)
+            for _ in range(3):
+                out = loop(noise.clone()).clone()
+            _sync(device)
+            setup = time.perf_counter() - t0
+            if not warm_only:
+                row(run, "torch.compile(max-autotune) whole loop, bf16 weights",
+                    timeit(lambda: loop(torch.randn(shape, device=device)), device, repeats, warmup=3), out, setup_s=setup)
+    set_tf32(False)
 
 
 def main() -> None:
@@ -166,9 +264,13 @@ def main() -> None:
     ap.add_argument("--train-repeats", type=int, default=5)
     ap.add_argument("--latency-repeats", type=int, default=20)
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads")
-    ap.add_argument("--compile", action="store_true", help="also time a torch.compile'd UNet")
+    ap.add_argument("--compile", action="store_true", help="also time an inductor-compiled UNet (in a CUDA graph on GPU)")
+    ap.add_argument("--compile-mode", default="default",
+                    help="torch.compile mode of the UNet on CUDA (default: inductor fusion, no autotuning; "
+                         "'max-autotune-no-cudagraphs' autotunes the 1x1 convolutions and FiLM matmuls, ~45 s more per dtype)")
+    ap.add_argument("--whole-loop-compile", action="store_true", help="also time torch.compile(max-autotune) of the whole DDIM-10 loop")
+    ap.add_argument("--warm-cache", action="store_true", help="only compile (fills inductor's caches), time nothing")
     ap.add_argument("--skip-train", action="store_true")
-    ap.add_argument("--bf16", action="store_true", help="also time the CUDA graph with bfloat16 weights")
     ap.add_argument("--out", help="write results as JSON here")
     args = ap.parse_args()
     if args.threads:
@@ -176,27 +278,45 @@ def main() -> None:
     device = torch.device("cuda" if args.device == "auto" and torch.cuda.is_available() else ("cpu" if args.device == "auto" else args.device))
     if device.type == "cuda":
         torch.backends.cudnn.benchmark = True
-        torch.backends.cuda.matmul.allow_tf32 = True  # Hopper tensor cores for fp32 matmuls (cuDNN convs use TF32 by default)
+    set_tf32(False)
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else f"CPU ({platform.processor() or platform.machine()}, {torch.get_num_threads()} threads)"
     dims = tuple(int(x) for x in args.down_dims.split(","))
-    obs_dim, action_dim = 65, 42
-    cfg, model = build(device, dims, args.embed, obs_dim, action_dim)
-    n_params = sum(p.numel() for p in model.parameters())  # type: ignore[attr-defined]
-    result: dict[str, object] = {"device": name, "torch": torch.__version__, "down_dims": dims, "parameters": n_params}
-    print(f"device: {name}; torch {torch.__version__}; UNet down_dims={dims}, {n_params / 1e6:.1f} M parameters; Do={obs_dim}, Da={action_dim}, To=2, H=16")
-    if not args.skip_train:
-        tr = bench_training(model, device, args.train_batch, args.train_repeats, obs_dim, action_dim)
-        result["training"] = tr
-        print(f"training: batch {tr['batch']}: {1e3 * tr['step_s_median']:.1f} ms/step (median of {tr['repeats']}), {tr['samples_per_s']:.0f} samples/s")
-    rows = bench_latency(cfg, model, device, args.latency_repeats, obs_dim, args.compile, args.bf16)
-    result["latency"] = rows
-    print(f"\n{'sampler':<10} {'variant':<36} {'latency (ms)':>13} {'speed-up':>9}")
-    for r in rows:
-        extra = f"  (graph vs eager max |Δ| {r['max_abs_diff_vs_eager']:.1e})" if r.get("max_abs_diff_vs_eager") is not None else ""
-        print(f"{r['sampler']:<10} {r['variant']:<36} {r['latency_ms']:>13.2f} {r['ratio']:>8.2f}x{extra}")
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    cfg, model = build(device, dims, args.embed)
+    n_params = sum(p.numel() for p in model.parameters())
+    result: dict[str, Any] = {"device": name, "torch": torch.__version__, "down_dims": dims, "embed": args.embed, "parameters": n_params,
+                              "training": [], "latency": []}
+
+    def save() -> None:
+        if args.out:
+            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+            tmp = Path(args.out).with_suffix(".tmp")
+            tmp.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+            tmp.replace(args.out)
+
+    print(f"device: {name}; torch {torch.__version__}; UNet down_dims={dims}, {n_params / 1e6:.1f} M parameters; "
+          f"Do={OBS_DIM}, Da={ACTION_DIM}, To={N_OBS}, H={HORIZON}", flush=True)
+    if not args.skip_train and not args.warm_cache:
+        for label, tf32, autocast in (("fp32", False, False), ("TF32", True, False), ("bf16 autocast", False, True)):
+            if device.type != "cuda" and label != "fp32":
+                continue
+            set_tf32(tf32)
+            tr = {"precision": label, **bench_training(model, device, args.train_batch, args.train_repeats, autocast)}
+            result["training"].append(tr)
+            save()
+            print(f"training {label}: batch {tr['batch']}: {1e3 * tr['step_s_median']:.1f} ms/step (median of {tr['repeats']}), "
+                  f"{tr['samples_per_s']:.0f} samples/s", flush=True)
+        set_tf32(False)
+
+    def report(r: dict[str, Any]) -> None:
+        result["latency"].append(r)
+        save()
+        extra = f"  max|Δ| {r['max_abs_diff']:.1e}" if "max_abs_diff" in r else ""
+        extra += f"  (setup {r['setup_s']:.1f} s)" if "setup_s" in r else ""
+        print(f"{r['sampler']:<9} {r['variant']:<54} {r['latency_ms']:>10.2f} ms {r['ratio']:>7.2f}x{extra}", flush=True)
+
+    bench_latency(cfg, model, device, args.latency_repeats, compile_unet=args.compile, compile_mode=args.compile_mode,
+                  whole_loop=args.whole_loop_compile, warm_only=args.warm_cache, report=report)
+    save()
 
 
 if __name__ == "__main__":

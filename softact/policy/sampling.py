@@ -2,9 +2,10 @@
 
 diffusers' ``scheduler.step`` does Python-side timestep look-ups per call, which is fine eagerly
 but cannot be captured in a CUDA graph as one unit. :class:`UnrolledSampler` precomputes every
-step's coefficients from the scheduler (as float32 0-d tensors, exactly as ``step`` computes
-them) so the whole loop is a fixed sequence of tensor operations: capturable with
-``torch.cuda.CUDAGraph`` and compilable with ``torch.compile``. Tested against
+step's coefficients from the scheduler (in float32, exactly as ``step`` computes them, kept as
+Python floats holding those float32 values) so the whole loop is a fixed sequence of tensor
+operations with constant scalars: capturable with ``torch.cuda.CUDAGraph`` and compilable with
+``torch.compile`` (no CPU tensors in the graph). Tested against
 ``scheduler.step`` in ``tests/policy/test_sampling.py``.
 
 Supported: ``prediction_type`` epsilon or sample, DDPM ``variance_type="fixed_small"``, DDIM with
@@ -25,11 +26,11 @@ from softact.errors import InputError
 @dataclass
 class _Step:
     t: int
-    sqrt_alpha: torch.Tensor
-    sqrt_beta: torch.Tensor
-    coef_x0: torch.Tensor
-    coef_xt: torch.Tensor
-    std: torch.Tensor | None
+    sqrt_alpha: float
+    sqrt_beta: float
+    coef_x0: float
+    coef_xt: float
+    std: float | None
 
 
 class UnrolledSampler:
@@ -68,7 +69,8 @@ class UnrolledSampler:
                 prev = t - scheduler.config.num_train_timesteps // scheduler.num_inference_steps
                 a_prev = ac[prev] if prev >= 0 else scheduler.final_alpha_cumprod
                 coef_x0, coef_xt, std = a_prev ** (0.5), (1 - a_prev) ** (0.5), None
-            self.steps.append(_Step(t, a_t ** (0.5), (1 - a_t) ** (0.5), coef_x0, coef_xt, std))
+            self.steps.append(_Step(t, float(a_t ** (0.5)), float((1 - a_t) ** (0.5)), float(coef_x0), float(coef_xt),
+                                    None if std is None else float(std)))
 
     @property
     def timesteps(self) -> list[int]:

@@ -251,7 +251,7 @@ def train(
     steps_per_epoch = len(epoch_batches(len(ds), tc.batch_size, info.world_size, tc.seed, 0))
     schedule_steps = tc.schedule_steps or tc.epochs * steps_per_epoch
     scheduler = get_cosine_schedule_with_warmup(optimizer, num_warmup_steps=tc.warmup_steps, num_training_steps=schedule_steps)
-    ema = EMAModel(params, decay=tc.ema_decay, use_ema_warmup=True, power=tc.ema_power, inv_gamma=1.0)
+    ema = EMAModel(params, decay=tc.ema_decay, use_ema_warmup=True, power=tc.ema_power, inv_gamma=1.0, foreach=True)
     noise_gen = torch.Generator(device=device).manual_seed(tc.seed + 1)
     result = TrainResult(out_dir=out, steps=0, epochs=0)
     epoch, batch_in_epoch = 0, 0
@@ -278,9 +278,15 @@ def train(
     stop = False
     while epoch < tc.epochs and not stop:
         batches = epoch_batches(len(ds), tc.batch_size, info.world_size, tc.seed, epoch)
-        losses, pending = pending, []
+        # One host-to-device copy per epoch: a pageable copy per step would synchronise the stream.
+        order = torch.as_tensor(np.concatenate(batches), device=device)
+        bounds = np.concatenate([[0], np.cumsum([len(x) for x in batches])])
+        # Per-step losses stay on the device (0-d tensors; floats after a resume) until the epoch
+        # ends, so the loop never waits for the GPU.
+        losses: list[torch.Tensor | float]
+        losses, pending = list(pending), []
         for bi in range(batch_in_epoch, len(batches)):
-            rows = torch.as_tensor(batches[bi], device=device)
+            rows = order[bounds[bi] : bounds[bi + 1]]
             b = len(rows)
             noise = torch.randn((b, h, da), device=device, generator=noise_gen)
             steps = torch.randint(0, config.policy.num_train_timesteps, (b,), device=device, generator=noise_gen)
@@ -297,19 +303,19 @@ def train(
             ema.step(params)
             result.steps += 1
             samples += b
-            losses.append(_global_mean(float(loss.detach()), info))
+            losses.append(loss.detach())
             if tc.max_steps is not None and result.steps >= tc.max_steps:
                 stop = bi + 1 < len(batches)
                 if stop:
                     batch_in_epoch = bi + 1
-                    pending = losses
+                    pending = [float(x) for x in losses]
                 break
         if stop:
             break
         batch_in_epoch = 0
         epoch += 1
         result.epochs = epoch
-        result.train_loss.append(float(np.mean(losses)))
+        result.train_loss.append(_global_mean(float(np.mean([float(x) for x in losses])), info))
         if val_ds is not None and info.is_main and (epoch % tc.val_every_epochs == 0 or epoch == tc.epochs):
             ema.store(params)
             ema.copy_to(params)

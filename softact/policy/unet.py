@@ -172,7 +172,9 @@ class ConditionalUnet1D(nn.Module):
         t = torch.as_tensor(timestep, device=sample.device)
         if t.ndim == 0:
             t = t.expand(b)
-        cond = self.step_encoder(t.to(sample.device))
+        # The sinusoid is computed in float32; the MLP runs in the weights' dtype (bf16 weights work).
+        emb = self.step_encoder[0](t.to(sample.device))
+        cond = self.step_encoder[1:](emb.to(self.step_encoder[1].weight.dtype))
         if self.global_cond_dim:
             if global_cond is None or global_cond.shape != (b, self.global_cond_dim):
                 got = None if global_cond is None else tuple(global_cond.shape)

@@ -64,3 +64,16 @@ def test_bad_inputs_raise_clear_errors() -> None:
         net(torch.randn(1, 16, 6), 0, None)
     with pytest.raises(InputError, match="n_groups"):
         ConditionalUnet1D(6, 10, down_dims=(12, 24), n_groups=8)
+
+
+def test_bfloat16_weights_run_and_stay_close_to_float32() -> None:
+    """A bf16 copy (as used by the GPU latency benchmark) runs and agrees with fp32 to bf16 precision."""
+    import copy
+
+    net = _net().eval()
+    x, cond = torch.randn(2, 16, 6), torch.randn(2, 10)
+    with torch.no_grad():
+        ref = net(x, 4, cond)
+        out = copy.deepcopy(net).to(torch.bfloat16)(x.bfloat16(), 4, cond.bfloat16())
+    assert out.dtype == torch.bfloat16
+    assert float((out.float() - ref).abs().max()) < 0.1 * float(ref.abs().max())
