@@ -155,7 +155,7 @@ class SolverConfig:
     """SolverVBD's tiled particle solve (``particle_enable_tile_solve``: one thread block per node
     sums its tets' forces and Hessians) or one thread per node (False). None (auto): tiled below
     ``TILE_SOLVE_MAX_NODES`` FEM nodes in the model, one thread per node above. Measured on an
-    H200 with the 4-finger hand: tiled is ~1.2x faster at 1 and 64 worlds (432-27,648 nodes),
+    H200 with the 4-finger hand: tiled is 1.2-1.4x faster at 1 and 64 worlds (432-27,648 nodes),
     2.0-2.4x slower at 1024 and 4096 worlds (0.44-1.8 M nodes), and recompiles its kernels for
     every new model size (30-75 s each); see docs/performance.md."""
 
