@@ -137,3 +137,21 @@ def test_objects_come_to_rest_on_the_ground() -> None:
     z = sim.observe().object_pose[0, :, 2]
     np.testing.assert_allclose(z, [0.02, 0.02, 0.01, bulb_rest], atol=2e-3)
     assert sim.is_finite()
+
+
+def test_contact_forces_count_spine_contacts_but_not_finger_finger() -> None:
+    """A bare spine pressed on the ground feels it pushing up; two overlapping spines report no contact force."""
+    down = (1.0, 0.0, 0.0, 0.0)
+    # 4 capsules of 10 mm hanging down from z = 39.5 mm: the tip capsule 0.5 mm into the ground.
+    cfg = HandSimConfig(num_fingers=1, base_radius=0.0, ee_position=(0.0, 0.0, 0.0395), ee_quaternion=down,
+                        finger=FingerConfig(soft_body=False, num_capsules=4, length=0.05))
+    sim = HandSimBuilder(cfg).finalize(device="cpu")
+    sim.step(30)
+    f = sim.contact_forces()[0, 0]
+    assert f[2] > 1e-3 and np.hypot(f[0], f[1]) < 0.1 * f[2]  # the ground pushes the finger up
+    pair = HandSimConfig(num_fingers=2, base_radius=0.002, ground=False, gravity=(0.0, 0.0, 0.0),
+                         finger=FingerConfig(soft_body=False))
+    sim2 = HandSimBuilder(pair).finalize(device="cpu")
+    sim2.step(3)
+    assert int(sim2.contacts.rigid_contact_count.numpy()[0]) > 0
+    np.testing.assert_array_equal(sim2.contact_forces(), 0.0)
