@@ -31,10 +31,15 @@ def _nearest_in_frame(
         lo0, hi0 = min(lo0, x), max(hi0, x)
         lo1, hi1 = min(lo1, y), max(hi1, y)
         lo2, hi2 = min(lo2, z), max(hi2, z)
-    # At most 256 cells per axis: a larger cell keeps the shell bound exact.
+    # At most ~4 cells per vertex: a larger cell (the shell bound stays exact) when ``cell`` is tiny.
     cell = max(cell, max(hi0 - lo0, max(hi1 - lo1, hi2 - lo2)) / 255.0, 1e-12)
-    inv = 1.0 / cell
-    nx, ny, nz = int((hi0 - lo0) * inv) + 1, int((hi1 - lo1) * inv) + 1, int((hi2 - lo2) * inv) + 1
+    max_cells = 4 * nv + 64
+    while True:
+        inv = 1.0 / cell
+        nx, ny, nz = int((hi0 - lo0) * inv) + 1, int((hi1 - lo1) * inv) + 1, int((hi2 - lo2) * inv) + 1
+        if nx * ny * nz <= max_cells:
+            break
+        cell *= 1.26
     counts = np.zeros(nx * ny * nz + 1, dtype=np.int64)
     for v in range(nv):
         ix = min(int((verts[v, 0] - lo0) * inv), nx - 1)
