@@ -172,14 +172,19 @@ def machine() -> str:
 
 
 def stage_times(pipe: Pipeline) -> dict[str, dict[str, float]]:
-    """Wall and CPU seconds per stage kind, summed over the run folder's completed stages (from the markers)."""
+    """Wall and CPU seconds per stage kind, summed over the run folder's completed stages (from the markers),
+    with the sums needed for a wall-time-weighted mean of the 1-minute load average."""
     out: dict[str, dict[str, float]] = {}
     for marker in sorted(pipe.out.glob("**/DONE.json")):
         kind = marker.relative_to(pipe.out).parts[0]
         done = json.loads(marker.read_text(encoding="utf-8"))
-        entry = out.setdefault(kind, {"wall": 0.0, "cpu": 0.0})
-        entry["wall"] += float(done.get("seconds", 0.0))
+        entry = out.setdefault(kind, {"wall": 0.0, "cpu": 0.0, "load_x_wall": 0.0, "load_wall": 0.0})
+        wall = float(done.get("seconds", 0.0))
+        entry["wall"] += wall
         entry["cpu"] += float(done.get("cpu_seconds", 0.0))
+        if done.get("load_average") is not None:
+            entry["load_x_wall"] += wall * float(done["load_average"])
+            entry["load_wall"] += wall
     return out
 
 
@@ -381,7 +386,9 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
         pol_rmse = 1e3 * np.mean([r["rmse_target"] for r in rows["policy"]])
         rep_rmse = 1e3 * np.mean([r["tracking_rmse"] for r in rows["replay"]]) if rows["replay"] else float("nan")
         if losses:
-            out.append(f"- **Policies.** Each policy here trained for {min(s for _, s in losses)}–{max(s for _, s in losses)} "
+            lo_s, hi_s = min(s for _, s in losses), max(s for _, s in losses)
+            steps = f"{lo_s}" if lo_s == hi_s else f"{lo_s}–{hi_s}"
+            out.append(f"- **Policies.** Each policy here trained for {steps} "
                        f"optimiser steps to a final diffusion loss of {min(x for x, _ in losses):.2f}–{max(x for x, _ in losses):.2f}; "
                        f"their rollouts miss the retargeted targets by {pol_rmse:.1f} mm RMS on average, against {rep_rmse:.1f} mm "
                        "for open-loop replay of the same trajectories. The paper trains 3000 epochs of a 256-512-1024 UNet "
@@ -406,6 +413,18 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
     times = facts["stage_seconds"]
     total = sum(t["wall"] for t in times.values())
     total_cpu = sum(t["cpu"] for t in times.values())
+    load_wall = sum(t["load_wall"] for t in times.values())
+    load = sum(t["load_x_wall"] for t in times.values()) / load_wall if load_wall > 0 else None
+    if "--preset quick" in (facts["command"] or ""):
+        met_wall, met_cpu = ("met" if x < 900 else "not met" for x in (total, total_cpu))
+        load_target = (f" Target of the quick preset: under 15 min on this 2-core CPU — {met_wall} in wall time "
+                       f"({total / 60:.1f} min), {met_cpu} in CPU time ({total_cpu / 60:.1f} min; the run is "
+                       "single-threaded apart from short BLAS calls, so its CPU time is about the wall time it needs on an "
+                       "otherwise idle machine).")
+    else:
+        load_target = ""
+    load_text = (f" The machine's 1-minute load average at the end of the stages, weighted by their wall time, was {load:.1f} "
+                 f"on its {os.cpu_count()} cores (other jobs shared the CPU)." if load is not None else "")
     cc = cfg.contact
     lines = [
         "# Results: the SoftAct study in simulation (issue 7)",
@@ -427,7 +446,8 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
          f"{total_cpu / 60:.1f} min CPU** (wall / CPU per stage kind: "
          + ", ".join(f"{k} {t['wall']:.0f} / {t['cpu']:.0f} s" for k, t in times.items())
          + f"); this invocation took {facts['run_seconds'] / 60:.1f} min wall (less when it resumed completed stages). "
-         "CPU time is that of the pipeline process (all its threads); wall time depends on what else the machine runs."),
+         "CPU time is that of the pipeline process (all its threads); wall time depends on what else the machine runs."
+         + load_text + load_target),
         "",
         (f"Settings: methods {', '.join(cfg.methods)}; {cfg.seeds} seeds for retargeting and replay; {cfg.policy_seeds} policy "
         f"seed(s) per method, each rolled out once per demo on {cfg.eval_hands} randomised hands; datasets of the "

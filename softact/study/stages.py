@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import os
 import shutil
 import time
 from collections.abc import Callable
@@ -116,7 +117,9 @@ class StageRunner:
         t0, c0 = time.perf_counter(), time.process_time()
         result = dict(fn(folder, resume) or {})
         seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
-        write_json_atomic(marker, {"stage": name, "hash": h, "seconds": seconds, "cpu_seconds": cpu, "result": result,
+        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+        write_json_atomic(marker, {"stage": name, "hash": h, "seconds": seconds, "cpu_seconds": cpu, "load_average": load,
+                                   "result": result,
                                    "finished": datetime.now(timezone.utc).isoformat(timespec="seconds")})
         log.info("stage %s: done in %.1f s (%.1f s CPU)", name, seconds, cpu)
         self.records.append(StageRecord(name, folder, h, True, seconds, cpu, resumed=resume))
