@@ -1,12 +1,15 @@
-# Small diffusion policy trained on the shared 2-core CPU for the shipped policy
-# (policies/spine3-small). Same windows (16 / 2 / 8), noise schedule (DDPM-100, squaredcos_cap_v2,
-# clipping, epsilon) and AdamW betas / weight decay / EMA as configs/diffusion.yaml. Differences,
-# all for the CPU budget: a narrower UNet (96, 96, 128 instead of 256, 512, 1024). Its first
-# stage must keep >= 2 Da = 84 channels: the decoder never sees the full-resolution skip, so all
-# of the (H, Da) noise has to pass the first stride-2 convolution (down_dims[0] x H/2 values); a
-# (48, 96, 192) model plateaus at loss 0.5. Batch 64 with lr 3e-4 (more updates per CPU-second), a 110-epoch
-# schedule, 6 re-retargeted copies per demo, and no validation split (4 demos of 4 different
-# tasks: holding one out would remove a task from training).
+# Small diffusion policy for the shipped policy (policies/spine3-small), trained on the shared
+# 2-core CPU. Same windows (16 / 2 / 8), noise schedule (DDPM-100, squaredcos_cap_v2, clipping)
+# and AdamW betas / weight decay / EMA as configs/diffusion.yaml. Differences, all for the CPU budget:
+# - a narrow UNet (96, 96, 128 instead of 256, 512, 1024; 2.3 M parameters);
+# - prediction_type: sample. The UNet's decoder never sees the full-resolution skip, so whatever the
+#   output needs passes the first stride-2 convolution (down_dims[0] x H/2 = 768 values here). An
+#   epsilon target is white noise, H x Da = 672 incompressible values; a clean action sequence is
+#   smooth in time and compresses. Measured on one demo after 400 steps: x0 error 0.60 / 4.1 at
+#   diffusion steps 50 / 90 with epsilon, 0.06 / 0.07 with sample (docs/policy.md);
+# - batch 64 with lr 3e-4 (more updates per CPU-second), 300 epochs;
+# - no augmentation and no validation split: the 4 demos are of 4 different tasks (holding one
+#   out removes a task), and the CPU budget did not allow training on 9x the windows.
 policy:
   n_obs_steps: 2
   horizon: 16
@@ -20,9 +23,9 @@ policy:
   inference_scheduler: ddpm
   beta_schedule: squaredcos_cap_v2
   clip_sample: true
-  prediction_type: epsilon
+  prediction_type: sample
 train:
-  epochs: 110
+  epochs: 300
   batch_size: 64
   lr: 3.0e-4
   betas: [0.95, 0.999]
@@ -33,8 +36,8 @@ train:
   val_fraction: 0.0
   seed: 0
   device: auto
-  checkpoint_every_epochs: 10
+  checkpoint_every_epochs: 50
   val_every_epochs: 10
 augment:
-  copies: 6
+  copies: 0
   seed: 0
