@@ -23,6 +23,13 @@ Do = 69 (the 3-finger spine hand's layout), for DDPM-100 and DDIM-10. Variants:
   fullgraph=True)`` of the whole unrolled DDIM-10 loop (bf16 weights): one graph of 10 UNets,
   inductor's own CUDA graphs. DDPM-100 is not compiled whole (100 unrolled UNets).
 
+- ``--fast``: :class:`softact.policy.fast_sampler.FastSampler`, the UNet and sampler fused for
+  inference (every block's FiLM step term tabulated per diffusion step, the observation term one
+  matrix product per sequence, DDPM noise drawn once): eager fp32, and on CUDA in one CUDA graph
+  with TF32 / bf16 weights, plus with ``--compile`` its per-step UNet compiled by inductor inside
+  the graph. ``--no-plain-graphs`` keeps of the plain-UNet graph variants only ``graph bf16
+  weights`` (and skips the plain compiled ones) to save GPU time.
+
 For a deterministic sampler (DDIM) every CUDA variant also reports ``max_abs_diff`` of its
 output against the fp32 unrolled eager output for the same noise (normalised action units).
 
@@ -166,7 +173,8 @@ def capture_loop(unet: Callable[..., torch.Tensor], sampler: Any, cond: torch.Te
 
 
 def bench_latency(cfg: Any, model: Any, device: torch.device, repeats: int, *, compile_unet: bool, compile_mode: str,
-                  whole_loop: bool, warm_only: bool, report: Callable[[dict[str, Any]], None]) -> None:
+                  whole_loop: bool, warm_only: bool, report: Callable[[dict[str, Any]], None], fast: bool = False,
+                  plain_graphs: bool = True) -> None:
     """Batch-1 action-generation latency of every variant, DDIM-10 and DDPM-100 (see the module docstring).
 
     Order: the cheap variants of both samplers first, then the compiled ones, then the whole-loop
@@ -220,10 +228,15 @@ def bench_latency(cfg: Any, model: Any, device: torch.device, repeats: int, *, c
                 row(run, "unrolled eager", timeit(lambda: sampler.sample(unet, cond, torch.randn(shape, device=device), timestep_tensors=ts),
                                                   device, repeats), out)
                 if cuda:
-                    for variant, fn, tf32 in (("graph fp32", unet, False), ("graph TF32", unet, True),
-                                              ("graph bf16 autocast", Autocast(unet, "cuda"), False), ("graph bf16 weights", bf16, False)):
+                    plain = (("graph fp32", unet, False), ("graph TF32", unet, True),
+                             ("graph bf16 autocast", Autocast(unet, "cuda"), False), ("graph bf16 weights", bf16, False))
+                    for variant, fn, tf32 in plain if plain_graphs else plain[-1:]:
                         graph_row(run, variant, fn, tf32)
-        if compile_unet:
+        if fast:
+            for run in runs:
+                bench_fast(run, unet, cond, noise, device, repeats, compile_mode=compile_mode if compile_unet else None,
+                           warm_only=warm_only, row=row)
+        if compile_unet and plain_graphs:
             mode = compile_mode if cuda else "default"
             t0 = time.perf_counter()
             compiled = {"fp32": torch.compile(unet, mode=mode, fullgraph=True)}
@@ -254,6 +267,42 @@ def bench_latency(cfg: Any, model: Any, device: torch.device, repeats: int, *, c
     set_tf32(False)
 
 
+def bench_fast(run: dict[str, Any], unet: torch.nn.Module, cond: torch.Tensor, noise: torch.Tensor, device: torch.device,
+               repeats: int, *, compile_mode: str | None, warm_only: bool, row: Callable[..., None]) -> None:
+    """Variants of :class:`softact.policy.fast_sampler.FastSampler` (FiLM step terms tabulated, one noise draw).
+
+    CPU: eager fp32. CUDA: eager fp32, then the whole loop in one CUDA graph with TF32 and with
+    bf16 weights, and with ``compile_mode`` also the per-step UNet compiled by inductor inside
+    the graph (bf16 weights, then TF32).
+    """
+    from softact.policy.fast_sampler import CudaGraphSampler, FastSampler
+
+    sampler, shape = run["sampler"], tuple(noise.shape)
+    fp32 = FastSampler(unet, sampler)
+    out = fp32.sample(cond, noise.clone())
+    if not warm_only:
+        row(run, "fused FiLM, eager fp32", timeit(lambda: fp32.sample(cond, torch.randn(shape, device=device)), device, repeats), out)
+    if device.type != "cuda":
+        return
+    variants: list[tuple[str, torch.dtype, bool, bool]] = [("fused FiLM + graph, TF32", torch.float32, True, False),
+                                                           ("fused FiLM + graph, bf16 weights", torch.bfloat16, False, False)]
+    if compile_mode is not None:
+        variants += [(f"fused FiLM, compiled ({compile_mode}) + graph, bf16 weights", torch.bfloat16, False, True),
+                     (f"fused FiLM, compiled ({compile_mode}) + graph, TF32", torch.float32, True, True)]
+    for variant, dtype, tf32, compiled in variants:
+        set_tf32(tf32)
+        t0 = time.perf_counter()
+        fs = FastSampler(unet, sampler, dtype=dtype)
+        if compiled:
+            fs.denoise = torch.compile(fs.denoise, mode=compile_mode, fullgraph=True, dynamic=False)  # type: ignore[method-assign]
+        graph = CudaGraphSampler(fs, shape[0], shape[1])
+        setup = time.perf_counter() - t0
+        out = graph(cond, noise).clone()
+        if not warm_only:
+            row(run, variant, timeit(lambda: graph(cond, torch.randn(shape, device=device)), device, repeats), out, setup_s=setup)
+        set_tf32(False)
+
+
 def main() -> None:
     """Parse arguments, run the benchmarks, print the table and write JSON."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -271,6 +320,9 @@ def main() -> None:
     ap.add_argument("--whole-loop-compile", action="store_true", help="also time torch.compile(max-autotune) of the whole DDIM-10 loop")
     ap.add_argument("--warm-cache", action="store_true", help="only compile (fills inductor's caches), time nothing")
     ap.add_argument("--skip-train", action="store_true")
+    ap.add_argument("--fast", action="store_true", help="also time softact.policy.fast_sampler (FiLM tabulated; graphs and --compile on CUDA)")
+    ap.add_argument("--no-plain-graphs", action="store_true",
+                    help="CUDA: of the plain-UNet graph variants time only 'graph bf16 weights' (saves GPU time)")
     ap.add_argument("--out", help="write results as JSON here")
     args = ap.parse_args()
     if args.threads:
@@ -315,7 +367,8 @@ def main() -> None:
         print(f"{r['sampler']:<9} {r['variant']:<54} {r['latency_ms']:>10.2f} ms {r['ratio']:>7.2f}x{extra}", flush=True)
 
     bench_latency(cfg, model, device, args.latency_repeats, compile_unet=args.compile, compile_mode=args.compile_mode,
-                  whole_loop=args.whole_loop_compile, warm_only=args.warm_cache, report=report)
+                  whole_loop=args.whole_loop_compile, warm_only=args.warm_cache, report=report, fast=args.fast,
+                  plain_graphs=not args.no_plain_graphs)
     save()
 
 

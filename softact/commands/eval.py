@@ -22,6 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="evaluate open-loop replay of the retargeted trajectory, or the kinematic retargeting baseline")
     p.add_argument("--sampler", choices=("ddpm", "ddim"), help="override the policy's sampler")
     p.add_argument("--steps", type=int, help="override the number of denoising steps (e.g. 10 with ddim)")
+    p.add_argument("--fast-sampler", action="store_true",
+                   help="sample with softact.policy.fast_sampler (FiLM step terms tabulated; one CUDA graph per batch size on a GPU)")
     p.add_argument("--seed", type=int, default=0, help="seed of initial-state noise and sampling")
     p.add_argument("--tolerance", type=float, default=0.005, help="success tolerance to the contact target, m (default 0.005)")
     p.add_argument("--hand", choices=("quasi-static", "sim"), default="quasi-static", help="hand model to run on")
@@ -42,5 +44,5 @@ def run(args: argparse.Namespace) -> int:
     return run_eval(
         policy_dir=args.policy, data=args.data, task=args.task, episodes=args.episodes, out=args.out, baseline=args.baseline,
         sampler=args.sampler, steps=args.steps, seed=args.seed, hand_kind=args.hand, tolerance=args.tolerance,
-        device=args.device, animate=not args.no_animation,
+        device=args.device, animate=not args.no_animation, fast_sampler=args.fast_sampler,
     )

@@ -101,7 +101,7 @@ def _policy_episodes(policy: Any, policy_dir: Path) -> list[Path]:
 
 def run_eval(*, policy_dir: str | None, data: Sequence[str], task: str | None, episodes: int, out: str | None,
              baseline: str | None, sampler: str | None, steps: int | None, seed: int, hand_kind: str,
-             tolerance: float, device: str, animate: bool) -> int:
+             tolerance: float, device: str, animate: bool, fast_sampler: bool = False) -> int:
     """Evaluate a policy or a baseline; write metrics, config and plots; print the summary."""
     from softact.policy.evaluate import (
         EvalConfig, PolicyController, QuasiStaticPlant, ReplayController, evaluate, kinematic_trajectory, write_report,
@@ -117,8 +117,8 @@ def run_eval(*, policy_dir: str | None, data: Sequence[str], task: str | None, e
         from softact.policy.train import resolve_device
 
         policy = DiffusionPolicy.from_pretrained(policy_dir, device=resolve_device(device))
-        if sampler or steps:
-            policy.set_sampler(sampler or policy.config.inference_scheduler, steps)
+        if sampler or steps or fast_sampler:
+            policy.set_sampler(sampler or policy.config.inference_scheduler, steps, fast=fast_sampler)
     if data:
         files, eps = load_episodes(data)
     else:

@@ -13,6 +13,8 @@ from torch import nn
 
 from softact.errors import InputError
 from softact.policy.config import DiffusionPolicyConfig
+from softact.policy.fast_sampler import CudaGraphSampler, FastSampler
+from softact.policy.sampling import UnrolledSampler
 from softact.policy.unet import ConditionalUnet1D
 
 
@@ -68,10 +70,35 @@ class DiffusionModel(nn.Module):
         )
         self.train_scheduler = make_train_scheduler(config)
         self.sampler = make_inference_scheduler(config)
+        # Held in a tuple so that nn.Module does not register the fast sampler as a submodule
+        # (it must stay out of state_dict and checkpoints).
+        self._fast: tuple[FastSampler, ...] = ()
+        self._graphs: dict[int, CudaGraphSampler] = {}
+        self._cuda_graph = True
 
-    def set_sampler(self, kind: str, steps: int | None = None) -> None:
-        """Switch the inference sampler ('ddpm' or 'ddim') and its number of steps."""
+    def set_sampler(self, kind: str, steps: int | None = None, *, fast: bool = False, dtype: torch.dtype | None = None,
+                    cuda_graph: bool = True) -> None:
+        """Switch the inference sampler ('ddpm' or 'ddim') and its number of steps.
+
+        Args:
+            kind: 'ddpm' or 'ddim'.
+            steps: Denoising steps (default ``config.inference_steps``).
+            fast: Sample through :class:`~softact.policy.fast_sampler.FastSampler` (FiLM step terms
+                tabulated; same result up to float rounding, DDPM noise drawn in one call). It
+                snapshots the current weights and device: call ``set_sampler`` again after
+                changing the weights or moving the model.
+            dtype: Dtype of the fast sampler's UNet copy (e.g. ``torch.bfloat16`` on a GPU).
+            cuda_graph: With ``fast`` on a CUDA device, capture the loop once per batch size in a
+                CUDA graph and replay it (the generator argument of sampling is then not used).
+        """
         self.sampler = make_inference_scheduler(self.config, kind, steps)
+        self._graphs = {}
+        self._fast = ()
+        if fast:
+            c = self.config
+            unrolled = UnrolledSampler(self.sampler, c.prediction_type, c.clip_sample, c.clip_sample_range)
+            self._fast = (FastSampler(self.unet, unrolled, dtype=dtype),)
+        self._cuda_graph = cuda_graph
 
     def global_cond(self, obs: torch.Tensor) -> torch.Tensor:
         """Flatten a normalised observation window ``(B, To, Do)`` to ``(B, To·Do)``."""
@@ -116,6 +143,13 @@ class DiffusionModel(nn.Module):
         cond = self.global_cond(obs)
         b = obs.shape[0]
         x = torch.randn((b, self.config.horizon, self.action_dim), device=obs.device, dtype=obs.dtype, generator=generator)
+        if self._fast:
+            fast = self._fast[0]
+            if self._cuda_graph and obs.device.type == "cuda":
+                if b not in self._graphs:
+                    self._graphs[b] = CudaGraphSampler(fast, b, self.config.horizon)
+                return self._graphs[b](cond, x).clone()
+            return fast.sample(cond, x, generator=generator)
         for t in self.sampler.timesteps:
             out = self.unet(x, t.to(obs.device), cond)
             x = self.sampler.step(out, t, x, generator=generator).prev_sample

@@ -100,9 +100,12 @@ class DiffusionPolicy(nn.Module):
         return self.compute_loss(obs, action, **kwargs)
 
     # -- inference ------------------------------------------------------------------------
-    def set_sampler(self, kind: str, steps: int | None = None) -> None:
-        """Use 'ddpm' or 'ddim' with ``steps`` denoising steps for inference."""
-        self.model.set_sampler(kind, steps)
+    def set_sampler(self, kind: str, steps: int | None = None, **fast: Any) -> None:
+        """Use 'ddpm' or 'ddim' with ``steps`` denoising steps for inference.
+
+        Keyword arguments (``fast``, ``dtype``, ``cuda_graph``) go to :meth:`DiffusionModel.set_sampler`.
+        """
+        self.model.set_sampler(kind, steps, **fast)
 
     def reset(self) -> None:
         """Forget queued observations and actions (call at the start of every episode)."""

@@ -91,18 +91,36 @@ class UnrolledSampler:
         for i, s in enumerate(self.steps):
             t = timestep_tensors[i] if timestep_tensors is not None else torch.tensor(s.t, device=x.device)
             out = unet(x, t, cond)
-            if self.prediction_type == "epsilon":
-                x0 = (x - s.sqrt_beta * out) / s.sqrt_alpha
-                eps = out
-            else:
-                x0 = out
-                eps = (x - s.sqrt_alpha * x0) / s.sqrt_beta
-            if self.clip:
-                x0 = x0.clamp(-self.clip_range, self.clip_range)
-            if self.kind == "ddpm":
-                x = s.coef_x0 * x0 + s.coef_xt * x
-                if s.std is not None:
-                    x = x + s.std * torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
-            else:
-                x = s.coef_x0 * x0 + s.coef_xt * eps
+            noise = None
+            if self.kind == "ddpm" and s.std is not None:
+                noise = torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
+            x = self.update(i, x, out, noise)
+        return x
+
+    def update(self, i: int, x: torch.Tensor, out: torch.Tensor, noise: torch.Tensor | None = None) -> torch.Tensor:
+        """The sampler update of step ``i``: current sample ``x`` and UNet output ``out`` → next sample.
+
+        Args:
+            i: Index into :attr:`steps`.
+            x: ``(B, H, D)`` current sample.
+            out: ``(B, H, D)`` UNet prediction (noise or clean sample, per ``prediction_type``).
+            noise: ``(B, H, D)`` standard Gaussian noise of a DDPM step (unused by DDIM and by the
+                last DDPM step; required by the other DDPM steps).
+        """
+        s = self.steps[i]
+        if self.prediction_type == "epsilon":
+            x0 = (x - s.sqrt_beta * out) / s.sqrt_alpha
+            eps = out
+        else:
+            x0 = out
+            eps = (x - s.sqrt_alpha * x0) / s.sqrt_beta
+        if self.clip:
+            x0 = x0.clamp(-self.clip_range, self.clip_range)
+        if self.kind == "ddim":
+            return s.coef_x0 * x0 + s.coef_xt * eps
+        x = s.coef_x0 * x0 + s.coef_xt * x
+        if s.std is not None:
+            if noise is None:
+                raise InputError(f"update: DDPM step {i} (t = {s.t}) needs its noise")
+            x = x + s.std * noise
         return x
