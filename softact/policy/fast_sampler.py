@@ -101,17 +101,7 @@ class FastSampler(nn.Module):
             y = blk.block2(scale * blk.block1(inp) + bias)
             return y + blk.residual(inp)
 
-        skips = []
-        for res1, res2, downsample in net.down:
-            h = block(res2, block(res1, h))
-            skips.append(h)
-            h = downsample(h)
-        for res in net.mid:
-            h = block(res, h)
-        for res1, res2, upsample in net.up:
-            h = torch.cat([h, skips.pop()], dim=1)
-            h = upsample(block(res2, block(res1, h)))
-        return net.final(h).transpose(1, 2).float()
+        return net.walk(h, block).transpose(1, 2).float()
 
     @torch.no_grad()
     def sample(self, cond: torch.Tensor, x: torch.Tensor, *, step_noise: torch.Tensor | None = None,

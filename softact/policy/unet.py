@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import torch
 from torch import nn
@@ -180,15 +180,25 @@ class ConditionalUnet1D(nn.Module):
                 got = None if global_cond is None else tuple(global_cond.shape)
                 raise InputError(f"global_cond: expected shape ({b}, {self.global_cond_dim}), got {got}")
             cond = torch.cat([cond, global_cond.to(cond.dtype)], dim=-1)
-        x = sample.transpose(1, 2)
+        return self.walk(sample.transpose(1, 2), lambda res, x: res(x, cond)).transpose(1, 2)
+
+    def walk(self, x: torch.Tensor, block: Callable[[ConditionalResidualBlock1D, torch.Tensor], torch.Tensor]) -> torch.Tensor:
+        """The encoder/bottleneck/decoder pass on ``x (B, D, H)`` (channels first) → ``(B, D, H)``.
+
+        Args:
+            x: Input sequence, channels first.
+            block: Applies one residual block to its input (``forward`` passes the FiLM condition;
+                :class:`~softact.policy.fast_sampler.FastSampler` passes tabulated FiLM values).
+                Blocks are visited in the order of :func:`~softact.policy.fast_sampler.residual_blocks`.
+        """
         skips = []
         for res1, res2, downsample in self.down:
-            x = res2(res1(x, cond), cond)
+            x = block(res2, block(res1, x))
             skips.append(x)
             x = downsample(x)
         for res in self.mid:
-            x = res(x, cond)
+            x = block(res, x)
         for res1, res2, upsample in self.up:
             x = torch.cat([x, skips.pop()], dim=1)
-            x = upsample(res2(res1(x, cond), cond))
-        return self.final(x).transpose(1, 2)
+            x = upsample(block(res2, block(res1, x)))
+        return self.final(x)
