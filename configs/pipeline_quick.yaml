@@ -7,7 +7,7 @@
 # see docs/policy.md) trained for 15 epochs at batch 32 and lr 1e-3 (measured on the softact
 # dataset: final loss 0.34 in 77 CPU-s, against 0.67 in 57 CPU-s at batch 64 and lr 3e-4),
 # DDIM-10 rollouts on the 5 replay hands.
-methods: [softact, softact_no_refine, softact_uniform, kinematic, learned]
+methods: [softact, softact_force, softact_no_refine, softact_uniform, kinematic, learned]
 seeds: 5
 policy_seeds: 1
 stiffness_scale: 0.1

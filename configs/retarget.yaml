@@ -27,6 +27,9 @@ stage2:
   contact_decay: 50.0
   delta_max: 0.015
   epsilon: 1.0e-09
+  force_feedforward: 0.0
+  force_component: normal
+  pad_radius: 0.008
   tracking_iterations: 3
   tracking_gain: 1.0
   damping: 0.02

@@ -58,11 +58,25 @@ class Stage2Config:
     refine: bool = True
     """Apply the contact pull δ (False: the ablation without Stage 2 refinement)."""
     contact_decay: float = 50.0
-    """λ of the contact weights w_ij = ‖f_j‖ exp(−λ d_geo(s_i, c_j)), 1/m."""
+    """λ of the contact weights w_ij = ‖f_j‖ exp(−λ d_geo(s_i, c_j)), 1/m (d_geo on the human hand
+    surface from the fingertip of the human finger π(i) that robot finger i tracks)."""
     delta_max: float = 0.015
-    """Bound on the fingertip adjustment ‖δ_i‖ in the robot EE frame, m."""
+    """Bound on the fingertip adjustment ‖δ_i‖ in the robot EE frame, m. δ_i pulls robot finger
+    i's mapped target toward the demonstrated contacts, both in world coordinates (unscaled)."""
     epsilon: float = 1e-9
     """ε in the denominator Σ_j w_ij + ε, N."""
+    force_feedforward: float = 0.0
+    """Gain g of the contact-force feed-forward ``τ_i += g J_θ,i(θ)ᵀ F_i(t)`` (dimensionless; 0 = none):
+    ``F_i`` is the demonstrated force the human finger π(i) applies to the object (split among the
+    robot fingers sharing it, rotated into the EE frame, not scaled), ``J_θ,i`` the geometric
+    Jacobian ∂c/∂θ (m/rad) of the pad centre of the analytic spine of ``hand`` at the tracked
+    actuation. The sum is clipped to the actuation limits."""
+    force_component: Literal["full", "normal"] = "normal"
+    """Which part of the demonstrated contact forces is fed forward: ``full`` (normal + friction) or
+    ``normal`` (each contact's component along the object normal: the squeeze)."""
+    pad_radius: float = 0.008
+    """Radius of the fingertip pad, m: contact forces act through the pad centre, this far behind the
+    fingertip point along the last capsule (at most the hand's ``tip_offset``)."""
     tracking_iterations: int = 3
     """Jacobian torque-control updates per frame (the quasi-static hand settles at once)."""
     tracking_gain: float = 1.0
@@ -82,6 +96,9 @@ class Stage2Config:
         require(self.contact_decay > 0, "stage2.contact_decay", f"must be > 0 1/m, got {self.contact_decay}")
         require(self.delta_max >= 0, "stage2.delta_max", f"must be >= 0 m, got {self.delta_max}")
         require(self.epsilon > 0, "stage2.epsilon", f"must be > 0 N, got {self.epsilon}")
+        require(self.force_feedforward >= 0, "stage2.force_feedforward", f"must be >= 0, got {self.force_feedforward}")
+        require(self.force_component in ("full", "normal"), "stage2.force_component", f"must be 'full' or 'normal', got {self.force_component!r}")
+        require(self.pad_radius >= 0, "stage2.pad_radius", f"must be >= 0 m, got {self.pad_radius}")
         require(self.tracking_iterations >= 1, "stage2.tracking_iterations", f"must be >= 1, got {self.tracking_iterations}")
         require(0 < self.tracking_gain <= 1, "stage2.tracking_gain", f"must be in (0, 1], got {self.tracking_gain}")
         require(self.damping > 0, "stage2.damping", f"must be > 0, got {self.damping}")
@@ -97,7 +114,8 @@ class RetargetConfig:
 
     method: Literal["softact", "kinematic"] = "softact"
     """``softact``: force-balanced allocation + contact refinement (as configured in stage1/stage2);
-    ``kinematic``: fingertip-position mapping only (no force attribution, no refinement)."""
+    ``kinematic``: fingertip-position mapping only (no force attribution, no refinement, no force
+    feed-forward)."""
     seed: int = 0
     """Seed of the workspace sampling."""
     hand: SpineHandConfig = dataclasses.field(default_factory=SpineHandConfig)
@@ -108,4 +126,6 @@ class RetargetConfig:
     """Online refinement and tracking."""
 
     def __post_init__(self) -> None:
+        require(self.stage2.pad_radius <= self.hand.tip_offset + 1e-12, "stage2.pad_radius",
+                f"must be <= hand.tip_offset = {self.hand.tip_offset} m (the pad centre lies on the last capsule), got {self.stage2.pad_radius}")
         require(self.method in ("softact", "kinematic"), "method", f"must be 'softact' or 'kinematic', got {self.method!r}")

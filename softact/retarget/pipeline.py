@@ -18,7 +18,8 @@ from softact.hands.spine import QuasiStaticSpineHand
 from softact.retarget.config import RetargetConfig
 from softact.retarget.result import RetargetResult
 from softact.retarget.stage1 import Stage1Result, run_stage1
-from softact.retarget.stage2 import JacobianTracker, clamp_norm, contact_pull
+from softact.retarget.finger_forces import demo_finger_forces
+from softact.retarget.stage2 import JacobianTracker, clamp_norm, contact_pull, force_feedforward, saturation_scale
 from softact.retarget.surface import HandSurface
 
 log = logging.getLogger(__name__)
@@ -65,6 +66,20 @@ def shared_finger_offsets(hand: SoftHandModel, mapping: np.ndarray) -> np.ndarra
     return offsets
 
 
+def tracking_hand(hand: SoftHandModel, pad_radius: float) -> SoftHandModel:
+    """The hand whose "fingertip" is the point Stage 2 tracks: the pad centre of a spine hand.
+
+    For a :class:`QuasiStaticSpineHand` with ``pad_radius > 0`` this is the same spine with the
+    fingertip ``pad_radius`` closer to the spine along the last capsule (the centre of the spherical
+    pad, which touches an object at ``pad centre − pad_radius · n``, like the skeleton fingertip of a
+    human finger sits behind its skin); any other hand is returned unchanged (its fingertip).
+    """
+    if pad_radius <= 0 or not isinstance(hand, QuasiStaticSpineHand):
+        return hand
+    cfg = hand.config
+    return QuasiStaticSpineHand(dataclasses.replace(cfg, tip_offset=max(cfg.tip_offset - pad_radius, 0.0)))
+
+
 def retarget(
     demo: Demo,
     hand: SoftHandModel | None = None,
@@ -87,6 +102,15 @@ def retarget(
     """
     cfg = config or RetargetConfig()
     hand = hand or QuasiStaticSpineHand(cfg.hand)
+    pad = cfg.stage2.pad_radius if isinstance(hand, QuasiStaticSpineHand) else 0.0
+    if cfg.stage2.pad_radius > 0 and not pad:
+        log.warning("stage2.pad_radius: %s has no pad model; Stage 2 tracks its fingertip point", type(hand).__name__)
+    hand = tracking_hand(hand, pad)
+    # The file describes the hand whose "fingertip" is the tracked point (a spine hand's tip_offset
+    # shortened by the pad radius), so a consumer that rebuilds it reproduces fingertip_actual;
+    # ``pad_radius`` says how far the physical fingertip lies beyond it.
+    description = hand_description(hand)
+    description["pad_radius"] = pad
     rng = np.random.default_rng(cfg.seed)
     # Every matrix here is tiny (3×14 Jacobians, a few dozen contacts): a multi-threaded BLAS
     # only pays thread start-up on each call (measured 5-10x slower on 2 cores).
@@ -107,13 +131,31 @@ def retarget(
         finger_allocation=s1.allocation, finger_mapping=s1.mapping, tracking_rmse=rmse,
         alignment_scale=s1.alignment.scale, alignment_rotation=s1.alignment.rotation,
         alignment_translation=s1.alignment.translation, workspace_overlap=s1.overlap,
-        hand=hand_description(hand), config=config_to_dict(cfg), object_pose=demo.object_pose, **traj,
+        hand=description, config=config_to_dict(cfg), object_pose=demo.object_pose, **traj,
     )
+
+
+def pad_contact_targets(demo: Demo, pad_radius: float) -> np.ndarray:
+    """Where a pad centre must be to touch the object at each demo contact: ``c_j + r n_j``, ``(K, 3)`` m.
+
+    ``n_j`` is the object's outward normal at the contact (the demo's ``contact_normal`` extra), or
+    else the direction of the contact force on the hand (inside the friction cone about it).
+    """
+    points = np.asarray(demo.contact_point, dtype=np.float64)
+    if pad_radius <= 0 or points.shape[0] == 0:
+        return points
+    normal = demo.extras.get("contact_normal")
+    if normal is None or np.shape(normal) != points.shape:
+        normal = np.asarray(demo.contact_force, dtype=np.float64)
+    normal = np.asarray(normal, dtype=np.float64)
+    normal = normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    return points + pad_radius * normal
 
 
 def _run_stage2(demo: Demo, surface: HandSurface, hand: SoftHandModel, cfg: RetargetConfig, s1: Stage1Result) -> dict[str, np.ndarray]:
     c2 = cfg.stage2
     refine = cfg.method == "softact" and c2.refine
+    push = cfg.method == "softact" and c2.force_feedforward > 0
     T, nf = demo.num_frames, hand.num_fingers
     align = s1.alignment
     mapping = s1.mapping
@@ -130,16 +172,31 @@ def _run_stage2(demo: Demo, surface: HandSurface, hand: SoftHandModel, cfg: Reta
     refinement = np.zeros((T, nf, 3))
     if refine and demo.contact_frame.size:
         tip_dist = surface.geodesics.distances(surface.tip_vertex[mapping])  # (N_f, V)
-        tips_world = demo.joints[:, demo.fingertip_joints[mapping]]  # (T, N_f, 3)
+        # The robot fingertip targets in the world: the pull goes from where the robot finger is
+        # told to be to where the demo's contacts are, both unscaled (the object is the same size).
+        targets_world = pos_ee[:, None, :] + np.einsum("tij,tnj->tni", rot_ee, reference)  # (T, N_f, 3)
         delta_w = contact_pull(
-            tips_world, tip_dist[:, surface.contact_vertex], demo.contact_point, demo.contact_force,
+            targets_world, tip_dist[:, surface.contact_vertex], pad_contact_targets(demo, c2.pad_radius), demo.contact_force,
             decay=c2.contact_decay, epsilon=c2.epsilon, contact_frame=demo.contact_frame,
         )  # (T, N_f, 3), world frame; zero on frames without contacts
-        # World → wrist frame (row vectors: δ R), then the Stage 1 similarity into the EE frame.
-        refinement = clamp_norm(align.apply_vector(np.einsum("tni,tij->tnj", delta_w, rot_w)), c2.delta_max)
+        # World → EE frame (row vectors: δ R_ee), a rotation only.
+        refinement = clamp_norm(np.einsum("tni,tij->tnj", delta_w, rot_ee), c2.delta_max)
     target = reference + refinement
-    actuation, actual = JacobianTracker(hand, c2).track(target)
+    tracked, actual = JacobianTracker(hand, c2).track(target)
+    actuation = tracked
+    feedforward = np.zeros_like(tracked)
+    if push and demo.contact_frame.size:
+        # Force each robot finger applies to the object (the demo stores forces on the hand), EE frame.
+        push_w = -demo_finger_forces(demo, mapping, normal_only=c2.force_component == "normal")
+        push_ee = c2.force_feedforward * np.einsum("tni,tij->tnj", push_w, rot_ee)
+        # J_θ at the tracked point (the pad centre of a spine hand); other hands: their analytic spine.
+        pad = hand if isinstance(hand, QuasiStaticSpineHand) else tracking_hand(QuasiStaticSpineHand(cfg.hand), c2.pad_radius)
+        feedforward = force_feedforward(pad, tracked, push_ee, pad.config.joint_stiffness)
+        lo, hi = hand.actuation_limits()
+        feedforward = feedforward * saturation_scale(tracked, feedforward, lo, hi)[..., None]
+        actuation = np.clip(tracked + feedforward, lo, hi)
+        feedforward = actuation - tracked
     return {
         "ee_pose": ee_pose, "fingertip_reference": reference, "fingertip_target": target,
-        "fingertip_actual": actual, "actuation": actuation, "refinement": refinement,
+        "fingertip_actual": actual, "actuation": actuation, "refinement": refinement, "force_feedforward": feedforward,
     }

@@ -64,6 +64,10 @@ class RetargetResult:
     """The retarget config that produced this file."""
     object_pose: np.ndarray | None = None
     """``(T, 7)`` object pose in the world, copied from the demo, or None."""
+    force_feedforward: np.ndarray | None = None
+    """``(T, N_f, A)`` the part of ``actuation`` that is contact-force feed-forward (after clipping),
+    N·m, or None (files written before it existed). ``actuation − force_feedforward`` is the tracked
+    actuation that reaches ``fingertip_actual`` in free space."""
 
     @property
     def num_frames(self) -> int:
@@ -91,6 +95,7 @@ _ARRAY_SHAPES: dict[str, tuple[str | int, ...]] = {
     "actuation": ("T", "N", "A"), "tracking_rmse": ("N",), "refinement": ("T", "N", 3),
     "alignment_rotation": (3, 3), "alignment_translation": (3,), "workspace_overlap": ("N", 5),
 }
+_OPTIONAL_SHAPES: dict[str, tuple[str | int, ...]] = {"force_feedforward": ("T", "N", "A")}
 
 
 def load_result(path: str | os.PathLike[str]) -> RetargetResult:
@@ -110,12 +115,12 @@ def load_result(path: str | os.PathLike[str]) -> RetargetResult:
     if "format" not in arrays or str(arrays["format"]) != FORMAT:
         raise InputError(f"{p}: key 'format': expected '{FORMAT}', got '{arrays.get('format')}'")
     names = {f.name for f in dataclasses.fields(RetargetResult)}
-    required = names - {"object_pose"}
+    required = names - {"object_pose", "force_feedforward"}
     missing = sorted(required - set(arrays))
     if missing:
         raise InputError(f"{p}: missing key(s) {missing} (format {FORMAT})")
     sizes: dict[str, int] = {}
-    for key, shape in _ARRAY_SHAPES.items():
+    for key, shape in {**_ARRAY_SHAPES, **{k: v for k, v in _OPTIONAL_SHAPES.items() if k in arrays}}.items():
         a = arrays[key]
         ok = a.ndim == len(shape)
         for want, got in zip(shape, a.shape if ok else ()):

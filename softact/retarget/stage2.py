@@ -2,10 +2,12 @@
 
 Per frame t and robot finger i tracking human finger π(i):
 ``w_ij = ‖f_j‖ exp(−λ d_geo(s_i, c_j))`` and ``δ_i = Σ_j w_ij (c_j − s_i) / (Σ_j w_ij + ε)``, where
-``s_i`` is the skeleton fingertip of π(i) (its geodesic position is its nearest surface vertex)
-and ``c_j`` the frame's contacts. δ is mapped into the robot EE frame with the Stage 1 alignment
-and clamped to ``‖δ_i‖ ≤ δ_max``; the corrected target is tracked by damped-least-squares
-Jacobian torque control.
+``s_i`` is robot finger i's fingertip target in world coordinates (the mapped skeleton fingertip
+carried through the EE pose; its geodesic position on the human hand is the fingertip vertex of
+π(i)) and ``c_j`` the frame's contacts. δ is rotated into the robot EE frame (not scaled: the
+object has the same size for both hands) and clamped to ``‖δ_i‖ ≤ δ_max``; the corrected target
+is tracked by damped-least-squares Jacobian torque control, and the demonstrated contact force is
+added as a feed-forward torque ``J_θᵀ F`` (:func:`force_feedforward`).
 """
 
 from __future__ import annotations
@@ -56,6 +58,40 @@ def contact_pull(
         [np.bincount(bins, weights=(w * contact_points[:, d]).ravel(), minlength=n_t * n) for d in range(3)], axis=-1
     ).reshape(n_t, n, 3)
     return (wc_sum - w_sum[..., None] * tip_points) / (w_sum[..., None] + epsilon)
+
+
+def force_feedforward(pad_hand: SoftHandModel, actuation: np.ndarray, forces: np.ndarray, stiffness: float) -> np.ndarray:
+    """Joint torques ``τ_ff = J_θ(θ)ᵀ F`` that make each finger push with ``F`` through its pad centre.
+
+    With joint springs ``K = k I`` and the finger blocked at the configuration ``θ = τ / k`` that
+    the tracked actuation ``τ`` reaches in free space, commanding ``τ + J_θᵀ F`` leaves the finger
+    in equilibrium pressing ``F`` on the object (``k θ = τ + J_θᵀ F − J_θᵀ F``); in free space the pad
+    would move by ``C F`` with ``C = J_θ K⁻¹ J_θᵀ``. A normal force on a spherical pad has no moment
+    about the pad centre, so the centre's Jacobian gives the exact torques for it.
+
+    Args:
+        pad_hand: The hand whose "fingertip" is the pad centre (``∂c/∂τ`` from its Jacobian).
+        actuation: ``(T, N_f, A)`` tracked actuation, N·m.
+        forces: ``(T, N_f, 3)`` force each finger applies to the object, EE frame, N.
+        stiffness: Joint stiffness k, N·m/rad (``J_θ = k ∂c/∂τ``).
+
+    Returns:
+        ``(T, N_f, A)`` feed-forward torques, N·m (not clipped; see :func:`saturation_scale`).
+    """
+    _, jac = pad_hand.fingertip_positions_and_jacobian(actuation)  # (T, N_f, 3, A), m/(N·m)
+    return stiffness * np.einsum("tfia,tfi->tfa", jac, forces)
+
+
+def saturation_scale(base: np.ndarray, extra: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Largest ``α ∈ [0, 1]`` per finger with ``lower ≤ base + α extra ≤ upper``, shape ``base.shape[:-1]``.
+
+    Scaling the whole feed-forward of a finger (instead of clipping each torque) keeps the direction
+    of the force it produces when the joints saturate. ``base`` must lie within the limits.
+    """
+    room = np.where(extra > 0, upper - base, np.where(extra < 0, lower - base, np.inf))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(extra != 0, room / np.where(extra != 0, extra, 1.0), np.inf)
+    return np.clip(np.min(ratio, axis=-1), 0.0, 1.0)
 
 
 def clamp_norm(v: np.ndarray, max_norm: float) -> np.ndarray:

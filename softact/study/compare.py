@@ -28,6 +28,7 @@ from softact.demo import load_demo
 from softact.fileio import atomic_path, write_json_atomic, write_text_atomic
 from softact.hands.spine import QuasiStaticSpineHand, SpineHandConfig
 from softact.retarget import RetargetConfig
+from softact.retarget.pipeline import tracking_hand
 from softact.study.learned import KeypointRegressor
 from softact.study.methods import METHODS, run_method
 
@@ -111,10 +112,11 @@ def compare_methods(demos: list[str], cfg: CompareConfig, out: str | Path) -> di
                 if key not in regressors:
                     regressors[key] = KeypointRegressor(
                         samples=cfg.regressor_samples, max_iter=cfg.regressor_iterations, random_state=seed
-                    ).fit(hand)
+                    ).fit(tracking_hand(hand, rcfg.stage2.pad_radius))
                 reg = regressors[key]
             res = run_method(method, demo, hand, rcfg, regressor=reg, demo_path=str(path))
-            replayed = replay_hand.fingertip_positions(res.actuation)
+            # Free space (no object model here): the point Stage 2 tracks, i.e. the pad centre.
+            replayed = tracking_hand(replay_hand, rcfg.stage2.pad_radius).fingertip_positions(res.actuation)
             m = replay_metrics(replayed, res.fingertip_target, res.fingertip_reference)
             rows.append({"demo": Path(path).stem, "task": demo.task or Path(path).stem, "method": method, "seed": seed,
                          "mapping": res.finger_mapping.tolist(), "nominal_rmse": float(np.sqrt(np.mean(res.tracking_rmse**2))), **m})

@@ -100,6 +100,11 @@ class ContactConfig:
     """Diagnostic ``geometric_hold_fraction`` is computed on every this-many-th load frame."""
     closure_force: float = 1000.0
     """Normal-force bound of every touching pad in the geometric diagnostic, N (≈ unbounded)."""
+    path_samples: int = 9
+    """Points on the segment from the previous resting pad centre to the free-space centre at which
+    the first touch is searched (then refined by bisection)."""
+    path_bisections: int = 8
+    """Bisection steps refining the first touch along that segment."""
 
     def __post_init__(self) -> None:
         require(self.friction >= 0, "friction", f"must be >= 0, got {self.friction}")
@@ -113,6 +118,8 @@ class ContactConfig:
         require(0 < self.angle_tolerance_deg < 180, "angle_tolerance_deg", f"must be in (0, 180), got {self.angle_tolerance_deg}")
         require(self.closure_stride >= 1, "closure_stride", f"must be >= 1, got {self.closure_stride}")
         require(self.closure_force > 0, "closure_force", f"must be > 0 N, got {self.closure_force}")
+        require(self.path_samples >= 2, "path_samples", f"must be >= 2, got {self.path_samples}")
+        require(self.path_bisections >= 0, "path_bisections", f"must be >= 0, got {self.path_bisections}")
 
 
 @dataclass(kw_only=True, eq=False)
@@ -145,6 +152,12 @@ class TaskScene:
     def rotation(self) -> np.ndarray:
         """``(T, 3, 3)`` object orientation."""
         return quat_to_matrix(self.object_pose[:, 3:])
+
+    def frame(self, t: int) -> "TaskScene":
+        """The one-frame scene of frame ``t`` (its load kept; ``end_frame`` 0)."""
+        sl = slice(t, t + 1)
+        return TaskScene(task=self.task, obj=self.obj, fps=self.fps, object_pose=self.object_pose[sl], load=self.load[sl],
+                         wrench=self.wrench[sl], axis=self.axis[sl], end_frame=0)
 
     def load_frames(self) -> np.ndarray:
         """Indices of the frames with a requirement, up to :attr:`end_frame`."""
@@ -244,6 +257,13 @@ class FingertipContacts:
     """``(T, N_f)`` normal compliance nᵀ C n + 1/k_pad, m/N."""
     force: np.ndarray
     """``(T, N_f)`` normal force magnitude N_i, N (0 without contact)."""
+    resolved_centre: np.ndarray
+    """``(T, N_f, 3)`` pad centre where the finger rests under the contact force, EE frame, m: the
+    free-space centre of the actuation ``τ + J_θᵀ (N n)`` (the object's push on the finger added to
+    the commanded torques). This is where the pad actually is; tracking is measured there."""
+    resolved_local: np.ndarray
+    """``(N_f, 3)`` resting pad centre of the last frame in the object frame, m (where the next frame's
+    contact search starts)."""
 
     @property
     def force_on_finger(self) -> np.ndarray:
@@ -266,9 +286,86 @@ def pad_hand(hand: QuasiStaticSpineHand, tip_radius: float) -> QuasiStaticSpineH
     return QuasiStaticSpineHand(dataclasses.replace(cfg, tip_offset=max(cfg.tip_offset - tip_radius, 0.0)))
 
 
+def _first_hit(obj: RigidObject, start: np.ndarray, stop: np.ndarray, radius: float, samples: int,
+               bisections: int) -> tuple[np.ndarray, np.ndarray]:
+    """First point of each segment ``start → stop`` (object frame, ``(N, 3)``) where ``sdf < radius``.
+
+    Returns:
+        ``(point (N, 3), hit (N,) bool)``; the point is ``stop`` where the segment never enters.
+    """
+    s = np.linspace(0.0, 1.0, samples)
+    pts = start[:, None] + s[None, :, None] * (stop - start)[:, None]  # (N, S, 3)
+    inside = obj.sdf(pts.reshape(-1, 3)).reshape(len(start), samples) < radius
+    hit = inside.any(axis=1)
+    k = np.argmax(inside, axis=1)
+    lo = np.where(k > 0, s[np.maximum(k - 1, 0)], 0.0)
+    hi = s[k]
+    for _ in range(bisections if samples > 1 else 0):
+        mid = 0.5 * (lo + hi)
+        m_in = obj.sdf(start + mid[:, None] * (stop - start)) < radius
+        hi, lo = np.where(m_in, mid, hi), np.where(m_in, lo, mid)
+    hi = np.where(k > 0, hi, 0.0)
+    point = np.where(hit[:, None], start + hi[:, None] * (stop - start), stop)
+    return point, hit
+
+
+def _blocked_equilibrium(centre_hand: QuasiStaticSpineHand, act: np.ndarray, j_theta: np.ndarray, n_ee: np.ndarray,
+                         depth: np.ndarray, cfg: ContactConfig, free: np.ndarray, *, plane: np.ndarray,
+                         iterations: int = 30) -> tuple[np.ndarray, np.ndarray]:
+    """Normal force and resting pad centre of fingers pressed onto a contact plane (one frame, EE frame).
+
+    Finger ``f`` touches the plane through ``plane[f]`` (the point where the pad centre would just
+    touch, m) with unit normal ``n_ee[f]``. The object's push ``N n`` adds ``J_θᵀ N n`` to the
+    commanded torques; ``N`` solves ``nᵀ(c(τ + J_θᵀ N n) − plane) + N / k_pad = 0`` by bisection on
+    ``[0, d k_pad]`` (the nonlinear finger, not its linearisation, so large deflections stay valid).
+
+    Returns:
+        ``(force (N_f,) N, resting centre (N_f, 3) m)``; fingers with ``depth ≤ 0`` keep ``free``.
+    """
+    on = depth > 0
+
+    def gap(n_force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        tau = act + np.einsum("fia,fi->fa", j_theta, n_force[:, None] * n_ee)
+        c = centre_hand.fingertip_positions(tau)
+        return np.einsum("fi,fi->f", n_ee, c - plane) + n_force / cfg.pad_stiffness, c
+
+    # Bracket the smallest root (the first equilibrium met while loading; a soft finger bent far
+    # enough curls over and the gap is no longer monotone): grow from the linear estimate.
+    linear = np.where(on, depth / np.maximum(np.einsum("fi,fia,fja,fj->f", n_ee, j_theta, j_theta, n_ee)
+                                             / centre_hand.config.joint_stiffness + 1.0 / cfg.pad_stiffness, 1e-12), 0.0)
+    lo = np.zeros_like(depth)
+    hi = np.where(on, depth * cfg.pad_stiffness, 0.0)
+    found = ~on
+    for factor in (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0):
+        trial = np.minimum(factor * linear, depth * cfg.pad_stiffness)
+        g, _ = gap(trial)
+        newly = ~found & (g >= 0)
+        hi = np.where(newly, trial, hi)
+        found |= newly
+        lo = np.where(~found, trial, lo)
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        g, _ = gap(mid)
+        lo, hi = np.where(g < 0, mid, lo), np.where(g < 0, hi, mid)
+    n_force = np.where(on, 0.5 * (lo + hi), 0.0)
+    _, c = gap(n_force)
+    return n_force, np.where(on[:, None], c, free)
+
+
 def fingertip_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pose: np.ndarray, scene: TaskScene,
-                       cfg: ContactConfig) -> FingertipContacts:
+                       cfg: ContactConfig, *, previous: np.ndarray | None = None) -> FingertipContacts:
     """Evaluate the pad contact model (module docstring, steps 1–3) along a trajectory.
+
+    The pad cannot pass through the object. Normally (step 2) the contact is the face nearest the
+    free-space centre ``c``: ``q = c``, ``n = ∇sdf(c)``, ``d = r − sdf(c)``. When that normal has
+    flipped against the previous frame's contact normal (or, out of contact, points along the
+    motion) the centre has gone through the object, as a force feed-forward can drive it through a
+    small one; the contact is then the first touch on the path from where the pad rested at
+    ``t − 1`` (object frame; ``previous``, or the free-space centre at ``t = 0``) to ``c``: the first
+    point ``q`` of that segment with ``sdf < r``, its normal ``n``, and the depth of ``c`` below the
+    tangent plane there, ``d = r − sdf(q) − nᵀ(c − q)``. The normal force and the resting centre
+    solve the nonlinear equilibrium against the tangent plane (``_blocked_equilibrium``); for small
+    depths ``N`` equals the linear ``d / (nᵀ C n + 1/k_pad)`` of step 3.
 
     Args:
         hand: The spine hand that executes the actuation.
@@ -276,14 +373,16 @@ def fingertip_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pos
         ee_pose: ``(T, 7)`` EE pose in the world.
         scene: The task's object and its pose.
         cfg: Contact parameters.
+        previous: ``(N_f, 3)`` resting pad centre before frame 0, object frame, m (a plant stepping
+            one frame at a time passes the previous frame's ``resolved_local``).
 
     Raises:
         InputError: Mismatched frame counts or hand layout.
     """
     act = np.asarray(actuation, dtype=np.float64)
-    t = scene.num_frames
-    if act.shape[0] != t or ee_pose.shape != (t, 7):
-        raise InputError(f"contact model: actuation {act.shape} / ee_pose {ee_pose.shape} do not match the task's {t} frames")
+    t_n = scene.num_frames
+    if act.shape[0] != t_n or ee_pose.shape != (t_n, 7):
+        raise InputError(f"contact model: actuation {act.shape} / ee_pose {ee_pose.shape} do not match the task's {t_n} frames")
     lo, hi = hand.actuation_limits()
     act = np.clip(act, lo, hi)
     centre_hand = pad_hand(hand, cfg.tip_radius)
@@ -294,20 +393,53 @@ def fingertip_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pos
     p_obj = scene.object_pose[:, :3]
     local = np.einsum("tji,tfj->tfi", r_obj, centre - p_obj[:, None])
     nf = act.shape[1]
-    sdf = scene.obj.sdf(local.reshape(-1, 3)).reshape(t, nf)
-    n_local = scene.obj.normal(local.reshape(-1, 3)).reshape(t, nf, 3)
-    normal = np.einsum("tij,tfj->tfi", r_obj, n_local)
-    point = centre - sdf[..., None] * normal
-    active = sdf < cfg.tip_radius
-    depth = np.where(active, cfg.tip_radius - sdf, 0.0)
+    obj = scene.obj
+    sdf = obj.sdf(local.reshape(-1, 3)).reshape(t_n, nf)
     k = hand.config.joint_stiffness
     j_theta = k * jac  # ∂c/∂θ, m/rad
     comp = j_theta @ np.swapaxes(j_theta, -1, -2) / k  # J_θ K⁻¹ J_θᵀ, (T, N_f, 3, 3), m/N
-    n_ee = np.einsum("tji,tfj->tfi", r_ee, normal)
-    cn = np.einsum("tfi,tfij,tfj->tf", n_ee, comp, n_ee) + 1.0 / cfg.pad_stiffness
-    force = depth / cn
+    r_loc = np.einsum("tji,tjk->tik", r_obj, r_ee)  # EE → object frame
+    n_loc = np.zeros((t_n, nf, 3))
+    q_loc = local.copy()
+    depth = np.zeros((t_n, nf))
+    cn = np.zeros((t_n, nf))
+    force = np.zeros((t_n, nf))
+    resolved = c_ee.copy()
+    rest = local[0].copy() if previous is None else np.asarray(previous, dtype=np.float64).reshape(nf, 3)
+    for t in range(t_n):
+        # Pressed into the face nearest the free-space centre, unless that face's normal has flipped
+        # against the previous contact's (or against the motion): the centre went through the object.
+        n_free = obj.normal(local[t])
+        prev_in = obj.sdf(rest) < cfg.tip_radius
+        flip = np.where(prev_in, np.einsum("fi,fi->f", n_free, obj.normal(rest)) < 0,
+                        np.einsum("fi,fi->f", n_free, local[t] - rest) > 0)
+        flip |= np.linalg.norm(n_free, axis=1) < 0.5  # on the medial axis (e.g. a sphere's centre): no normal
+        use_free = (sdf[t] < cfg.tip_radius) & ~flip
+        q_path, hit = _first_hit(obj, rest, local[t], cfg.tip_radius, cfg.path_samples, cfg.path_bisections)
+        q = np.where(use_free[:, None], local[t], q_path)
+        hit = use_free | hit
+        n_q = np.where(use_free[:, None], n_free, obj.normal(q))
+        s_q = obj.sdf(q)
+        d = np.where(hit, cfg.tip_radius - s_q - np.einsum("fi,fi->f", n_q, local[t] - q), 0.0)
+        d = np.maximum(d, 0.0)
+        n_ee = np.einsum("ji,fj->fi", r_loc[t], n_q)  # object → EE frame
+        cn[t] = np.einsum("fi,fij,fj->f", n_ee, comp[t], n_ee) + 1.0 / cfg.pad_stiffness
+        depth[t], n_loc[t], q_loc[t] = d, n_q, q
+        if np.any(d > 0):
+            # Where the pad centre just touches the tangent plane at q (object frame → EE frame).
+            touch_loc = q + (cfg.tip_radius - s_q)[:, None] * n_q
+            touch_ee = np.einsum("ij,fj->fi", r_ee[t].T, np.einsum("ij,fj->fi", r_obj[t], touch_loc) + p_obj[t] - ee_pose[t, :3])
+            force[t], resolved[t] = _blocked_equilibrium(centre_hand, act[t], j_theta[t], n_ee, d, cfg, c_ee[t], plane=touch_ee)
+        rest = np.einsum("ij,fj->fi", r_loc[t], resolved[t]) + np.einsum("ji,j->i", r_obj[t], ee_pose[t, :3] - p_obj[t])
+    active = depth > 0
+    normal = np.einsum("tij,tfj->tfi", r_obj, n_loc)
+    # Surface point nearest the first-touch point q (on the object where the pad meets it).
+    s_q_all = obj.sdf(q_loc.reshape(-1, 3)).reshape(t_n, nf)
+    point = np.einsum("tij,tfj->tfi", r_obj, q_loc - s_q_all[..., None] * n_loc) + p_obj[:, None]
+    point = np.where(active[..., None], point, centre)
     return FingertipContacts(centre=centre, signed_distance=sdf, active=active, point=point, normal=normal,
-                             depth=depth, compliance=cn, force=force)
+                             depth=depth, compliance=cn, force=force, resolved_centre=resolved,
+                             resolved_local=rest)
 
 
 def wrench_margin(points: np.ndarray, normals: np.ndarray, max_normal: np.ndarray, centre: np.ndarray, wrench: np.ndarray,

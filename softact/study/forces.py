@@ -4,10 +4,9 @@ Definitions (world frame, forces on the hand, N):
 
 - **Demo force of robot finger i** at frame ``t``: the sum of the demonstration's contact forces
   at frame ``t`` whose hand vertex belongs to the human finger ``π(i)`` it tracks
-  (``finger_mapping``; the vertex's label from ``vertex_finger``, the contact's vertex from the
-  ``contact_vertex`` extra or else the nearest hand vertex), divided by the number of robot
-  fingers that share ``π(i)``. Contacts on the palm or on human fingers no robot finger tracks
-  are not attributed.
+  (``finger_mapping``), divided by the number of robot fingers that share ``π(i)``
+  (:func:`softact.retarget.finger_forces.demo_finger_forces`, the force Stage 2 feeds forward).
+  Contacts on the palm or on human fingers no robot finger tracks are not attributed.
 - **Model force of robot finger i**: the normal contact force of the quasi-static pad model,
   ``N_i n_i`` (:class:`softact.study.contact.FingertipContacts`), zero without contact.
 - **Frames**: every frame up to the end of the hold phase where either force is non-zero on any
@@ -20,42 +19,11 @@ Definitions (world frame, forces on the hand, N):
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from softact.demo import Demo
 from softact.errors import InputError
+from softact.retarget.finger_forces import contact_fingers, demo_finger_forces
 
-
-def contact_fingers(demo: Demo) -> np.ndarray:
-    """Human finger label (0..4, −1 palm) of every demo contact ``(K,)``.
-
-    Raises:
-        InputError: The demo has no per-vertex finger labels.
-    """
-    if demo.vertex_finger is None:
-        raise InputError("demo: key 'vertex_finger' is needed to attribute contact forces to fingers")
-    labels = np.asarray(demo.vertex_finger, dtype=np.int64)
-    if "contact_vertex" in demo.extras:
-        vid = np.asarray(demo.extras["contact_vertex"], dtype=np.int64)
-        if vid.shape == demo.contact_frame.shape and (vid.size == 0 or (vid.min() >= 0 and vid.max() < labels.size)):
-            return labels[vid]
-    out = np.full(demo.contact_frame.shape, -1, dtype=np.int64)
-    for t in np.unique(demo.contact_frame):
-        sel = demo.contact_frame == t
-        _, vid = cKDTree(demo.hand_vertices[t]).query(demo.contact_point[sel])
-        out[sel] = labels[vid]
-    return out
-
-
-def demo_finger_forces(demo: Demo, mapping: np.ndarray) -> np.ndarray:
-    """Demonstrated contact force attributed to each robot finger, ``(T, N_f, 3)`` N (see module docstring)."""
-    mapping = np.asarray(mapping, dtype=np.int64)
-    fingers = contact_fingers(demo)
-    per_human = np.zeros((demo.num_frames, 5, 3))
-    ok = fingers >= 0
-    np.add.at(per_human, (demo.contact_frame[ok], fingers[ok]), np.asarray(demo.contact_force, dtype=np.float64)[ok])
-    share = np.array([np.count_nonzero(mapping == r) for r in mapping], dtype=np.float64)
-    return per_human[:, mapping] / share[None, :, None]
+__all__ = ["contact_fingers", "demo_finger_forces", "force_error"]
 
 
 def force_error(model: np.ndarray, demo: np.ndarray, end_frame: int) -> dict[str, float]:

@@ -9,10 +9,12 @@ import numpy as np
 from softact.demo import Demo
 from softact.hands.base import SoftHandModel
 from softact.retarget import RetargetConfig, RetargetResult, retarget
+from softact.retarget.pipeline import tracking_hand
 from softact.study.learned import KeypointRegressor
 
 METHODS: dict[str, str] = {
-    "softact": "SoftAct: force-balanced allocation + Stage 2 contact refinement",
+    "softact": "SoftAct: force-balanced allocation + Stage 2 contact refinement (pad centres pulled onto the demo's contacts)",
+    "softact_force": "SoftAct + contact-force feed-forward τ += J_θᵀ F (the demo's squeeze on each finger, scaled into the torque limits)",
     "softact_no_refine": "SoftAct without Stage 2 refinement",
     "softact_uniform": "SoftAct without force-balanced allocation (uniform loads)",
     "kinematic": "kinematic retargeting (fingertip positions, Jacobian tracking)",
@@ -25,6 +27,9 @@ def method_config(name: str, base: RetargetConfig) -> RetargetConfig:
     """The :class:`RetargetConfig` that implements method ``name`` on top of ``base``."""
     if name == "softact":
         return dataclasses.replace(base, method="softact")
+    if name == "softact_force":
+        gain = base.stage2.force_feedforward if base.stage2.force_feedforward > 0 else 1.0
+        return dataclasses.replace(base, method="softact", stage2=dataclasses.replace(base.stage2, force_feedforward=gain))
     if name == "softact_no_refine":
         return dataclasses.replace(base, method="softact", stage2=dataclasses.replace(base.stage2, refine=False))
     if name == "softact_uniform":
@@ -41,16 +46,17 @@ def run_method(
     """Retarget ``demo`` with method ``name``.
 
     ``learned`` takes the kinematic baseline's mapping and references and replaces tracking by
-    the regressor's open-loop actuation (``regressor`` must be fitted on ``hand``).
+    the regressor's open-loop actuation (``regressor`` must be fitted on the point Stage 2 tracks,
+    ``tracking_hand(hand, base.stage2.pad_radius)``).
     """
     result = retarget(demo, hand, method_config(name, base), demo_path=demo_path)
     result.method = name
     if name != "learned":
         return result
     if regressor is None:
-        raise ValueError("run_method('learned'): pass a KeypointRegressor fitted on this hand")
+        raise ValueError("run_method('learned'): pass a KeypointRegressor fitted on this hand's tracked point")
     actuation = regressor.predict(result.fingertip_reference)
-    actual = hand.fingertip_positions(actuation)
+    actual = tracking_hand(hand, base.stage2.pad_radius).fingertip_positions(actuation)
     err = result.fingertip_reference - actual
     result.actuation = actuation
     result.fingertip_actual = actual

@@ -46,6 +46,7 @@ from softact.errors import InputError
 from softact.fileio import write_json_atomic
 from softact.hands.spine import QuasiStaticSpineHand
 from softact.policy.config import AugmentConfig, DiffusionTrainConfig
+from softact.retarget.pipeline import tracking_hand
 from softact.study.compare import CompareConfig, perturbed_hand, replay_metrics
 from softact.study.contact import (
     ContactConfig,
@@ -97,6 +98,9 @@ class PipelineConfig(CompareConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        require(abs(self.contact.tip_radius - self.retarget.stage2.pad_radius) < 1e-12, "contact.tip_radius",
+                f"must equal retarget.stage2.pad_radius = {self.retarget.stage2.pad_radius} m (Stage 2 tracks the pad "
+                f"centre the contact model uses), got {self.contact.tip_radius}")
         require(1 <= self.policy_seeds <= self.seeds, "policy_seeds", f"must be in [1, seeds={self.seeds}], got {self.policy_seeds}")
         require(self.eval_hands >= 1, "eval_hands", f"must be >= 1, got {self.eval_hands}")
         require(self.eval_steps is None or self.eval_steps >= 1, "eval_steps", f"must be >= 1, got {self.eval_steps}")
@@ -116,23 +120,57 @@ class DemoInput:
 
 
 class PlantOfHands:
-    """A :class:`softact.policy.evaluate.HandPlant` whose batch row ``i`` is ``hands[i]`` (quasi-static)."""
+    """A :class:`softact.policy.evaluate.HandPlant` whose batch row ``i`` is ``hands[i]`` (quasi-static).
 
-    def __init__(self, hands: Sequence[QuasiStaticSpineHand]) -> None:
+    The reported "fingertips" are the points Stage 2 tracks (the pad centres,
+    :func:`softact.retarget.pipeline.tracking_hand`). With ``scenes`` (one :class:`TaskScene`, EE pose
+    ``(T, 7)`` and contact config per row) they are contact-resolved: where each pad rests against
+    the task's object at the current frame (``FingertipContacts.resolved_centre``, the contact
+    search starting where the pad rested one frame before); the frame is 0 after :meth:`reset`
+    and advances by one with every :meth:`step` after the first.
+    """
+
+    def __init__(self, hands: Sequence[QuasiStaticSpineHand], *, pad_radius: float = 0.0,
+                 scenes: Sequence[tuple[TaskScene, np.ndarray]] | None = None, contact: ContactConfig | None = None) -> None:
         self.hands = list(hands)
         self.hand = self.hands[0]
         self.lower, self.upper = self.hand.actuation_limits()
+        self._tracked = [tracking_hand(h, pad_radius) for h in self.hands]
+        self._scenes = list(scenes) if scenes is not None else None
+        if self._scenes is not None and len(self._scenes) != len(self.hands):
+            raise InputError(f"plant: {len(self._scenes)} scenes for {len(self.hands)} hands")
+        self._contact = contact or ContactConfig(tip_radius=pad_radius)
+        self._frame = 0
+        self._steps = 0
+        self._previous: list[np.ndarray | None] = [None] * len(self.hands)
 
     def reset(self, actuation: np.ndarray) -> np.ndarray:
         """Start every row at ``actuation (B, N_f, A)``; fingertips ``(B, N_f, 3)``."""
-        return self.step(actuation)
+        self._frame, self._steps = 0, 0
+        return self._tips(actuation)
 
     def step(self, actuation: np.ndarray) -> np.ndarray:
         """Clip and apply one command per row; fingertips ``(B, N_f, 3)``."""
+        if self._steps > 0:
+            self._frame += 1
+        self._steps += 1
+        return self._tips(actuation)
+
+    def _tips(self, actuation: np.ndarray) -> np.ndarray:
         a = np.clip(np.asarray(actuation, dtype=float), self.lower, self.upper)
         if a.shape[0] != len(self.hands):
             raise InputError(f"plant: {a.shape[0]} rows but {len(self.hands)} hands")
-        return np.stack([h.fingertip_positions(a[i]) for i, h in enumerate(self.hands)])
+        if self._scenes is None:
+            return np.stack([h.fingertip_positions(a[i]) for i, h in enumerate(self._tracked)])
+        if self._frame == 0 and self._steps <= 1:
+            self._previous = [None] * len(self.hands)
+        out = []
+        for i, (h, (scene, ee)) in enumerate(zip(self.hands, self._scenes)):
+            t = min(self._frame, scene.num_frames - 1)
+            c = fingertip_contacts(h, a[i][None], ee[t : t + 1], scene.frame(t), self._contact, previous=self._previous[i])
+            self._previous[i] = c.resolved_local
+            out.append(c.resolved_centre[0])
+        return np.stack(out)
 
 
 @contextlib.contextmanager
@@ -208,7 +246,7 @@ class Pipeline:
         """The learned baseline of seed ``seed``, fitted on the nominal hand (cached; deterministic)."""
         if seed not in self._regressors:
             self._regressors[seed] = KeypointRegressor(samples=self.cfg.regressor_samples, max_iter=self.cfg.regressor_iterations,
-                                                       random_state=seed).fit(QuasiStaticSpineHand(self.cfg.retarget.hand))
+                                                       random_state=seed).fit(tracking_hand(QuasiStaticSpineHand(self.cfg.retarget.hand), self.cfg.retarget.stage2.pad_radius))
         return self._regressors[seed]
 
     def _dir(self, kind: str, method: str, seed: int) -> Path:
@@ -218,12 +256,13 @@ class Pipeline:
         return [self._dir("retarget", method, seed) / f"{d.stem}.retarget.npz" for d in self.inputs]
 
     def _grasp(self, hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pose: np.ndarray, d: DemoInput,
-               mapping: np.ndarray) -> dict[str, Any]:
+               mapping: np.ndarray) -> tuple[dict[str, Any], np.ndarray]:
+        """Success, contact and force metrics of one trajectory, and its contact-resolved pad centres (EE frame)."""
         contacts = fingertip_contacts(hand, actuation, ee_pose, d.scene, self.cfg.contact)
         grasp = evaluate_grasp(contacts, d.scene, self.cfg.contact)
         grasp.pop("margins")
         forces = force_error(contacts.force_on_finger, demo_finger_forces(d.demo, mapping), d.scene.end_frame)
-        return {**grasp, **{f"force_{k}": v for k, v in forces.items()}}
+        return {**grasp, **{f"force_{k}": v for k, v in forces.items()}}, contacts.resolved_centre
 
     # -- stages ----------------------------------------------------------------------------
     def stage_retarget(self, method: str, seed: int) -> str:
@@ -259,12 +298,15 @@ class Pipeline:
             rows = []
             for d, f in zip(self.inputs, self._files(method, seed)):
                 res = load_result(f)
-                replayed = hand.fingertip_positions(res.actuation)
+                # Tracking is measured where the pads actually are: blocked by the object (contact-resolved).
+                grasp, replayed = self._grasp(hand, res.actuation, res.ee_pose, d, res.finger_mapping)
+                free = tracking_hand(hand, self.cfg.retarget.stage2.pad_radius).fingertip_positions(res.actuation)
                 row = {"demo": d.stem, "task": d.demo.task, "method": method, "seed": seed,
                        "nominal_rmse": float(np.sqrt(np.mean(res.tracking_rmse**2))), "alignment_scale": res.alignment_scale,
                        "mapping": res.finger_mapping.tolist(),
                        **replay_metrics(replayed, res.fingertip_target, res.fingertip_reference),
-                       **self._grasp(hand, res.actuation, res.ee_pose, d, res.finger_mapping)}
+                       "free_space_rmse": float(np.sqrt(np.mean(np.sum((free - res.fingertip_target) ** 2, axis=-1)))),
+                       **grasp}
                 rows.append(row)
             write_json_atomic(folder / "metrics.json", {"rows": rows, "hand": config_to_dict(hand.config)})
             return {"success": [r["success"] for r in rows]}
@@ -357,14 +399,15 @@ class Pipeline:
             n = len(eps)
             hands = [self.replay_hand(e) for e in range(self.cfg.eval_hands) for _ in range(n)]
             ecfg = EvalConfig(episodes=n * self.cfg.eval_hands, seed=10_000 * (seed + 1), init_noise=self.cfg.eval_init_noise)
-            rollouts, metrics = evaluate(PolicyController(policy), PlantOfHands(hands), eps, policy.obs_layout, ecfg,
-                                         batch_size=len(hands))
+            scenes = [(self.inputs[i % n].scene, eps[i % n].ee_pose) for i in range(len(hands))]
+            plant = PlantOfHands(hands, pad_radius=self.cfg.retarget.stage2.pad_radius, scenes=scenes, contact=self.cfg.contact)
+            rollouts, metrics = evaluate(PolicyController(policy), plant, eps, policy.obs_layout, ecfg, batch_size=len(hands))
             rows = []
             for i, (r, m) in enumerate(zip(rollouts, metrics["per_episode"])):
                 d = self.inputs[i % n]
                 rows.append({"demo": d.stem, "task": d.demo.task, "method": method, "policy_seed": seed, "hand_seed": i // n,
                              "rmse_target": m["rmse_target"], "rmse_reference": m["rmse_reference"],
-                             **self._grasp(hands[i], r.actuation, r.episode.ee_pose, d, r.episode.finger_mapping)})
+                             **self._grasp(hands[i], r.actuation, r.episode.ee_pose, d, r.episode.finger_mapping)[0]})
             write_json_atomic(folder / "metrics.json", {"rows": rows, "sampler": [self.cfg.eval_sampler, self.cfg.eval_steps]})
             return {"success_rate": float(np.mean([r["success"] for r in rows]))}
 

@@ -218,7 +218,8 @@ def write_report(pipe: Pipeline, seconds: float) -> Path:
     facts = {"versions": versions(bool(rows["fem"])), "machine": machine(), "stage_seconds": stage_times(pipe),
              "run_seconds": seconds, "command": pipe.command, "fem": fem_info,
              "rmse_vs_baselines": paper_comparison(tables["replay"], "tracking_rmse") if tables["replay"] else {},
-             "variance_vs_baselines": paper_comparison(tables["replay"], "tracking_var") if tables["replay"] else {}}
+             "variance_vs_baselines": paper_comparison(tables["replay"], "tracking_var") if tables["replay"] else {},
+             "torque_sensitivity": torque_limit_sensitivity(pipe)}
     write_json_atomic(folder / "metrics.json", {"tables": tables, "rows": rows, "facts": facts, "config": config_to_dict(pipe.cfg)})
     targets = [folder] + ([pipe.docs] if pipe.docs is not None else [])
     for target in targets:
@@ -293,6 +294,60 @@ def finger_stiffness(pipe: Pipeline) -> tuple[float, float]:
     return float(min(stiff)), float(max(stiff))
 
 
+TORQUE_SCALES = (1.0, 4.0, 20.0)
+"""Multiples of the hand's torque limit in the report's grip-force sensitivity check."""
+SENSITIVITY_METHODS = ("softact", "softact_force", "kinematic")
+"""Methods of that check (those of the run among them)."""
+
+
+def torque_limit_sensitivity(pipe: Pipeline) -> list[dict[str, Any]]:
+    """Open-loop success on the nominal hand (seed 0) when the torque limit is scaled (a diagnostic, not the study).
+
+    Every demo is retargeted with each method of :data:`SENSITIVITY_METHODS` in the run on the
+    hand of the run's config with ``torque_limit`` × each of :data:`TORQUE_SCALES`, and judged by
+    the same contact model. It shows how much of the missing task success is the hand's actuation
+    limit rather than the contact geometry.
+
+    Returns:
+        Rows ``{scale, torque_limit, method, task, success, hold_fraction, geometric_hold_fraction, normal_force_median}``.
+    """
+    import dataclasses
+
+    from softact.hands.spine import QuasiStaticSpineHand
+    from softact.study.contact import evaluate_grasp, fingertip_contacts
+    from softact.study.methods import run_method
+
+    base = pipe.retarget_config(0)
+    rows = []
+    for scale in TORQUE_SCALES:
+        hand_cfg = dataclasses.replace(base.hand, torque_limit=base.hand.torque_limit * scale)
+        rcfg = dataclasses.replace(base, hand=hand_cfg)
+        hand = QuasiStaticSpineHand(hand_cfg)
+        for m in (m for m in SENSITIVITY_METHODS if m in pipe.cfg.methods):
+            for d in pipe.inputs:
+                res = run_method(m, d.demo, hand, rcfg)
+                g = evaluate_grasp(fingertip_contacts(hand, res.actuation, res.ee_pose, d.scene, pipe.cfg.contact), d.scene, pipe.cfg.contact)
+                rows.append({"scale": scale, "torque_limit": hand_cfg.torque_limit, "method": m, "task": d.demo.task,
+                             "success": bool(g["success"]), "hold_fraction": g["hold_fraction"],
+                             "geometric_hold_fraction": g["geometric_hold_fraction"], "normal_force_median": g["normal_force_median"]})
+    return rows
+
+
+def _table_sensitivity(rows: Sequence[dict[str, Any]]) -> list[str]:
+    lines = ["| torque limit (N·m) | method | " + " | ".join(dict.fromkeys(r["task"] for r in rows)) + " |"]
+    tasks = list(dict.fromkeys(r["task"] for r in rows))
+    lines.append("|---|---|" + "---|" * len(tasks))
+    for scale in dict.fromkeys(r["scale"] for r in rows):
+        for m in dict.fromkeys(r["method"] for r in rows):
+            sel = {r["task"]: r for r in rows if r["scale"] == scale and r["method"] == m}
+            if not sel:
+                continue
+            cells = [f"{'**success**' if sel[t]['success'] else 'fail'}: held {sel[t]['hold_fraction']:.2f}, geometric "
+                     f"{sel[t]['geometric_hold_fraction']:.2f}, {sel[t]['normal_force_median']:.2f} N" for t in tasks]
+            lines.append(f"| {next(iter(sel.values()))['torque_limit']:g} | {m} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def _task_lines(pipe: Pipeline) -> list[str]:
     from softact.study.contact import LOAD_AXIAL_TORQUE, LOAD_CARRIED
 
@@ -345,6 +400,8 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
         geo = np.mean([r["geometric_hold_fraction"] for r in rep])
         scales = [r["alignment_scale"] for r in rep]
         lo, hi = finger_stiffness(pipe)
+        hc = pipe.cfg.retarget.hand
+        lever = (hc.num_capsules - 1) * hc.capsule_length + hc.tip_offset - pipe.cfg.contact.tip_radius
         if n_ok == 0 and p_ok == 0:
             out.append(f"- **Task success.** None of the {len(rep)} open-loop replays and {len(pol)} policy rollouts passes the "
                        "success test, so the paper's claim that policies trained on SoftAct trajectories succeed more often "
@@ -356,13 +413,16 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
             out.append(f"- **Task success.** {n_ok} of {len(rep)} open-loop replays and {p_ok} of {len(pol)} policy rollouts pass "
                        f"the success test ({per}); the paper claims that policies trained on SoftAct trajectories succeed more "
                        "often than on the baselines'. Where trajectories fail, the contact model shows why:")
+        per_m = {m: [r for r in rep if r["method"] == m] for m in pipe.cfg.methods}
+        geo_m = ", ".join(f"{m} {100 * np.mean([r['geometric_hold_fraction'] for r in v]):.0f} %" for m, v in per_m.items() if v)
+        side_m = ", ".join(f"{m} {100 * np.mean([r['one_sided_fraction'] for r in v]):.0f} %" for m, v in per_m.items() if v)
         out.append(f"  - *Contact geometry.* Averaged over all replays, the touching pads could hold the object with unbounded squeeze "
-                   f"on only {100 * geo:.0f} % of the load frames. The retargeter scales the human fingertip paths by the "
-                   f"alignment scale s = {min(scales):.2f}–{max(scales):.2f} about their centroid to fit the smaller robot "
-                   "hand, which can pull the targets into the object; the pads then meet the surface nearest to them instead of "
-                   "enclosing the object as the human fingers do: on "
-                   f"{100 * np.mean([r['one_sided_fraction'] for r in rep]):.0f} % of the load frames with contact, all "
-                   "touching pads' normals lie within 90° of each other (the pads press on one side of the object).")
+                   f"on {100 * geo:.0f} % of the load frames ({geo_m}). The human fingertip paths are scaled by the alignment "
+                   f"scale s = {min(scales):.2f}–{max(scales):.2f} about their centroid to fit the smaller robot hand, which can "
+                   "pull the mapped targets into the object; SoftAct's Stage 2 pulls each pad centre onto the demo's contacts in "
+                   "world coordinates (unscaled: the object is the same size for both hands), the other methods follow the scaled "
+                   "paths. Load frames with contact on which all touching pads' normals lie within 90° of each other (the pads "
+                   f"press on one side of the object): {side_m}.")
         weights = {d.demo.task: d.scene.obj.mass * 9.81 for d in pipe.inputs}
         per_task = {}
         for e in tables["replay"]:
@@ -373,7 +433,29 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                    f"pushed a centimetre past the surface presses with {lo / 100:.2f}–{hi / 100:.2f} N; only pads pressed along "
                    "the finger axis (where the spine is stiff) reach newtons. "
                    f"Largest median summed pad force per task vs the object's weight: {forces}. Holding against gravity with "
-                   f"μ = {pipe.cfg.contact.friction} needs a summed squeeze of at least weight / μ.")
+                   f"μ = {pipe.cfg.contact.friction} needs a summed squeeze of at least weight / μ. A torque-controlled finger "
+                   f"cannot simply push harder: its {hc.torque_limit:g} N·m torque limit bounds the sideways force of a straight "
+                   f"finger to about {hc.torque_limit / lever:.2f} N (limit / {1e3 * lever:.0f} mm from the first joint to the pad "
+                   "centre), less the torque that holds its posture.")
+        sens = facts.get("torque_sensitivity") or []
+        if sens:
+            summary = "; ".join(
+                f"× {sc:g} ({sc * hc.torque_limit:g} N·m): " + ", ".join(
+                    f"{m} {sum(r['success'] for r in sens if r['scale'] == sc and r['method'] == m)}/"
+                    f"{sum(1 for r in sens if r['scale'] == sc and r['method'] == m)}"
+                    for m in dict.fromkeys(r["method"] for r in sens))
+                for sc in dict.fromkeys(r["scale"] for r in sens))
+            out.append(f"  - *Torque limit.* With the torque limit scaled (grip-force check above, successful demos of "
+                       f"{len(pipe.inputs)}): {summary}.")
+        if per_m.get("softact") and per_m.get("softact_force"):
+            a, b = per_m["softact"], per_m["softact_force"]
+            out.append("  - *Force feed-forward* (`softact_force`: τ += J_θᵀ F with the demo's squeeze, scaled into the torque "
+                       f"limits): geometric hold {100 * np.mean([r['geometric_hold_fraction'] for r in b]):.0f} % vs "
+                       f"{100 * np.mean([r['geometric_hold_fraction'] for r in a]):.0f} % without, median summed pad force "
+                       f"{np.mean([r['normal_force_median'] for r in b]):.2f} N vs {np.mean([r['normal_force_median'] for r in a]):.2f} N, "
+                       f"tracking RMSE {1e3 * np.mean([r['tracking_rmse'] for r in b]):.1f} mm vs "
+                       f"{1e3 * np.mean([r['tracking_rmse'] for r in a]):.1f} mm (means over tasks and seeds). In this "
+                       "frictionless quasi-static pad model a pad pushed sideways against a curved surface slides along it.")
     if rows["policy"]:
         losses = []
         for m in pipe.cfg.methods:
@@ -470,13 +552,19 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
         ("The FEM simulator costs 0.1–0.3 s per 1 ms step on this CPU, so success is judged with a quasi-static contact "
         "model of the spine hand (`softact/study/contact.py`) against the task's object, whose pose follows the demo:"),
         "",
-        (f"1. The fingertip is a sphere of radius {1e3 * cc.tip_radius:.0f} mm (the FEM finger's domed tip) on the last capsule. "
-        "It touches the object when the centre that the commanded actuation reaches in free space is closer than the "
-        "radius to the surface; the penetration d, the object normal n and the nearest surface point follow from the "
-        "object's signed distance."),
-        (f"2. The normal force is N = d / (nᵀ C n + 1/k_pad): C = J_θ K⁻¹ J_θᵀ is the finger's Cartesian compliance at the pad "
-        f"from the hand Jacobian and the {cfg.retarget.hand.joint_stiffness} N·m/rad joints, in series with a {cc.pad_stiffness:.0f} N/m "
-        "pad (the soft cap)."),
+        (f"1. The fingertip is a sphere of radius {1e3 * cc.tip_radius:.0f} mm (the FEM finger's domed tip) on the last capsule; "
+        "its centre is the point Stage 2 tracks (the human skeleton fingertip maps to it). It touches the object when the "
+        "centre that the commanded actuation reaches in free space is closer than the radius to the surface; the penetration "
+        "d, the object normal n and the nearest surface point follow from the object's signed distance. A pad cannot pass "
+        "through the object: when that normal has flipped against the previous frame's contact (the free-space centre went "
+        "through the object, as a force feed-forward can drive it through a small one), the contact is the first touch on the "
+        "path from where the pad rested one frame before, with d the depth below the tangent plane there."),
+        (f"2. The normal force N solves the blocked finger's equilibrium against the contact's tangent plane: the object's push "
+        "N n adds J_θᵀ N n to the commanded torques, and the pad centre c(τ + J_θᵀ N n) must end N / k_pad below the touching "
+        "position (bisection on N; for small depths N = d / (nᵀ C n + 1/k_pad), with C = J_θ K⁻¹ J_θᵀ the finger's Cartesian "
+        f"compliance at the pad from the hand Jacobian and the {cfg.retarget.hand.joint_stiffness} N·m/rad joints, in series with a "
+        f"{cc.pad_stiffness:.0f} N/m pad, the soft cap). The pad then rests at c(τ + J_θᵀ N n): the **contact-resolved fingertip** "
+        "at which tracking is measured."),
         (f"3. A frame **holds** when forces inside friction cones (μ = {cc.friction}, {cc.pyramid_edges}-edge inscribed pyramids) "
         "with normal parts 0 … N_i can balance the required wrench: an LP maximising the wrench scale s (held: s ≥ 1). "
         "While the object is carried the wrench is gravity plus inertia (m(a − g), I α + ω × I ω, from the demo's object "
@@ -491,7 +579,9 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
         ("Tests with known answers (`tests/study/test_contact.py`): an antipodal pinch holds with the analytic margin, one "
         "pad or zero friction or pads all on top do not, the compliance equals an energy minimisation of the spine, a "
         "finger pressed along its axis gives depth × pad stiffness, the required wrench equals the demo's net contact force, "
-        "and the drop model fails a 5-frame slip mid-lift but tolerates a 2-frame one."),
+        "and the drop model fails a 5-frame slip mid-lift but tolerates a 2-frame one; `tests/study/test_contact_resolution.py`: "
+        "a touching pad commanded τ + J_θᵀ F presses with F·nᵀCn / (nᵀCn + 1/k_pad), a pad driven through a small sphere stays "
+        "on its near side, and the policy plant reports the same contact-resolved fingertips as the trajectory evaluation."),
         "",
     ]
     lines += _task_lines(pipe)
@@ -508,10 +598,13 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
         "attributed); RMS of the vector difference over fingers and the frames up to the end of the hold phase where either "
         "force is non-zero, in N; *relative* divides by the RMS demo force (1 = no better than touching nothing)."),
         "",
-        ("**Tracking metrics** (as in `softact compare-retarget`): tracking RMSE = RMS distance of the replayed fingertip to "
-        "the method's own target (SoftAct: the contact-refined target; the others: the mapped human fingertip); tracking "
-        "variance = variance over frames of the per-frame mean fingertip error; deviation from demo path = RMS distance to "
-        "the mapped human fingertip. Mean ± std over seeds (replay) or over rollouts (policy)."),
+        ("**Tracking metrics** (as in `softact compare-retarget`): tracking RMSE = RMS distance of the replayed, "
+        "contact-resolved pad centre (where the pad rests against the object; in free space where it touches nothing) to the "
+        "method's own target (SoftAct: the mapped human fingertip pulled onto the demo's contacts, each offset by the pad "
+        "radius along the object normal; the others: the mapped human fingertip); tracking variance = variance over frames "
+        "of the per-frame mean fingertip error; deviation from demo path = RMS distance to the mapped human fingertip. Policy "
+        "rollouts observe and are scored on the same contact-resolved pad centres. Mean ± std over seeds (replay) or over "
+        "rollouts (policy)."),
         "",
         "## Results",
         "",
@@ -536,6 +629,13 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
             lines += ["", f"![FEM tracking RMSE](figures/{FIGURES[3]})"]
     else:
         lines.append("Not run here (`--replay fem`, see below).")
+    if facts.get("torque_sensitivity"):
+        hc = cfg.retarget.hand
+        lines += ["", "### Grip-force check: the hand's torque limit", "",
+                  (f"Not part of the study: every demo retargeted once (seed 0) on the nominal hand with its torque limit "
+                   f"({hc.torque_limit:g} N·m per bending axis) scaled by {', '.join(f'{x:g}' for x in TORQUE_SCALES)}, open-loop, "
+                   "judged by the same contact model (per task: success, frames held, geometric hold, median summed pad force)."), ""]
+        lines += _table_sensitivity(facts["torque_sensitivity"])
     lines += ["", "## Where our numbers differ from the paper", ""]
     lines += _paper_bullets(tables, facts, rows, pipe)
     lines.append("")

@@ -12,6 +12,7 @@ from softact.cli import main
 from softact.demo import save_demo
 from softact.hands import QuasiStaticSpineHand
 from softact.retarget import RetargetConfig
+from softact.retarget.pipeline import tracking_hand
 from softact.study.compare import CompareConfig, perturbed_hand, replay_metrics
 from softact.study.learned import KeypointRegressor
 from softact.study.methods import METHODS, method_config, run_method
@@ -40,19 +41,21 @@ def test_method_configs() -> None:
     base = RetargetConfig()
     assert method_config("softact_no_refine", base).stage2.refine is False
     assert method_config("softact_uniform", base).stage1.allocation == "uniform"
+    assert method_config("softact_force", base).stage2.force_feedforward == 1.0
+    assert method_config("softact", base).stage2.force_feedforward == 0.0
     assert method_config("kinematic", base).method == "kinematic"
     with pytest.raises(ValueError, match="method"):
         method_config("nope", base)
 
 
 def test_replay_on_unperturbed_hand_reproduces_retarget() -> None:
-    """With zero perturbation the replay equals the retargeter's own achieved fingertips."""
+    """With zero perturbation the replay of the tracked point (pad centre) equals the retargeter's achieved one."""
     demo = tiny_demo()
     hand = QuasiStaticSpineHand()
     res = run_method("softact", demo, hand, RetargetConfig())
     cfg = CompareConfig(stiffness_scale=0.0, length_scale=0.0, radius_scale=0.0)
     same = QuasiStaticSpineHand(perturbed_hand(RetargetConfig().hand, cfg, np.random.default_rng(0)))
-    replayed = same.fingertip_positions(res.actuation)
+    replayed = tracking_hand(same, RetargetConfig().stage2.pad_radius).fingertip_positions(res.actuation)
     np.testing.assert_allclose(replayed, res.fingertip_actual, atol=1e-12)
     m = replay_metrics(replayed, res.fingertip_target, res.fingertip_reference)
     assert m["tracking_rmse"] == pytest.approx(float(np.sqrt(np.mean(res.tracking_rmse**2))), rel=1e-9)

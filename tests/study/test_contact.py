@@ -119,7 +119,8 @@ def _contacts(rel: np.ndarray, centre: np.ndarray, forces: np.ndarray) -> Finger
     normal = np.broadcast_to(rel / np.linalg.norm(rel, axis=-1, keepdims=True), (t, nf, 3)).copy()
     points = centre[:, None] + rel[None]
     return FingertipContacts(centre=points, signed_distance=np.zeros((t, nf)), active=forces > 0, point=points, normal=normal,
-                             depth=forces / 500.0, compliance=np.full((t, nf), 1 / 500.0), force=forces)
+                             depth=forces / 500.0, compliance=np.full((t, nf), 1 / 500.0), force=forces,
+                             resolved_centre=np.zeros((t, nf, 3)), resolved_local=np.zeros((nf, 3)))
 
 
 def test_drop_model_and_pose_tolerance() -> None:
