@@ -26,9 +26,14 @@ def register(subparsers: Any) -> None:
     t.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     t.set_defaults(func=_train)
 
+    b = sub.add_parser("bc", help="behaviour-clone the scripted controller into the PPO actor (warm start)")
+    add_config(b)
+    b.add_argument("--run-dir", required=True, help="output folder in the train format (fine-tune with: train --run-dir RUN_DIR --resume)")
+    b.set_defaults(func=_bc)
+
     e = sub.add_parser("eval", help="evaluate a trained policy (or the hold policy) on a shape")
     add_config(e)
-    e.add_argument("--run-dir", default=None, help="training folder holding checkpoint.pt (omit for the hold policy)")
+    e.add_argument("--run-dir", default=None, help="training folder holding checkpoint.pt, or 'scripted' (omit for the hold policy)")
     e.add_argument("--shape", default="circle", help="circle, line, heart, figure_eight or spiral")
     e.add_argument("--trials", type=int, default=5, help="parallel trials")
     e.add_argument("--seed", type=int, default=0, help="environment seed")
@@ -38,7 +43,7 @@ def register(subparsers: Any) -> None:
     a = sub.add_parser("ablation", help="Raw SP vs Compliant SP vs full method (appendix D)")
     add_config(a)
     a.add_argument("--out", required=True, help="output folder for ablation.json and PNG plots")
-    a.add_argument("--policy", default=None, help="training folder whose policy drives the full method")
+    a.add_argument("--policy", default=None, help="training folder (or 'scripted') whose policy drives the full method")
     a.add_argument("--policy-compliant", default=None, help="training folder for Compliant SP (default: hold policy)")
     a.add_argument("--policy-raw", default=None, help="training folder for Raw SP (default: hold policy)")
     a.add_argument("--all-shapes", action="store_true", help="also lines, a heart, a figure-eight and a spiral")
@@ -88,11 +93,21 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bc(args: argparse.Namespace) -> int:
+    from softact.rigid.writing.training import bc_writing
+
+    res = bc_writing(_run_config(args), args.run_dir)
+    last = res.rounds[-1]
+    print(f"cloned the scripted controller from {res.transitions} transitions; last-round MSE {last['round_data_mse']:.4f} "
+          f"(action variance {last['action_var']:.4f}); outputs in {args.run_dir}")
+    return 0
+
+
 def _eval(args: argparse.Namespace) -> int:
-    from softact.rigid.writing.training import load_writing_agent, rollout
+    from softact.rigid.writing.training import load_policy, rollout
 
     cfg = _run_config(args)
-    agent = load_writing_agent(args.run_dir, cfg) if args.run_dir else None
+    agent = load_policy(args.run_dir, cfg)
     r = rollout(cfg.env, agent, shape=args.shape, trials=args.trials, seed=args.seed)
     m = r.metrics()
     if args.json:
@@ -106,14 +121,10 @@ def _eval(args: argparse.Namespace) -> int:
 def _ablation(args: argparse.Namespace) -> int:
     from softact.rigid.writing.ablation import run_ablation
     from softact.rigid.writing.trajectories import SHAPES
-    from softact.rigid.writing.training import load_writing_agent
+    from softact.rigid.writing.training import load_policy
 
     cfg = _run_config(args)
-    policies = {
-        "full": load_writing_agent(args.policy, cfg) if args.policy else None,
-        "compliant_sp": load_writing_agent(args.policy_compliant, cfg) if args.policy_compliant else None,
-        "raw_sp": load_writing_agent(args.policy_raw, cfg) if args.policy_raw else None,
-    }
+    policies = {"full": load_policy(args.policy, cfg), "compliant_sp": load_policy(args.policy_compliant, cfg), "raw_sp": load_policy(args.policy_raw, cfg)}
     shapes = SHAPES if args.all_shapes else ("circle",)
     doc = run_ablation(cfg.env, policies, args.out, shapes=shapes, trials=args.trials, steps=args.steps, seed=args.seed)
     summary = {s: {v: doc["results"][s][v]["summary"] for v in doc["results"][s]} for s in doc["results"]}

@@ -17,8 +17,8 @@ import numpy as np
 
 from softact.fileio import atomic_path, write_json_atomic
 from softact.rigid.writing.env import WritingEnvConfig
-from softact.rigid.writing.ppo import Agent
-from softact.rigid.writing.training import Rollout, rollout
+from softact.rigid.writing.scripted import ScriptedController
+from softact.rigid.writing.training import Policy, Rollout, rollout
 
 log = logging.getLogger(__name__)
 
@@ -27,7 +27,7 @@ VARIANTS = (("raw_sp", "Raw SP"), ("compliant_sp", "Compliant SP"), ("full", "Fu
 
 def run_ablation(
     env_cfg: WritingEnvConfig,
-    policies: dict[str, Agent | None],
+    policies: dict[str, Policy],
     out_dir: str | os.PathLike[str],
     *,
     shapes: tuple[str, ...] = ("circle",),
@@ -39,7 +39,8 @@ def run_ablation(
 
     Args:
         env_cfg: Task (its ``variant`` is overridden per variant; ``episode_steps`` = ``steps``).
-        policies: Variant name → policy, None for the hold policy (zero finger action).
+        policies: Variant name → policy (PPO agent or :class:`ScriptedController`), None for the
+            hold policy (zero finger action).
         out_dir: Output folder. shapes: Shapes to draw. trials: Trials per variant.
         steps: Policy steps per trial. seed: Environment seed (same for every variant).
 
@@ -55,7 +56,8 @@ def run_ablation(
         for name, _label in VARIANTS:
             cfg = dataclasses.replace(env_cfg, variant=name, episode_steps=steps)
             agent = policies.get(name)
-            doc["policies"][name] = "hold (zero finger action)" if agent is None else "trained PPO policy"
+            doc["policies"][name] = ("hold (zero finger action)" if agent is None else
+                                     "scripted controller" if isinstance(agent, ScriptedController) else "trained PPO policy")
             r = rollout(cfg, agent, shape=shape, trials=trials, seed=seed)
             runs[name] = r
             doc["results"][shape][name] = r.metrics()

@@ -13,19 +13,29 @@ import numpy as np
 
 from softact.config import config_to_dict, require
 from softact.rigid.writing.env import ACT_DIM, OBS_DIM, WritingEnvConfig, WritingVecEnv
+from softact.rigid.writing.bc import BCConfig
 from softact.rigid.writing.ppo import Agent, PPOConfig, TrainResult, load_agent, train
+from softact.rigid.writing.scripted import ScriptedConfig, ScriptedController
+
+Policy = Agent | ScriptedController | None
+"""A finger policy: a PPO agent (its mean when deterministic), the scripted controller, or None (hold)."""
 
 log = logging.getLogger(__name__)
 
 
 @dataclass(kw_only=True, frozen=True)
 class WritingRunConfig:
-    """A training run: the task and the PPO settings (``env.num_envs`` must equal ``ppo.num_envs``)."""
+    """A training run: the task, the PPO settings (``env.num_envs`` must equal ``ppo.num_envs``),
+    the scripted reference controller and its behaviour-cloning warm start."""
 
     env: WritingEnvConfig = field(default_factory=WritingEnvConfig)
     """Task definition."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO hyper-parameters."""
+    scripted: ScriptedConfig = field(default_factory=ScriptedConfig)
+    """The scripted controller (``control_dt``, ``hand`` and ``pad_radius`` are taken from ``env``)."""
+    bc: BCConfig = field(default_factory=BCConfig)
+    """Behaviour cloning of the scripted controller (``softact writing bc``)."""
 
     def __post_init__(self) -> None:
         require(self.env.num_envs == self.ppo.num_envs, "ppo.num_envs", f"must equal env.num_envs ({self.env.num_envs}), got {self.ppo.num_envs}")
@@ -35,6 +45,28 @@ def train_writing(cfg: WritingRunConfig, run_dir: str | os.PathLike[str], *, res
     """Train the finger policy on the writing environment; outputs go to ``run_dir`` (see :func:`ppo.train`)."""
     env = WritingVecEnv(cfg.env)
     return train(env, OBS_DIM, ACT_DIM, cfg.ppo, run_dir, resume=resume, progress=progress, extra_config={"env": config_to_dict(cfg.env)})
+
+
+def scripted_controller(cfg: WritingRunConfig) -> ScriptedController:
+    """The scripted controller of ``cfg`` with the task's step, hand and pad radius."""
+    sc = dataclasses.replace(cfg.scripted, control_dt=cfg.env.control_dt, hand=cfg.env.hand, pad_radius=cfg.env.tactile.pad_radius)
+    return ScriptedController(sc)
+
+
+def load_policy(spec: str | None, cfg: WritingRunConfig) -> Policy:
+    """A policy from a command-line spec: None (hold), ``"scripted"``, or a run dir holding ``checkpoint.pt``."""
+    if spec is None:
+        return None
+    if spec == "scripted":
+        return scripted_controller(cfg)
+    return load_writing_agent(spec, cfg)
+
+
+def bc_writing(cfg: WritingRunConfig, run_dir: str | os.PathLike[str]) -> Any:
+    """Behaviour-clone the scripted controller into a PPO agent written to ``run_dir`` (see :func:`bc.clone_scripted`)."""
+    from softact.rigid.writing.bc import clone_scripted
+
+    return clone_scripted(cfg.env, cfg.ppo, cfg.bc, cfg.scripted, run_dir)
 
 
 def load_writing_agent(run_dir: str | os.PathLike[str], cfg: WritingRunConfig) -> Agent:
@@ -92,13 +124,14 @@ def _nanmean(values: list[float]) -> float:
 
 
 def rollout(
-    env_cfg: WritingEnvConfig, agent: Agent | None, *, shape: str | None, trials: int, seed: int, deterministic: bool = True, steps: int | None = None
+    env_cfg: WritingEnvConfig, agent: Policy, *, shape: str | None, trials: int, seed: int, deterministic: bool = True, steps: int | None = None
 ) -> Rollout:
     """Run ``trials`` episodes in parallel (one scene each) and record truth and estimates.
 
     Args:
         env_cfg: Task; ``num_envs`` is replaced by ``trials``.
-        agent: Policy, or None for the hold policy (zero action: the fingers keep their grasp).
+        agent: PPO agent, :class:`ScriptedController`, or None for the hold policy (zero action:
+            the fingers keep their grasp).
         shape: Target shape for every trial, or None to draw from ``env_cfg.shapes``.
         trials: Parallel trials. seed: Environment seed.
         deterministic: Use the policy mean.
@@ -115,6 +148,8 @@ def rollout(
     for _ in range(T):
         if agent is None:
             act = np.zeros((trials, ACT_DIM))
+        elif isinstance(agent, ScriptedController):
+            act = agent.action(obs)
         else:
             with torch.no_grad():
                 o = torch.as_tensor(obs, device=next(agent.parameters()).device)

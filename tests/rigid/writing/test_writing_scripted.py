@@ -1,0 +1,120 @@
+"""Tests of the scripted reference controller and its behaviour-cloning warm start."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from softact.cli import main
+from softact.rigid.writing.bc import BCConfig, clone_scripted
+from softact.rigid.writing.env import OBS_DIM, WritingEnvConfig
+from softact.rigid.writing.hand import HandConfig, finger_axes, forward_kinematics, grasp_angles
+from softact.rigid.writing.ppo import PPOConfig
+from softact.rigid.writing.scripted import ScriptedConfig, ScriptedController, contact_jacobian
+from softact.rigid.writing.sim import SimConfig
+from softact.rigid.writing.training import WritingRunConfig, load_writing_agent, rollout
+
+PAD_R = 0.010
+
+
+def _grasp_q(n: int = 1) -> np.ndarray:
+    hand = HandConfig()
+    q = grasp_angles(hand, hand.base_radius - 0.0025 - 0.0003, 0.1, PAD_R)
+    return np.tile(q, (n, 3, 1))
+
+
+def _contact_points(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+    """Pad material points at ``q`` that touch a vertical pen at ``q_ref`` (normal ``−u``), by forward kinematics alone."""
+    u, _ = finger_axes()
+    hand = HandConfig()
+    ref = forward_kinematics(hand, np.zeros((q.shape[0], 3)), q_ref, PAD_R)
+    local = np.einsum("efji,fj->efi", ref.pad_rot, -u)  # the point's direction in the pad frame
+    pose = forward_kinematics(hand, np.zeros((q.shape[0], 3)), q, PAD_R)
+    return pose.pad_centre + PAD_R * np.einsum("efij,efj->efi", pose.pad_rot, local)
+
+
+def test_contact_jacobian_matches_finite_differences() -> None:
+    """The radial and vertical rows of the contact Jacobian equal central differences of the pad material point's forward kinematics."""
+    q = _grasp_q() + np.random.default_rng(0).normal(0, 0.05, (1, 3, 2))
+    _, J = contact_jacobian(HandConfig(), q, PAD_R)
+    u, _ = finger_axes()
+    h = 1e-6
+    for k in range(2):
+        dq = np.zeros_like(q)
+        dq[..., k] = h
+        dp = (_contact_points(q + dq, q) - _contact_points(q - dq, q)) / (2 * h)
+        np.testing.assert_allclose(J[0, :, 0, k], (dp[0] * u).sum(-1), rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(J[0, :, 1, k], dp[0, :, 2], rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("mode", ["translate", "tilt"])
+def test_joint_increment_moves_contact_points_as_requested(mode: str) -> None:
+    """On a static grasp the commanded joint step moves each contact point by the requested radial/vertical amount to first order."""
+    if mode == "translate":
+        cfg = ScriptedConfig(translation_gain=1.0, tilt_gain=0.0, vertical_weight=1.0, regularisation=1e-12)
+    else:
+        cfg = ScriptedConfig(translation_gain=0.0, tilt_gain=0.056, vertical_weight=1.0, regularisation=1e-12)
+    ctl = ScriptedController(cfg)
+    q = _grasp_q()
+    d = np.array([[2e-6, -1e-6]])  # small: first order
+    dq = ctl.joint_increment(q, d)
+    dp = _contact_points(q + dq, q) - _contact_points(q, q)
+    u, _ = finger_axes()
+    du = (d @ u[:, :2].T)[0]
+    np.testing.assert_allclose((dp[0] * u).sum(-1), cfg.translation_gain * du, atol=2e-9)
+    np.testing.assert_allclose(dp[0, :, 2], cfg.tilt_gain * du, atol=2e-9)
+    # The tilt pattern's vertical motions cancel over the three pads: the pen's height is kept.
+    assert abs(dp[0, :, 2].sum()) < 5e-9  # second-order residue; the requested motions are ~1e-7 m
+
+
+def test_action_is_bounded_and_keeps_its_direction() -> None:
+    """A large error saturates the largest action component at 1 without changing the direction of the joint step."""
+    ctl = ScriptedController(ScriptedConfig(max_step=1.0))
+    obs = np.zeros((2, OBS_DIM), np.float32)
+    lo, hi = HandConfig().lower, HandConfig().upper
+    obs[:, :6] = ((_grasp_q(2) - lo) / (hi - lo)).reshape(2, 6)
+    obs[0, 6:8] = [0.05, 0.0]  # 0.5 mm, cm units
+    obs[1, 6:8] = [5.0, 0.0]  # 50 mm
+    a = ctl.action(obs)
+    assert np.abs(a[1]).max() == pytest.approx(1.0) and np.abs(a[0]).max() < 1.0
+    np.testing.assert_allclose(a[1] / np.linalg.norm(a[1]), a[0] / np.linalg.norm(a[0]), atol=1e-9)
+
+
+def test_scripted_controller_tracks_better_than_holding() -> None:
+    """On a seeded short circle rollout the scripted controller's tip ends closer to the target than the hold policy's."""
+    cfg = WritingEnvConfig(num_envs=3, episode_steps=140)
+    ctl = ScriptedController(ScriptedConfig())
+    r_s = rollout(cfg, ctl, shape="circle", trials=3, seed=0, steps=50)
+    r_h = rollout(cfg, None, shape="circle", trials=3, seed=0, steps=50)
+    e_s = r_s.metrics()["summary"]["rms_tracking_error_mm"]
+    e_h = r_h.metrics()["summary"]["rms_tracking_error_mm"]
+    assert np.isfinite(e_s) and e_s < 0.8 * e_h
+
+
+def test_bc_clones_the_scripted_actions_and_writes_a_loadable_run(tmp_path: Path) -> None:
+    """A tiny behaviour-cloning run fits the scripted actions far below their variance and writes a run dir eval can load."""
+    env = WritingEnvConfig(num_envs=2, episode_steps=20, sim=SimConfig(settle_time=0.02))
+    ppo = PPOConfig(num_envs=2, num_steps=8, num_minibatches=2, hidden=32)
+    bc = BCConfig(steps_per_round=60, dagger_rounds=1, epochs=150, batch_size=32, learning_rate=3e-3)
+    res = clone_scripted(env, ppo, bc, ScriptedConfig(), tmp_path / "bc")
+    last = res.rounds[-1]
+    assert res.transitions == 120 and last["train_mse"] < 0.2 * last["action_var"]
+    doc = json.loads((tmp_path / "bc" / "bc.json").read_text())
+    assert len(doc["rounds"]) == 2
+    agent = load_writing_agent(tmp_path / "bc", WritingRunConfig(env=env, ppo=ppo))
+    assert agent.log_std is not None and torch.allclose(agent.log_std, torch.full((6,), bc.log_std))
+    r = rollout(env, agent, shape="circle", trials=2, seed=0, steps=3)
+    assert np.isfinite(r.metrics()["summary"]["rms_tracking_error_mm"])
+
+
+def test_cli_eval_accepts_the_scripted_policy(capsys: pytest.CaptureFixture[str]) -> None:
+    """`softact writing eval --run-dir scripted --json` rolls out the scripted controller and prints the metrics."""
+    rc = main(["writing", "eval", "--run-dir", "scripted", "--trials", "1", "--json",
+               "--set", "env.num_envs=1", "ppo.num_envs=1", "ppo.num_minibatches=1", "env.episode_steps=4", "env.sim.settle_time=0.02"])
+    assert rc == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["summary"]["steps_alive"] == 4
