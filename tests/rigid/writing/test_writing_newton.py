@@ -48,7 +48,7 @@ def test_newton_frictionless_pads_drop_the_pen() -> None:
 
 
 def test_newton_tip_contacts_the_plane_and_balances() -> None:
-    """Lowering the wrist puts the pen tip on the paper: tip at the plane height, tip force + pad forces = weight, pen still held."""
+    """Lowering the wrist puts the pen tip on the paper: tip sunk by force / paper stiffness, tip force + pad forces = weight, pen held."""
     sim = _sim(1, 4, **IN_AIR)
     v = np.array([[0.0, 0.0, -0.01]])
     sim.set_wrist_velocity(v)
@@ -62,7 +62,10 @@ def test_newton_tip_contacts_the_plane_and_balances() -> None:
     sim.advance(0.3)
     g = sim.ground_truth()
     assert g.tip_force[0] > 0.2
-    assert abs(g.tip[0, 2] - sim.cfg.plane_height) < 1e-3
+    # The paper is a soft contact of about 3.1 kN/m (tip_solref 20 ms): the tip sinks by force / stiffness.
+    depth = sim.cfg.plane_height - g.tip[0, 2]
+    assert depth > 0
+    np.testing.assert_allclose(depth, g.tip_force[0] / 3100.0, rtol=0.25)
     assert np.all(g.finger_normal[0] > 0.3)
     np.testing.assert_allclose(g.finger_force[0, :, 2].sum() + g.tip_force[0], sim.params.mass[0] * GRAVITY, rtol=0.03)
 
