@@ -78,20 +78,21 @@ def _plot(runs: dict[str, Rollout], shape: str, out: Path, dt: float, f_th: floa
     for ax, (name, label) in zip(axes, VARIANTS):
         r = runs[name]
         origin = r.target[0, :, :]
-        tgt = (r.target[:, 0] - origin[0]) * 1000
-        ax.plot(tgt[:, 0], tgt[:, 1], "k--", lw=1, label="target")
         for e in range(r.tip.shape[1]):
+            colour = f"C{e % 10}"
+            tgt = (r.target[:, e] - origin[e]) * 1000  # each trial has its own size
+            ax.plot(tgt[:, 0], tgt[:, 1], "--", color=colour, lw=0.8, alpha=0.7, label="targets" if e == 0 else None)
             drawn = (r.tip_force[:, e] > 0.05) & r.alive[:, e]
             xy = (r.tip[:, e, :2] - origin[e]) * 1000
             pts = np.where(drawn[:, None], xy, np.nan)
-            ax.plot(pts[:, 0], pts[:, 1], lw=1.5)
+            ax.plot(pts[:, 0], pts[:, 1], color=colour, lw=1.5)
         ax.set_title(label)
         ax.set_aspect("equal")
         ax.set_xlabel("x (mm)")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("y (mm)")
     axes[0].legend(loc="best", fontsize=8)
-    fig.suptitle(f"{shape}: pen-tip trace while in contact (> 0.05 N)")
+    fig.suptitle(f"{shape}: pen-tip trace while in contact (> 0.05 N, solid) and each trial's target (dashed)")
     fig.tight_layout()
     with atomic_path(out / f"trajectories_{shape}.png") as tmp:
         fig.savefig(tmp, format="png", dpi=110)

@@ -42,12 +42,19 @@ class BCConfig:
     """Environment transitions collected per round (over ``env.num_envs`` scenes)."""
     dagger_rounds: int = 1
     """Rounds after the first that roll out the cloned policy and label with the scripted action."""
-    epochs: int = 60
+    epochs: int = 40
     """Passes over the aggregated data set per round."""
     batch_size: int = 256
     """Minibatch size."""
     learning_rate: float = 1e-3
     """Adam learning rate of the fit."""
+    augment: int = 4
+    """Extra copies of every collected observation with the target-error slots (``x_tg − x̂_ext``)
+    replaced by ``s·e + n`` (``s ~ U(−1.5, 1.5)``, ``n ~ N(0, augment_noise²)``), labelled by the
+    scripted controller. The actions integrate into the joint targets, so a small bias of the clone
+    at zero error drifts the grasp; these copies pin the map down around zero error."""
+    augment_noise: float = 0.05
+    """Standard deviation of the added error, cm (observation units)."""
     log_std: float = -1.5
     """Log standard deviation written into the actor (the exploration PPO fine-tuning starts from)."""
     seed: int = 0
@@ -57,6 +64,7 @@ class BCConfig:
         for n in ("steps_per_round", "epochs", "batch_size"):
             require(getattr(self, n) >= 1, n, f"must be >= 1, got {getattr(self, n)}")
         require(self.dagger_rounds >= 0, "dagger_rounds", f"must be >= 0, got {self.dagger_rounds}")
+        require(self.augment >= 0 and self.augment_noise >= 0, "augment", f"augment and augment_noise must be >= 0, got {self.augment}, {self.augment_noise}")
         require(self.learning_rate > 0, "learning_rate", f"must be > 0, got {self.learning_rate}")
 
 
@@ -97,10 +105,21 @@ def collect(env: WritingVecEnv, expert: ScriptedController, steps: int, policy: 
     return np.concatenate(O).astype(np.float32), np.clip(np.concatenate(A), -1, 1).astype(np.float32)
 
 
+def augment_errors(obs: np.ndarray, expert: ScriptedController, copies: int, noise: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``copies`` relabelled copies of ``obs (N, 29)`` with rescaled, perturbed target errors (see :attr:`BCConfig.augment`)."""
+    if copies == 0:
+        return np.zeros((0, obs.shape[1]), np.float32), np.zeros((0, 6), np.float32)
+    o = np.repeat(obs, copies, axis=0).astype(np.float64)
+    scale = rng.uniform(-1.5, 1.5, (o.shape[0], 1))
+    o[:, 6:8] = scale * o[:, 6:8] + noise * rng.standard_normal((o.shape[0], 2))
+    return o.astype(np.float32), np.clip(expert.action(o), -1, 1).astype(np.float32)
+
+
 def fit_actor(agent: Agent, obs: np.ndarray, act: np.ndarray, cfg: BCConfig, gen: torch.Generator) -> float:
     """Fit the actor mean to ``act`` by MSE; returns the last epoch's mean loss."""
     params = list(agent.pi_trunk.parameters()) + list(agent.pi_head.parameters())
     opt = torch.optim.Adam(params, lr=cfg.learning_rate)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
     X, Y = torch.as_tensor(obs), torch.as_tensor(act)
     n = X.shape[0]
     loss_mean = float("nan")
@@ -114,6 +133,7 @@ def fit_actor(agent: Agent, obs: np.ndarray, act: np.ndarray, cfg: BCConfig, gen
             loss.backward()
             opt.step()
             tot += float(loss.item()) * idx.numel()
+        sched.step()
         loss_mean = tot / n
     return loss_mean
 
@@ -130,6 +150,7 @@ def clone_scripted(env_cfg: WritingEnvConfig, ppo: PPOConfig, bc: BCConfig, scri
     """
     torch.manual_seed(bc.seed)
     gen = torch.Generator().manual_seed(bc.seed)
+    rng = np.random.default_rng(bc.seed)
     expert = ScriptedController(dataclasses.replace(scripted, control_dt=env_cfg.control_dt, hand=env_cfg.hand, pad_radius=env_cfg.tactile.pad_radius))
     agent = Agent(OBS_DIM, ACT_DIM, hidden=ppo.hidden, shared_trunk=ppo.shared_trunk, init_log_std=bc.log_std)
     env = WritingVecEnv(env_cfg)
@@ -138,18 +159,20 @@ def clone_scripted(env_cfg: WritingEnvConfig, ppo: PPOConfig, bc: BCConfig, scri
     rounds: list[dict[str, float]] = []
     for r in range(bc.dagger_rounds + 1):
         o, a = collect(env, expert, bc.steps_per_round, policy=None if r == 0 else agent, seed=bc.seed + r)
-        O.append(o)
-        A.append(a)
+        oa, aa = augment_errors(o, expert, bc.augment, bc.augment_noise, rng)
+        O += [o, oa]
+        A += [a, aa]
         loss = fit_actor(agent, np.concatenate(O), np.concatenate(A), bc, gen)
         with torch.no_grad():
             held = float(nn.functional.mse_loss(agent.deterministic(torch.as_tensor(o)), torch.as_tensor(a)).item())
-        rounds.append({"round": float(r), "transitions": float(sum(x.shape[0] for x in O)), "train_mse": loss, "round_data_mse": held,
+        rounds.append({"round": float(r), "samples": float(sum(x.shape[0] for x in O)), "train_mse": loss, "round_data_mse": held,
                        "action_var": float(np.concatenate(A).var(axis=0).mean())})
-        log.info("bc round %d: %d transitions, train MSE %.4f", r, rounds[-1]["transitions"], loss)
+        rounds[-1]["transitions"] = float((r + 1) * o.shape[0])
+        log.info("bc round %d: %d samples, train MSE %.4f", r, rounds[-1]["samples"], loss)
     with torch.no_grad():
         assert agent.log_std is not None
         agent.log_std.fill_(bc.log_std)
-    n = int(sum(x.shape[0] for x in O))
+    n = int(rounds[-1]["transitions"])
     if run_dir is not None:
         out = Path(run_dir)
         out.mkdir(parents=True, exist_ok=True)
