@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from softact.rigid.writing.hand import HandConfig, finger_axes, forward_kinemati
 from softact.rigid.writing.ppo import PPOConfig
 from softact.rigid.writing.scripted import ScriptedConfig, ScriptedController, contact_jacobian
 from softact.rigid.writing.sim import SimConfig
-from softact.rigid.writing.training import WritingRunConfig, load_writing_agent, rollout
+from softact.rigid.writing.training import WritingRunConfig, load_writing_agent, rollout, train_writing
 
 PAD_R = 0.010
 
@@ -109,6 +110,9 @@ def test_bc_clones_the_scripted_actions_and_writes_a_loadable_run(tmp_path: Path
     assert agent.log_std is not None and torch.allclose(agent.log_std, torch.full((6,), bc.log_std))
     r = rollout(env, agent, shape="circle", trials=2, seed=0, steps=3)
     assert np.isfinite(r.metrics()["summary"]["rms_tracking_error_mm"])
+    # PPO fine-tunes from the clone: resuming the run dir starts at update 1 from the cloned weights.
+    ft = train_writing(WritingRunConfig(env=env, ppo=dataclasses.replace(ppo, total_timesteps=32)), tmp_path / "bc", resume=True, progress=False)
+    assert ft.global_step == 32 and [h["update"] for h in ft.history] == [1.0, 2.0]
 
 
 def test_cli_eval_accepts_the_scripted_policy(capsys: pytest.CaptureFixture[str]) -> None:
