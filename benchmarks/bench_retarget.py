@@ -77,7 +77,8 @@ def bench(name: str, demo: Demo, repeats: int, cfg: RetargetConfig) -> dict[str,
     """Median timings of `retarget` and of the baselines for one demo."""
     timings: list[RetargetTimings] = []
     cpu: list[float] = []
-    result = retarget(demo, config=cfg)  # warm-up: kernels loaded, caches hot
+    for _ in range(3):  # warm-up: kernels loaded, caches and allocator hot (the first call is timed separately)
+        result = retarget(demo, config=cfg)
     for _ in range(repeats):
         c0 = time.process_time()
         result = retarget(demo, config=cfg, timings=timings)
