@@ -60,7 +60,9 @@ def run_retarget(
     print(summary(result))
     tm = timings[0]
     print(f"time: stage 1 {1e3 * (tm.surface + tm.stage1):.1f} ms, stage 2 {1e3 * tm.stage2:.1f} ms "
-          f"({1e3 * tm.stage2 / d.num_frames:.3f} ms/frame), {d.duration / tm.total:.0f}x real time")
+          f"({1e3 * tm.stage2 / d.num_frames:.3f} ms/frame), {d.duration / tm.total:.0f}x real time "
+          "(the first call in a process, including ~0.3 s of loading compiled kernels; "
+          "steady state: benchmarks/bench_retarget.py)")
     print(f"wrote {out}")
     if plot:
         plot_tracking(result, plot)
