@@ -14,7 +14,6 @@ fine-tunes it with PPO.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import os
 from dataclasses import dataclass
@@ -29,7 +28,7 @@ from softact.config import config_to_dict, require
 from softact.fileio import write_json_atomic
 from softact.rigid.writing.env import ACT_DIM, OBS_DIM, WritingEnvConfig, WritingVecEnv
 from softact.rigid.writing.ppo import Agent, PPOConfig, _save_checkpoint
-from softact.rigid.writing.scripted import ScriptedConfig, ScriptedController
+from softact.rigid.writing.scripted import ScriptedConfig, ScriptedController, controller_for_task
 
 log = logging.getLogger(__name__)
 
@@ -151,7 +150,7 @@ def clone_scripted(env_cfg: WritingEnvConfig, ppo: PPOConfig, bc: BCConfig, scri
     torch.manual_seed(bc.seed)
     gen = torch.Generator().manual_seed(bc.seed)
     rng = np.random.default_rng(bc.seed)
-    expert = ScriptedController(dataclasses.replace(scripted, control_dt=env_cfg.control_dt, hand=env_cfg.hand, pad_radius=env_cfg.tactile.pad_radius))
+    expert = controller_for_task(scripted, env_cfg)
     agent = Agent(OBS_DIM, ACT_DIM, hidden=ppo.hidden, shared_trunk=ppo.shared_trunk, init_log_std=bc.log_std)
     env = WritingVecEnv(env_cfg)
     O: list[np.ndarray] = []

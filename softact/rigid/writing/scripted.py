@@ -28,12 +28,17 @@ estimated tip, the target velocity and the pad force magnitudes (grip term, off 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from softact.config import require
 from softact.rigid.writing.hand import HandConfig, finger_axes, forward_kinematics
+
+if TYPE_CHECKING:
+    from softact.rigid.writing.env import WritingEnvConfig
 
 # Observation layout (see :mod:`env`): lengths in cm.
 _OBS_Q = slice(0, 6)
@@ -173,3 +178,8 @@ class ScriptedController:
         return a / np.maximum(peak, 1.0)
 
     __call__ = action
+
+
+def controller_for_task(config: ScriptedConfig, env: WritingEnvConfig) -> ScriptedController:
+    """The scripted controller of ``config`` with the task's policy step, hand and pad radius."""
+    return ScriptedController(dataclasses.replace(config, control_dt=env.control_dt, hand=env.hand, pad_radius=env.tactile.pad_radius))

@@ -15,7 +15,7 @@ from softact.config import config_to_dict, require
 from softact.rigid.writing.env import ACT_DIM, OBS_DIM, WritingEnvConfig, WritingVecEnv
 from softact.rigid.writing.bc import BCConfig
 from softact.rigid.writing.ppo import Agent, PPOConfig, TrainResult, load_agent, train
-from softact.rigid.writing.scripted import ScriptedConfig, ScriptedController
+from softact.rigid.writing.scripted import ScriptedConfig, ScriptedController, controller_for_task
 
 Policy = Agent | ScriptedController | None
 """A finger policy: a PPO agent (its mean when deterministic), the scripted controller, or None (hold)."""
@@ -49,8 +49,7 @@ def train_writing(cfg: WritingRunConfig, run_dir: str | os.PathLike[str], *, res
 
 def scripted_controller(cfg: WritingRunConfig) -> ScriptedController:
     """The scripted controller of ``cfg`` with the task's step, hand and pad radius."""
-    sc = dataclasses.replace(cfg.scripted, control_dt=cfg.env.control_dt, hand=cfg.env.hand, pad_radius=cfg.env.tactile.pad_radius)
-    return ScriptedController(sc)
+    return controller_for_task(cfg.scripted, cfg.env)
 
 
 def load_policy(spec: str | None, cfg: WritingRunConfig) -> Policy:
