@@ -174,7 +174,8 @@ def capture_loop(unet: Callable[..., torch.Tensor], sampler: Any, cond: torch.Te
 
 def bench_latency(cfg: Any, model: Any, device: torch.device, repeats: int, *, compile_unet: bool, compile_mode: str,
                   whole_loop: bool, warm_only: bool, report: Callable[[dict[str, Any]], None], fast: bool = False,
-                  plain_graphs: bool = True) -> None:
+                  plain_graphs: bool = True, gemm_modes: tuple[str, ...] = (), conv_fast: bool = True,
+                  profile_dir: Path | None = None, profiles: list[dict[str, Any]] | None = None) -> None:
     """Batch-1 action-generation latency of every variant, DDIM-10 and DDPM-100 (see the module docstring).
 
     Order: the cheap variants of both samplers first, then the compiled ones, then the whole-loop
@@ -235,7 +236,14 @@ def bench_latency(cfg: Any, model: Any, device: torch.device, repeats: int, *, c
         if fast:
             for run in runs:
                 bench_fast(run, unet, cond, noise, device, repeats, compile_mode=compile_mode if compile_unet else None,
-                           warm_only=warm_only, row=row)
+                           warm_only=warm_only, row=row, gemm_modes=gemm_modes if cuda else (), conv_fast=conv_fast)
+        if cuda and profile_dir is not None and profiles is not None:
+            for run in runs:
+                for mode in gemm_modes:
+                    p = {"sampler": run["label"], **profile_gemm(unet, run["sampler"], cond, noise, mode, profile_dir)}
+                    profiles.append(p)
+                    print(f"profile {p['sampler']} GEMM layout compiled ({mode}): {p['kernels_per_step']:.1f} kernels/step, "
+                          f"{p['gpu_us_per_step']:.1f} us GPU time/step", flush=True)
         if compile_unet and plain_graphs:
             mode = compile_mode if cuda else "default"
             t0 = time.perf_counter()
@@ -268,39 +276,76 @@ def bench_latency(cfg: Any, model: Any, device: torch.device, repeats: int, *, c
 
 
 def bench_fast(run: dict[str, Any], unet: torch.nn.Module, cond: torch.Tensor, noise: torch.Tensor, device: torch.device,
-               repeats: int, *, compile_mode: str | None, warm_only: bool, row: Callable[..., None]) -> None:
+               repeats: int, *, compile_mode: str | None, warm_only: bool, row: Callable[..., None],
+               gemm_modes: tuple[str, ...] = (), conv_fast: bool = True) -> None:
     """Variants of :class:`softact.policy.fast_sampler.FastSampler` (FiLM step terms tabulated, one noise draw).
 
-    CPU: eager fp32. CUDA: eager fp32, then the whole loop in one CUDA graph with TF32 and with
-    bf16 weights, and with ``compile_mode`` also the per-step UNet compiled by inductor inside
-    the graph (bf16 weights, then TF32).
+    CPU: eager fp32 (conv and GEMM layouts). CUDA: eager fp32, then the whole loop in one CUDA
+    graph with TF32 and with bf16 weights, and with ``compile_mode`` also the per-step UNet
+    compiled by inductor inside the graph (bf16 weights, then TF32); then the GEMM layout
+    (:class:`softact.policy.gemm_unet.GemmUnet`) in one graph, eager and with its whole step
+    (UNet + sampler update) compiled in every mode of ``gemm_modes``, bf16 weights.
     """
     from softact.policy.fast_sampler import CudaGraphSampler, FastSampler
 
     sampler, shape = run["sampler"], tuple(noise.shape)
-    fp32 = FastSampler(unet, sampler)
-    out = fp32.sample(cond, noise.clone())
-    if not warm_only:
-        row(run, "fused FiLM, eager fp32", timeit(lambda: fp32.sample(cond, torch.randn(shape, device=device)), device, repeats), out)
+    layouts = (("conv", "fused FiLM"), ("gemm", "GEMM layout")) if conv_fast else (("gemm", "GEMM layout"),)
+    for layout, name in layouts:
+        fp32 = FastSampler(unet, sampler, layout=layout)
+        out = fp32.sample(cond, noise.clone())
+        if not warm_only:
+            row(run, f"{name}, eager fp32", timeit(lambda: fp32.sample(cond, torch.randn(shape, device=device)), device, repeats), out)
     if device.type != "cuda":
         return
-    variants: list[tuple[str, torch.dtype, bool, bool]] = [("fused FiLM + graph, TF32", torch.float32, True, False),
-                                                           ("fused FiLM + graph, bf16 weights", torch.bfloat16, False, False)]
-    if compile_mode is not None:
-        variants += [(f"fused FiLM, compiled ({compile_mode}) + graph, bf16 weights", torch.bfloat16, False, True),
-                     (f"fused FiLM, compiled ({compile_mode}) + graph, TF32", torch.float32, True, True)]
-    for variant, dtype, tf32, compiled in variants:
+    variants: list[tuple[str, torch.dtype, bool, str, str | None]] = []
+    if conv_fast:
+        variants += [("fused FiLM + graph, TF32", torch.float32, True, "conv", None),
+                     ("fused FiLM + graph, bf16 weights", torch.bfloat16, False, "conv", None)]
+        if compile_mode is not None:
+            variants += [(f"fused FiLM, compiled ({compile_mode}) + graph, bf16 weights", torch.bfloat16, False, "conv", compile_mode)]
+    variants += [("GEMM layout + graph, bf16 weights", torch.bfloat16, False, "gemm", None)]
+    variants += [(f"GEMM layout, compiled step ({m}) + graph, bf16 weights", torch.bfloat16, False, "gemm", m) for m in gemm_modes]
+    for variant, dtype, tf32, layout, mode in variants:
         set_tf32(tf32)
         t0 = time.perf_counter()
-        fs = FastSampler(unet, sampler, dtype=dtype)
-        if compiled:
-            fs.denoise = torch.compile(fs.denoise, mode=compile_mode, fullgraph=True, dynamic=False)  # type: ignore[method-assign]
+        fs = FastSampler(unet, sampler, dtype=dtype, layout=layout)
+        if mode is not None and layout == "gemm":
+            fs.compile(mode)
+        elif mode is not None:
+            fs.denoise = torch.compile(fs.denoise, mode=mode, fullgraph=True, dynamic=False)  # type: ignore[method-assign]
         graph = CudaGraphSampler(fs, shape[0], shape[1])
         setup = time.perf_counter() - t0
         out = graph(cond, noise).clone()
         if not warm_only:
             row(run, variant, timeit(lambda: graph(cond, torch.randn(shape, device=device)), device, repeats), out, setup_s=setup)
         set_tf32(False)
+
+
+def profile_gemm(unet: torch.nn.Module, sampler: Any, cond: torch.Tensor, noise: torch.Tensor, mode: str, out_dir: Path) -> dict[str, Any]:
+    """Kernel count and GPU time per denoising step of the compiled GEMM-layout sampler (no graph).
+
+    Runs ``torch.profiler`` over one sample of ``sampler`` (bf16 weights, step compiled in
+    ``mode``) and writes the kernel table (sorted by GPU time) to ``out_dir/profile_gemm_<mode>.txt``.
+    """
+    from torch.profiler import ProfilerActivity, profile
+
+    from softact.policy.fast_sampler import FastSampler
+
+    fs = FastSampler(unet, sampler, dtype=torch.bfloat16, layout="gemm").compile(mode)
+    for _ in range(3):
+        fs.sample(cond, noise.clone())
+    torch.cuda.synchronize()
+    with profile(activities=[ProfilerActivity.CUDA]) as prof:
+        fs.sample(cond, noise.clone())
+        torch.cuda.synchronize()
+    events = [e for e in prof.key_averages() if e.device_type.name == "CUDA"]
+    n_steps = len(sampler.steps)
+    kernels = sum(e.count for e in events)
+    gpu_us = sum(e.self_device_time_total for e in events)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    table = prof.key_averages().table(sort_by="self_cuda_time_total", row_limit=60)
+    (out_dir / f"profile_gemm_{mode}.txt").write_text(table + "\n", encoding="utf-8")
+    return {"mode": mode, "steps": n_steps, "kernels_per_step": kernels / n_steps, "gpu_us_per_step": gpu_us / n_steps}
 
 
 def main() -> None:
@@ -323,6 +368,11 @@ def main() -> None:
     ap.add_argument("--fast", action="store_true", help="also time softact.policy.fast_sampler (FiLM tabulated; graphs and --compile on CUDA)")
     ap.add_argument("--no-plain-graphs", action="store_true",
                     help="CUDA: of the plain-UNet graph variants time only 'graph bf16 weights' (saves GPU time)")
+    ap.add_argument("--gemm-modes", default="default",
+                    help="with --fast on CUDA: comma-separated torch.compile modes for the GEMM-layout step ('' for none)")
+    ap.add_argument("--no-conv-fast", action="store_true", help="with --fast: time only the GEMM layout of the fused sampler")
+    ap.add_argument("--profile", action="store_true",
+                    help="CUDA: profile the compiled GEMM-layout sampler (kernels and GPU time per step) next to --out")
     ap.add_argument("--out", help="write results as JSON here")
     args = ap.parse_args()
     if args.threads:
@@ -336,7 +386,7 @@ def main() -> None:
     cfg, model = build(device, dims, args.embed)
     n_params = sum(p.numel() for p in model.parameters())
     result: dict[str, Any] = {"device": name, "torch": torch.__version__, "down_dims": dims, "embed": args.embed, "parameters": n_params,
-                              "training": [], "latency": []}
+                              "training": [], "latency": [], "profiles": []}
 
     def save() -> None:
         if args.out:
@@ -368,7 +418,9 @@ def main() -> None:
 
     bench_latency(cfg, model, device, args.latency_repeats, compile_unet=args.compile, compile_mode=args.compile_mode,
                   whole_loop=args.whole_loop_compile, warm_only=args.warm_cache, report=report, fast=args.fast,
-                  plain_graphs=not args.no_plain_graphs)
+                  plain_graphs=not args.no_plain_graphs, gemm_modes=tuple(m for m in args.gemm_modes.split(",") if m),
+                  conv_fast=not args.no_conv_fast, profile_dir=Path(args.out).parent if args.profile and args.out else None,
+                  profiles=result["profiles"])
     save()
 
 

@@ -29,6 +29,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from softact.errors import InputError
+from softact.policy.gemm_unet import GemmUnet
 from softact.policy.sampling import UnrolledSampler
 from softact.policy.unet import ConditionalResidualBlock1D, ConditionalUnet1D
 
@@ -54,8 +55,12 @@ class FastSampler(nn.Module):
             computed in float32 from the original weights and the sampler arithmetic stays float32.
     """
 
-    def __init__(self, unet: ConditionalUnet1D, sampler: UnrolledSampler, *, dtype: torch.dtype | None = None) -> None:
+    def __init__(self, unet: ConditionalUnet1D, sampler: UnrolledSampler, *, dtype: torch.dtype | None = None,
+                 layout: str = "conv") -> None:
         super().__init__()
+        if layout not in ("conv", "gemm"):
+            raise InputError(f"layout: expected 'conv' or 'gemm', got {layout!r}")
+        self.layout = layout
         ref_w = unet.step_encoder[1].weight
         self.dtype = dtype or ref_w.dtype
         self.sampler = sampler
@@ -77,11 +82,19 @@ class FastSampler(nn.Module):
                 self.widths.append(blk.out_channels)
         self.register_buffer("step_film", torch.cat(tables, dim=1).contiguous())  # (S, F), float32
         self.register_buffer("cond_weight", torch.cat(cond_w, dim=0).contiguous())  # (F, G), float32
-        net = copy.deepcopy(unet).to(self.dtype).eval()
-        for blk in residual_blocks(net):
-            blk.film = nn.Identity()  # tabulated above; the copy never calls it
-        net.step_encoder = nn.Identity()
-        self.net = net
+        self.register_buffer("coef", torch.tensor(  # (S, 8) float32: the update's scalars (5, padded to 32-byte rows)
+            [[s.sqrt_alpha, s.sqrt_beta, s.coef_x0, s.coef_xt, s.std or 0.0, 0.0, 0.0, 0.0] for s in sampler.steps],
+            dtype=torch.float32, device=ref_w.device))
+        self.net: nn.Module
+        if layout == "gemm":
+            self.net = GemmUnet(unet, dtype=self.dtype).to(ref_w.device).eval()
+        else:
+            net = copy.deepcopy(unet).to(self.dtype).eval()
+            for blk in residual_blocks(net):
+                blk.film = nn.Identity()  # tabulated above; the copy never calls it
+            net.step_encoder = nn.Identity()
+            self.net = net
+        self._step_fn = self.step
 
     def film(self, cond: torch.Tensor) -> torch.Tensor:
         """Observation part of every block's FiLM output: ``cond (B, G)`` → ``(B, F)`` float32."""
@@ -92,6 +105,8 @@ class FastSampler(nn.Module):
     def denoise(self, x: torch.Tensor, film: torch.Tensor) -> torch.Tensor:
         """One UNet evaluation from its FiLM values: ``x (B, H, D)``, ``film (B, F)`` → ``(B, H, D)`` float32."""
         net = self.net
+        if self.layout == "gemm":
+            return net(x, film)
         h = x.to(self.dtype).transpose(1, 2)
         film = film.to(self.dtype)
         chunks = iter(torch.split(film, [2 * c for c in self.widths], dim=1))
@@ -102,6 +117,42 @@ class FastSampler(nn.Module):
             return y + blk.residual(inp)
 
         return net.walk(h, block).transpose(1, 2).float()
+
+    def step(self, x: torch.Tensor, step_film: torch.Tensor, g: torch.Tensor, coef: torch.Tensor,
+             noise: torch.Tensor | None) -> torch.Tensor:
+        """One denoising step with its scalars as tensors (so one compiled graph serves every step).
+
+        Args:
+            x: ``(B, H, D)`` current sample, float32.
+            step_film: ``(F,)`` the step's row of :attr:`step_film`.
+            g: ``(B, F)`` observation part of the FiLM values (:meth:`film`).
+            coef: ``(8,)`` the step's row of :attr:`coef`: ``sqrt(ᾱ_t)``, ``sqrt(1 − ᾱ_t)``, the
+                clean-sample and current-sample coefficients, the DDPM noise std (0 at the last step),
+                then padding.
+            noise: ``(B, H, D)`` DDPM step noise; None for DDIM.
+
+        Returns:
+            The next sample ``(B, H, D)``, float32; same arithmetic as :meth:`UnrolledSampler.update`.
+        """
+        out = self.denoise(x, step_film + g)
+        s = self.sampler
+        sqrt_alpha, sqrt_beta, coef_x0, coef_xt, std = coef[0], coef[1], coef[2], coef[3], coef[4]
+        if s.prediction_type == "epsilon":
+            x0, eps = (x - sqrt_beta * out) / sqrt_alpha, out
+        else:
+            x0 = out
+            eps = (x - sqrt_alpha * x0) / sqrt_beta
+        if s.clip:
+            x0 = x0.clamp(-s.clip_range, s.clip_range)
+        if s.kind == "ddim":
+            return coef_x0 * x0 + coef_xt * eps
+        x = coef_x0 * x0 + coef_xt * x
+        return x if noise is None else x + std * noise
+
+    def compile(self, mode: str = "default") -> FastSampler:
+        """Compile :meth:`step` with ``torch.compile`` (static shapes, one graph for every step); returns self."""
+        self._step_fn = torch.compile(self.step, mode=mode, fullgraph=True, dynamic=False)
+        return self
 
     @torch.no_grad()
     def sample(self, cond: torch.Tensor, x: torch.Tensor, *, step_noise: torch.Tensor | None = None,
@@ -130,8 +181,7 @@ class FastSampler(nn.Module):
         g = self.film(cond)
         x = x.float()
         for i in range(len(steps)):
-            out = self.denoise(x, self.step_film[i] + g)
-            x = self.sampler.update(i, x, out, None if step_noise is None else step_noise[i])
+            x = self._step_fn(x, self.step_film[i], g, self.coef[i], None if step_noise is None else step_noise[i])
         return x
 
 

@@ -77,7 +77,7 @@ class DiffusionModel(nn.Module):
         self._cuda_graph = True
 
     def set_sampler(self, kind: str, steps: int | None = None, *, fast: bool = False, dtype: torch.dtype | None = None,
-                    cuda_graph: bool = True) -> None:
+                    cuda_graph: bool = True, layout: str = "conv") -> None:
         """Switch the inference sampler ('ddpm' or 'ddim') and its number of steps.
 
         Args:
@@ -90,6 +90,9 @@ class DiffusionModel(nn.Module):
             dtype: Dtype of the fast sampler's UNet copy (e.g. ``torch.bfloat16`` on a GPU).
             cuda_graph: With ``fast`` on a CUDA device, capture the loop once per batch size in a
                 CUDA graph and replay it (the generator argument of sampling is then not used).
+            layout: With ``fast``, 'conv' (the UNet's own convolutions) or 'gemm'
+                (:class:`~softact.policy.gemm_unet.GemmUnet`: every convolution one matrix product on
+                time-major sequences, fewer and cheaper kernels at batch 1 on a GPU).
         """
         self.sampler = make_inference_scheduler(self.config, kind, steps)
         self._graphs = {}
@@ -97,7 +100,7 @@ class DiffusionModel(nn.Module):
         if fast:
             c = self.config
             unrolled = UnrolledSampler(self.sampler, c.prediction_type, c.clip_sample, c.clip_sample_range)
-            self._fast = (FastSampler(self.unet, unrolled, dtype=dtype),)
+            self._fast = (FastSampler(self.unet, unrolled, dtype=dtype, layout=layout),)
         self._cuda_graph = cuda_graph
 
     def global_cond(self, obs: torch.Tensor) -> torch.Tensor:
