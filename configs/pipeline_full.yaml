@@ -8,6 +8,10 @@
 methods: [softact, softact_no_refine, softact_uniform, kinematic, learned]
 seeds: 5
 policy_seeds: 5
+# Study torque limit, N·m per joint and bending axis (softact/study/strength.py, docs/results.md):
+# k Θ / J + F_max L = 0.2 × 2.873 / 7 + 5.776 × 0.080 = 0.082 + 0.462 = 0.544 N·m on the shipped demos,
+# rounded up (the global SpineHandConfig default 0.05 N·m stays for the shipped policy and other tools).
+torque_limit: 0.55
 stiffness_scale: 0.1
 length_scale: 0.05
 radius_scale: 0.05
@@ -26,6 +30,9 @@ contact:
   include_inertia: true
   closure_stride: 1
   closure_force: 1000.0
+  # Coulomb stick/slip pads (softact/study/contact.py, coulomb_pad): a pad sticks where it touched while
+  # its tangential force is inside the friction cone, slides kinetically outside it.
+  pad_friction: coulomb
 augment:
   copies: 24
   seed: 0

@@ -50,7 +50,8 @@ from __future__ import annotations
 import dataclasses
 import logging
 from dataclasses import dataclass
-from typing import Any
+from collections.abc import Callable
+from typing import Any, Literal
 
 import numpy as np
 from scipy.optimize import linprog
@@ -105,6 +106,14 @@ class ContactConfig:
     the first touch is searched (then refined by bisection)."""
     path_bisections: int = 8
     """Bisection steps refining the first touch along that segment."""
+    pad_friction: Literal["frictionless", "coulomb"] = "frictionless"
+    """Friction of the pad's contact equilibrium. ``frictionless``: the object pushes the pad along
+    its normal only, so a pad pressed obliquely slides along the surface. ``coulomb``: stick/slip —
+    a pad sticks at the point where it touched while its tangential force stays inside the friction
+    cone ``‖f_t‖ ≤ μ f_n`` and slides (kinetic, ``‖f_t‖ = μ f_n``) otherwise (:func:`coulomb_pad`).
+    The hold test (the wrench LP) is the same in both modes."""
+    stick_iterations: int = 8
+    """Newton steps of the sticking pad's equilibrium (and of the sliding one's normal force)."""
 
     def __post_init__(self) -> None:
         require(self.friction >= 0, "friction", f"must be >= 0, got {self.friction}")
@@ -120,6 +129,9 @@ class ContactConfig:
         require(self.closure_force > 0, "closure_force", f"must be > 0 N, got {self.closure_force}")
         require(self.path_samples >= 2, "path_samples", f"must be >= 2, got {self.path_samples}")
         require(self.path_bisections >= 0, "path_bisections", f"must be >= 0, got {self.path_bisections}")
+        require(self.pad_friction in ("frictionless", "coulomb"), "pad_friction",
+                f"must be 'frictionless' or 'coulomb', got {self.pad_friction!r}")
+        require(self.stick_iterations >= 1, "stick_iterations", f"must be >= 1, got {self.stick_iterations}")
 
 
 @dataclass(kw_only=True, eq=False)
@@ -264,11 +276,20 @@ class FingertipContacts:
     resolved_local: np.ndarray
     """``(N_f, 3)`` resting pad centre of the last frame in the object frame, m (where the next frame's
     contact search starts)."""
+    tangential: np.ndarray | None = None
+    """``(T, N_f, 3)`` tangential (friction) force of the object on each finger, world frame, N
+    (``pad_friction = coulomb``; None when frictionless)."""
+    sticking: np.ndarray | None = None
+    """``(T, N_f)`` bool: the pad sticks (inside the friction cone); False where it slides or is free."""
+    anchor_local: np.ndarray | None = None
+    """``(N_f, 3)`` stick point of the last frame (the pad centre's rest position of the tangential
+    spring), object frame, m; NaN where the pad is free. A plant passes it on as ``previous_anchor``."""
 
     @property
     def force_on_finger(self) -> np.ndarray:
-        """``(T, N_f, 3)`` normal contact force the object applies to each finger, N."""
-        return self.force[..., None] * self.normal
+        """``(T, N_f, 3)`` contact force the object applies to each finger (normal + friction), N."""
+        f = self.force[..., None] * self.normal
+        return f if self.tangential is None else f + self.tangential
 
 
 def pad_hand(hand: QuasiStaticSpineHand, tip_radius: float) -> QuasiStaticSpineHand:
@@ -352,8 +373,73 @@ def _blocked_equilibrium(centre_hand: QuasiStaticSpineHand, act: np.ndarray, j_t
     return n_force, np.where(on[:, None], c, free)
 
 
+def coulomb_pad(tip_of: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], anchor: np.ndarray, normal: np.ndarray, *,
+                friction: float, pad_stiffness: float, iterations: int = 8) -> dict[str, np.ndarray]:
+    """Coulomb stick/slip equilibrium of pads held at stick points (one frame; any one frame of reference).
+
+    Pad ``i`` is an isotropic spring of stiffness ``k_pad`` between its centre ``c_i`` and its stick
+    point (anchor) ``a_i``, which lies on the plane through the touching position with the object's
+    outward normal ``n_i``. ``tip_of(f)`` gives the centre where the fingers come to rest under the
+    object's forces ``f (N, 3)`` on them and its derivative ``∂c/∂f (N, 3, 3)`` (m/N).
+
+    1. **Stick trial**: ``c(f) + f / k_pad = a`` by Newton steps from ``f = 0``. Normal force
+       ``f_n = nᵀ f``; tangential force ``f_t = f − f_n n``.
+    2. ``f_n ≤ 0``: the finger pulls away — **released** (``f = 0``, free centre).
+    3. ``‖f_t‖ ≤ μ f_n``: **sticks** at ``a``.
+    4. Otherwise it **slides** (kinetic friction): ``f = N (n + μ t̂)`` with ``t̂ = f_t / ‖f_t‖`` of the
+       trial (the return map onto the cone), ``N`` from ``nᵀ(c(f) − a) + N / k_pad = 0`` (Newton);
+       the stick point moves to ``c + f / k_pad`` (on the same plane, the spring stretched to the cone).
+
+    Args:
+        tip_of: ``f (N, 3) → (c (N, 3), ∂c/∂f (N, 3, 3))``.
+        anchor: ``(N, 3)`` stick points, m.
+        normal: ``(N, 3)`` outward unit object normals.
+        friction: μ.
+        pad_stiffness: ``k_pad``, N/m.
+        iterations: Newton steps of each solve.
+
+    Returns:
+        ``force (N, 3)`` on the finger (N), ``normal_force (N,)``, ``centre (N, 3)`` resting centre,
+        ``anchor (N, 3)`` updated stick point, ``stick (N,)`` and ``on (N,)`` (in contact) bools.
+    """
+    a = np.asarray(anchor, dtype=np.float64)
+    n = np.asarray(normal, dtype=np.float64)
+    eye = np.eye(3) / pad_stiffness
+    f = np.zeros_like(a)
+    for _ in range(iterations):
+        c, dc = tip_of(f)
+        f = f + np.linalg.solve(dc + eye, (a - c - f / pad_stiffness)[..., None])[..., 0]
+    fn = np.einsum("fi,fi->f", n, f)
+    ft = f - fn[:, None] * n
+    ft_norm = np.linalg.norm(ft, axis=1)
+    on = fn > 0
+    stick = on & (ft_norm <= friction * fn * (1 + 1e-9) + 1e-12)
+    slide = on & ~stick
+    force = np.where(stick[:, None], f, 0.0)
+    new_anchor = a.copy()
+    if slide.any():
+        t_hat = np.where(slide[:, None], ft / np.maximum(ft_norm, 1e-15)[:, None], 0.0)
+        d = n + friction * t_hat
+        big = np.where(slide, fn, 0.0)
+        for _ in range(iterations):
+            c, dc = tip_of(big[:, None] * d)
+            g = np.einsum("fi,fi->f", n, c - a) + big / pad_stiffness
+            dg = np.einsum("fi,fij,fj->f", n, dc, d) + 1.0 / pad_stiffness
+            big = np.maximum(big - g / np.maximum(dg, 1e-9 / pad_stiffness), 0.0)
+        big = np.where(slide, big, 0.0)
+        on = on & ~(slide & (big <= 0))
+        slide = slide & on
+        force = np.where(slide[:, None], big[:, None] * d, force)
+    centre, _ = tip_of(force)
+    if slide.any():
+        new_anchor = np.where(slide[:, None], centre + force / pad_stiffness, a)
+    return {"force": force, "normal_force": np.einsum("fi,fi->f", n, force), "centre": centre, "anchor": new_anchor,
+            "stick": stick, "on": on}
+
+
 def fingertip_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pose: np.ndarray, scene: TaskScene,
-                       cfg: ContactConfig, *, previous: np.ndarray | None = None) -> FingertipContacts:
+                       cfg: ContactConfig, *, previous: np.ndarray | None = None,
+                       previous_anchor: np.ndarray | None = None) -> FingertipContacts:
     """Evaluate the pad contact model (module docstring, steps 1–3) along a trajectory.
 
     The pad cannot pass through the object. Normally (step 2) the contact is the face nearest the
@@ -367,6 +453,14 @@ def fingertip_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pos
     solve the nonlinear equilibrium against the tangent plane (``_blocked_equilibrium``); for small
     depths ``N`` equals the linear ``d / (nᵀ C n + 1/k_pad)`` of step 3.
 
+    With ``cfg.pad_friction = "coulomb"`` a pad that touches keeps a stick point (object frame, so it
+    moves with the object): where its centre first touched (the point ``q`` above, lifted to the
+    touching position). While it stays in contact its equilibrium is :func:`coulomb_pad` about that
+    point — the object's force on the finger ``f`` adds ``J_θᵀ f`` to the commanded torques — so it
+    sticks inside the friction cone and slides along the surface (its stick point moving, projected
+    back onto the surface offset by the pad radius) outside it; it is released when the normal force
+    would pull (``f_n ≤ 0``), and a released pad whose free-space centre still penetrates touches anew.
+
     Args:
         hand: The spine hand that executes the actuation.
         actuation: ``(T, N_f, A)`` commands, N·m (clipped to the hand's limits).
@@ -375,6 +469,8 @@ def fingertip_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pos
         cfg: Contact parameters.
         previous: ``(N_f, 3)`` resting pad centre before frame 0, object frame, m (a plant stepping
             one frame at a time passes the previous frame's ``resolved_local``).
+        previous_anchor: ``(N_f, 3)`` stick points before frame 0 (object frame, NaN = free), for
+            ``pad_friction = coulomb`` (the previous frame's ``anchor_local``).
 
     Raises:
         InputError: Mismatched frame counts or hand layout.
@@ -406,6 +502,10 @@ def fingertip_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pos
     force = np.zeros((t_n, nf))
     resolved = c_ee.copy()
     rest = local[0].copy() if previous is None else np.asarray(previous, dtype=np.float64).reshape(nf, 3)
+    coulomb = cfg.pad_friction == "coulomb"
+    anchor = np.full((nf, 3), np.nan) if previous_anchor is None else np.asarray(previous_anchor, dtype=np.float64).reshape(nf, 3).copy()
+    tangential = np.zeros((t_n, nf, 3)) if coulomb else None
+    sticking = np.zeros((t_n, nf), dtype=bool) if coulomb else None
     for t in range(t_n):
         # Pressed into the face nearest the free-space centre, unless that face's normal has flipped
         # against the previous contact's (or against the motion): the centre went through the object.
@@ -415,9 +515,9 @@ def fingertip_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pos
                         np.einsum("fi,fi->f", n_free, local[t] - rest) > 0)
         flip |= np.linalg.norm(n_free, axis=1) < 0.5  # on the medial axis (e.g. a sphere's centre): no normal
         use_free = (sdf[t] < cfg.tip_radius) & ~flip
-        q_path, hit = _first_hit(obj, rest, local[t], cfg.tip_radius, cfg.path_samples, cfg.path_bisections)
+        q_path, hit_path = _first_hit(obj, rest, local[t], cfg.tip_radius, cfg.path_samples, cfg.path_bisections)
         q = np.where(use_free[:, None], local[t], q_path)
-        hit = use_free | hit
+        hit = use_free | hit_path
         n_q = np.where(use_free[:, None], n_free, obj.normal(q))
         s_q = obj.sdf(q)
         d = np.where(hit, cfg.tip_radius - s_q - np.einsum("fi,fi->f", n_q, local[t] - q), 0.0)
@@ -425,9 +525,16 @@ def fingertip_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pos
         n_ee = np.einsum("ji,fj->fi", r_loc[t], n_q)  # object → EE frame
         cn[t] = np.einsum("fi,fij,fj->f", n_ee, comp[t], n_ee) + 1.0 / cfg.pad_stiffness
         depth[t], n_loc[t], q_loc[t] = d, n_q, q
-        if np.any(d > 0):
-            # Where the pad centre just touches the tangent plane at q (object frame → EE frame).
-            touch_loc = q + (cfg.tip_radius - s_q)[:, None] * n_q
+        # Where the pad centre just touches the tangent plane at q (object frame).
+        touch_loc = q + (cfg.tip_radius - s_q)[:, None] * n_q
+        if coulomb:
+            # A new contact sticks where the pad first met the surface on its way from its last rest.
+            path_touch = q_path + (cfg.tip_radius - obj.sdf(q_path))[:, None] * obj.normal(q_path)
+            first_touch = np.where(hit_path[:, None], path_touch, touch_loc)
+            anchor = _coulomb_frame(centre_hand, obj, act[t], j_theta[t], c_ee[t], r_loc[t], ee_pose[t, :3], r_ee[t],
+                                    p_obj[t], r_obj[t], anchor, first_touch, d, cfg, t, depth, n_loc, q_loc, force, resolved,
+                                    tangential, sticking)
+        elif np.any(d > 0):
             touch_ee = np.einsum("ij,fj->fi", r_ee[t].T, np.einsum("ij,fj->fi", r_obj[t], touch_loc) + p_obj[t] - ee_pose[t, :3])
             force[t], resolved[t] = _blocked_equilibrium(centre_hand, act[t], j_theta[t], n_ee, d, cfg, c_ee[t], plane=touch_ee)
         rest = np.einsum("ij,fj->fi", r_loc[t], resolved[t]) + np.einsum("ji,j->i", r_obj[t], ee_pose[t, :3] - p_obj[t])
@@ -437,9 +544,62 @@ def fingertip_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pos
     s_q_all = obj.sdf(q_loc.reshape(-1, 3)).reshape(t_n, nf)
     point = np.einsum("tij,tfj->tfi", r_obj, q_loc - s_q_all[..., None] * n_loc) + p_obj[:, None]
     point = np.where(active[..., None], point, centre)
+    if tangential is not None:
+        tangential = np.einsum("tij,tfj->tfi", r_ee, tangential)  # EE → world
     return FingertipContacts(centre=centre, signed_distance=sdf, active=active, point=point, normal=normal,
                              depth=depth, compliance=cn, force=force, resolved_centre=resolved,
-                             resolved_local=rest)
+                             resolved_local=rest, tangential=tangential, sticking=sticking,
+                             anchor_local=anchor if coulomb else None)
+
+
+def _coulomb_frame(centre_hand: QuasiStaticSpineHand, obj: RigidObject, act: np.ndarray, j_theta: np.ndarray, free: np.ndarray,
+                   r_loc: np.ndarray, ee_pos: np.ndarray, r_ee: np.ndarray, p_obj: np.ndarray, r_obj: np.ndarray,
+                   anchor: np.ndarray, touch_loc: np.ndarray, d: np.ndarray, cfg: ContactConfig, t: int, depth: np.ndarray,
+                   n_loc: np.ndarray, q_loc: np.ndarray, force: np.ndarray, resolved: np.ndarray, tangential: np.ndarray,
+                   sticking: np.ndarray) -> np.ndarray:
+    """One frame of the Coulomb pad model (fingertip_contacts); fills row ``t`` of the outputs, returns the new stick points."""
+
+    def tip_of(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        tau = act + np.einsum("fia,fi->fa", j_theta, f)
+        c, jac = centre_hand.fingertip_positions_and_jacobian(tau)
+        return c, np.einsum("fia,fja->fij", jac, j_theta)
+
+    def to_ee(p_loc: np.ndarray) -> np.ndarray:
+        return np.einsum("ij,fj->fi", r_ee.T, np.einsum("ij,fj->fi", r_obj, p_loc) + p_obj - ee_pos)
+
+    held = ~np.isnan(anchor[:, 0])
+    fresh = ~held & (d > 0)
+    anchor = np.where(fresh[:, None], touch_loc, anchor)
+    has = held | fresh
+    if not has.any():
+        return anchor
+    sol = None
+    for attempt in range(2):
+        safe = np.where(has[:, None], anchor, touch_loc)
+        n_a = obj.normal(safe)
+        n_ee = np.einsum("ji,fj->fi", r_loc, n_a)
+        sol = coulomb_pad(tip_of, np.where(has[:, None], to_ee(safe), free), n_ee, friction=cfg.friction,
+                          pad_stiffness=cfg.pad_stiffness, iterations=cfg.stick_iterations)
+        again = held & has & ~sol["on"] & (d > 0)  # released, but its free-space centre still presses in: touch anew
+        if attempt == 1 or not again.any():
+            break
+        anchor = np.where(again[:, None], touch_loc, anchor)
+        held = held & ~again
+    on = has & sol["on"]
+    # New stick points (object frame), lifted back onto the surface offset by the pad radius.
+    a_loc = np.einsum("ij,fj->fi", r_loc, sol["anchor"]) + np.einsum("ji,j->i", r_obj, ee_pos - p_obj)
+    a_loc = a_loc - (obj.sdf(a_loc) - cfg.tip_radius)[:, None] * obj.normal(a_loc)
+    n_on = obj.normal(np.where(on[:, None], a_loc, touch_loc))
+    fn = np.where(on, sol["normal_force"], 0.0)
+    force[t] = fn
+    resolved[t] = np.where(on[:, None], sol["centre"], free)
+    tangential[t] = np.where(on[:, None], sol["force"] - fn[:, None] * n_ee, 0.0)
+    sticking[t] = on & sol["stick"]
+    pen = np.einsum("fi,fi->f", n_ee, np.where(on[:, None], to_ee(np.where(on[:, None], a_loc, touch_loc)), free) - free)
+    depth[t] = np.where(on, np.maximum(pen, 1e-9), 0.0)
+    n_loc[t] = np.where(on[:, None], n_on, n_loc[t])
+    q_loc[t] = np.where(on[:, None], a_loc, q_loc[t])
+    return np.where(on[:, None], a_loc, np.nan)
 
 
 def wrench_margin(points: np.ndarray, normals: np.ndarray, max_normal: np.ndarray, centre: np.ndarray, wrench: np.ndarray,

@@ -74,6 +74,11 @@ class PipelineConfig(CompareConfig):
 
     policy_seeds: int = 1
     """Seeds (the first of ``seeds``) that get a dataset, a trained policy and its evaluation."""
+    torque_limit: float | None = None
+    """Bending-torque limit of the study's spine hand, N·m per joint and bending axis, replacing
+    ``retarget.hand.torque_limit`` for every method, replay hand, dataset and policy (None = keep it).
+    The presets set ``k Θ / J + F_max L`` from the demos (:mod:`softact.study.strength`, derivation in
+    docs/results.md): the global default 0.05 N·m has no physical basis."""
     contact: ContactConfig = field(default_factory=ContactConfig)
     """Quasi-static contact model and task-success test."""
     augment: AugmentConfig = field(default_factory=lambda: AugmentConfig(copies=2))
@@ -97,6 +102,11 @@ class PipelineConfig(CompareConfig):
     at load average 10 on the 2-core machine a training step took 3.6 s with 2 threads, 0.28 s with 1."""
 
     def __post_init__(self) -> None:
+        require(self.torque_limit is None or self.torque_limit > 0, "torque_limit",
+                f"must be > 0 N·m (or null), got {self.torque_limit}")
+        if self.torque_limit is not None and self.retarget.hand.torque_limit != self.torque_limit:
+            hand = dataclasses.replace(self.retarget.hand, torque_limit=float(self.torque_limit))
+            object.__setattr__(self, "retarget", dataclasses.replace(self.retarget, hand=hand))
         super().__post_init__()
         require(abs(self.contact.tip_radius - self.retarget.stage2.pad_radius) < 1e-12, "contact.tip_radius",
                 f"must equal retarget.stage2.pad_radius = {self.retarget.stage2.pad_radius} m (Stage 2 tracks the pad "
@@ -143,6 +153,7 @@ class PlantOfHands:
         self._frame = 0
         self._steps = 0
         self._previous: list[np.ndarray | None] = [None] * len(self.hands)
+        self._anchors: list[np.ndarray | None] = [None] * len(self.hands)
 
     def reset(self, actuation: np.ndarray) -> np.ndarray:
         """Start every row at ``actuation (B, N_f, A)``; fingertips ``(B, N_f, 3)``."""
@@ -164,11 +175,13 @@ class PlantOfHands:
             return np.stack([h.fingertip_positions(a[i]) for i, h in enumerate(self._tracked)])
         if self._frame == 0 and self._steps <= 1:
             self._previous = [None] * len(self.hands)
+            self._anchors = [None] * len(self.hands)
         out = []
         for i, (h, (scene, ee)) in enumerate(zip(self.hands, self._scenes)):
             t = min(self._frame, scene.num_frames - 1)
-            c = fingertip_contacts(h, a[i][None], ee[t : t + 1], scene.frame(t), self._contact, previous=self._previous[i])
-            self._previous[i] = c.resolved_local
+            c = fingertip_contacts(h, a[i][None], ee[t : t + 1], scene.frame(t), self._contact, previous=self._previous[i],
+                                   previous_anchor=self._anchors[i])
+            self._previous[i], self._anchors[i] = c.resolved_local, c.anchor_local
             out.append(c.resolved_centre[0])
         return np.stack(out)
 

@@ -294,7 +294,7 @@ def finger_stiffness(pipe: Pipeline) -> tuple[float, float]:
     return float(min(stiff)), float(max(stiff))
 
 
-TORQUE_SCALES = (1.0, 4.0, 20.0)
+TORQUE_SCALES = (0.1, 0.5, 1.0, 2.0)
 """Multiples of the hand's torque limit in the report's grip-force sensitivity check."""
 SENSITIVITY_METHODS = ("softact", "softact_force", "kinematic")
 """Methods of that check (those of the run among them)."""
