@@ -53,18 +53,23 @@ class EstimatorConfig:
     by several degrees when the three contacts sit at one height."""
     prior_weight: float = 0.05
     """Weight ``λ`` keeping the direction near the previous estimate."""
-    tactile_weight: float = 0.01
+    tactile_weight: float = 0.1
     """Weight of the rows equating each pad force's normal component to its tactile magnitude. The
-    joint torques determine the in-plane pad forces exactly, but a pad's vertical force only weakly
-    (the horizontal levers from the joints to the contact are 6–22 mm), while the tactile magnitude
-    is biased (vector sum over a curved pad, per-taxel saturation, threshold and dead zones). At 0.1
-    these rows dragged the vertical forces and under-read the tip force on the paper by 0.67 N on
-    average under random finger motion (90th-percentile error 1.18 N); at 0.01 the 90th percentile
-    is 0.38 N (NumPy backend)."""
+    joint torques determine the in-plane pad forces, but a pad's vertical force only weakly (the
+    horizontal levers from the joints to the contact are 6–22 mm), while the tactile magnitude is
+    biased (vector sum over a curved pad, per-taxel saturation, threshold and dead zones). With the
+    tip friction left free (``tip_friction_weight``), 0.1 gave the smallest error on the Newton
+    backend under the scripted controller (mean |Δf_ext| 0.17 N against 0.31 N at 0.01 and 0.24 N at
+    0.3; NumPy backend 0.11 N, 0.10 N at 0.01), see ``docs/writing.md``."""
     torque_lever: float = 0.05
     """Length used to scale torque rows into newtons, m."""
-    tip_friction_weight: float = 0.3
-    """Regularisation of the tip friction unknowns."""
+    tip_friction_weight: float = 0.003
+    """Regularisation of the tip friction unknowns (rows ``w·t = 0``; the force-balance rows have
+    weight 1). Only keeps the system solvable: while the tilting fingers drag the tip over the paper
+    its friction is ``μ_tip·f_ext`` (0.06–0.3 of the tip force), and a strong zero-friction prior
+    (0.3, the earlier default) was resolved through the poorly determined vertical pad forces: it
+    under-read the tip force by 1.2 N on the Newton backend and 1.0 N on the NumPy backend under the
+    scripted controller (tested with exact synthetic loads)."""
     contact_force: float = 0.05
     """Estimated tip force above which the tip is taken to be on the paper, N."""
     length_smoothing: float = 0.5

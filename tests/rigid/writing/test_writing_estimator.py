@@ -1,0 +1,71 @@
+"""Tests of the extrinsic contact estimator on synthetic, exactly balanced pen loads."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from softact.rigid.writing.estimator import EstimatorConfig, ExtrinsicEstimator
+from softact.rigid.writing.hand import HandConfig, cross, finger_axes, forward_kinematics
+from softact.rigid.writing.sim import GRAVITY
+from softact.rigid.writing.tactile import TactileConfig, TactileFrame
+
+
+def _balanced_scene(tip_friction: np.ndarray, f_tip: float, rng: np.random.Generator) -> tuple:
+    """A vertical pen held by three pads with tip force ``f_tip`` and tip friction ``(E, 2)``: inputs of a quasi-static balance.
+
+    Pad forces are the least-norm correction of a 2 N grip that satisfies the pen's force and moment
+    balance (nominal mass, lever points at the pads' inner points); joint targets are set so the PD
+    torques equal the contact torques; the tactile frame reports each pad's normal component.
+    """
+    hand, tac, est_cfg = HandConfig(), TactileConfig(), EstimatorConfig()
+    E = tip_friction.shape[0]
+    u, w = finger_axes()
+    q = np.tile(np.array([0.25, -0.35]), (E, 3, 1)) + rng.uniform(-0.03, 0.03, (E, 3, 2))
+    pose = forward_kinematics(hand, np.zeros((E, 3)), q, tac.pad_radius)
+    point = pose.pad_centre - tac.pad_radius * u                       # (E, 3, 3) inner point of each pad
+    offset = est_cfg.pen_radius + tac.taxel_radius
+    axis_xy = (point + offset * (-u))[..., :2].mean(1)                 # estimator's axis point (xy)
+    a = np.concatenate([axis_xy, point[..., 2].mean(1, keepdims=True)], -1)
+    p = np.array([0.0, 0.0, -1.0])
+    x_tip = a + est_cfg.tip_length * p
+    centre = a + (est_cfg.tip_length - est_cfg.pen_length / 2) * p
+    weight = est_cfg.pen_mass * GRAVITY
+    tip = np.concatenate([tip_friction, np.full((E, 1), f_tip)], -1)
+    F = np.zeros((E, 3, 3))
+    for e in range(E):
+        base = -2.0 * u + rng.normal(0.0, 0.05, (3, 3))                 # grip, inward (force on the pen)
+        # Balance rows: Σ F + tip = (0, 0, weight); Σ (point − x_tip) × F + (centre − x_tip) × (0, 0, −weight) = 0.
+        A = np.zeros((6, 9))
+        for i in range(3):
+            A[:3, 3 * i:3 * i + 3] = np.eye(3)
+            r = point[e, i] - x_tip[e]
+            A[3:, 3 * i:3 * i + 3] = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+        target = np.concatenate([np.array([0.0, 0.0, weight]) - tip[e], -np.cross(centre[e] - x_tip[e], [0.0, 0.0, -weight])])
+        f0 = base.reshape(9)
+        F[e] = (f0 + np.linalg.lstsq(A, target - A @ f0, rcond=None)[0]).reshape(3, 3)
+    tau = np.stack([np.stack([(cross(np.broadcast_to(w[i], (E, 3)), point[:, i] - j[:, i]) * F[:, i]).sum(-1) for j in (pose.mpp, pose.dip)], -1)
+                    for i in range(3)], 1)
+    kp = np.asarray(hand.kp, float).reshape(3, 2)
+    q_target = q + tau / kp
+    normal = -u                                                         # pen surface normal at the pads, pointing into the pen
+    fn = (F * normal).sum(-1)
+    frame = TactileFrame(position=point, force=fn[..., None] * normal, magnitude=fn, in_contact=np.ones((E, 3), bool), valid=np.ones((E, 3), bool),
+                         active=np.ones((E, 3, tac.num_taxels), bool), pressure_centre=point)
+    return hand, tac, frame, pose, q, q_target, x_tip
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.15, 0.3])
+def test_estimator_recovers_tip_force_with_tip_friction(mu: float) -> None:
+    """With exact inputs the tip force is recovered to 0.05 N while the paper drags the tip (friction up to 0.3 f_ext); a strong zero-friction prior under-read it."""
+    rng = np.random.default_rng(0)
+    E, f_tip = 6, 1.0
+    ang = rng.uniform(0, 2 * np.pi, E)
+    friction = mu * f_tip * np.stack([np.cos(ang), np.sin(ang)], -1)
+    hand, tac, frame, pose, q, q_target, x_tip = _balanced_scene(friction, f_tip, rng)
+    est = ExtrinsicEstimator(EstimatorConfig(), hand, E, tac.taxel_radius, plane_height=float(x_tip[0, 2]))
+    out = est.update(frame, pose, q, np.zeros_like(q), q_target)
+    np.testing.assert_allclose(out.f_ext, f_tip, atol=0.05)
+    np.testing.assert_allclose(out.x_ext[:, :2], x_tip[:, :2], atol=1e-4)
