@@ -53,14 +53,13 @@ class EstimatorConfig:
     by several degrees when the three contacts sit at one height."""
     prior_weight: float = 0.05
     """Weight ``λ`` keeping the direction near the previous estimate."""
-    tactile_weight: float = 0.1
+    tactile_weight: float = 0.01
     """Weight of the rows equating each pad force's normal component to its tactile magnitude. The
     joint torques determine the in-plane pad forces, but a pad's vertical force only weakly (the
     horizontal levers from the joints to the contact are 6–22 mm), while the tactile magnitude is
-    biased (vector sum over a curved pad, per-taxel saturation, threshold and dead zones). With the
-    tip friction left free (``tip_friction_weight``), 0.1 gave the smallest error on the Newton
-    backend under the scripted controller (mean |Δf_ext| 0.17 N against 0.31 N at 0.01 and 0.24 N at
-    0.3; NumPy backend 0.11 N, 0.10 N at 0.01), see ``docs/writing.md``."""
+    biased (vector sum over a curved pad, per-taxel saturation, threshold and dead zones). Under
+    random finger motion (tip friction free) the 90th-percentile tip-force error is 0.15 N (NumPy)
+    / 0.31 N (Newton) at 0.01, 0.20 / 0.49 N at 0.03 and 1.1 / 1.8 N at 0.1 (``docs/writing.md``)."""
     torque_lever: float = 0.05
     """Length used to scale torque rows into newtons, m."""
     tip_friction_weight: float = 0.003

@@ -82,7 +82,7 @@ def test_estimator_error_bounded_on_a_static_grasp(static_env: WritingVecEnv) ->
 
 @pytest.mark.slow
 def test_estimator_tip_force_under_random_finger_motion() -> None:
-    """Under random finger motion the tip-force estimate stays within 0.6 N of truth at the 90th percentile (was 1.2 N at tactile weight 0.1)."""
+    """Under random finger motion the tip-force estimate stays within 0.3 N of truth at the 90th percentile (0.34 N with the tip friction pinned at weight 0.3, 1.2 N at tactile weight 0.1)."""
     env = WritingVecEnv(WritingEnvConfig(num_envs=6))
     env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -91,7 +91,7 @@ def test_estimator_tip_force_under_random_finger_motion() -> None:
         _, _, _, _, info = env.step(rng.normal(0.0, 0.4, (6, 6)))
         if k >= 20:
             errs.append(np.abs(info["record"].estimate.f_ext - info["record"].tip_force_true))
-    assert np.percentile(np.concatenate(errs), 90) < 0.6
+    assert np.percentile(np.concatenate(errs), 90) < 0.3
 
 
 def test_observation_uses_estimates_not_truth(static_env: WritingVecEnv) -> None:
