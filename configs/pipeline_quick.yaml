@@ -4,9 +4,9 @@
 # Retargeting uses the RetargetConfig defaults (= configs/retarget.yaml): the 3-finger spine hand.
 # CPU budget choices: 5 seeds for retargeting/replay (the metrics need >= 5), one policy per
 # method (seed 0), 2 perturbed copies per demo, a small UNet (first stage >= 2 Da = 84 channels,
-# see docs/policy.md) trained for 15 epochs at batch 32 and lr 1e-3 (measured on the softact
-# dataset: final loss 0.34 in 77 CPU-s, against 0.67 in 57 CPU-s at batch 64 and lr 3e-4),
-# DDIM-10 rollouts on the 5 replay hands.
+# see docs/policy.md) trained for 10 epochs at batch 32 and lr 1e-3 (15 epochs took 118 CPU-s per
+# method on 2026-12-18, 70 % of the run; 10 epochs keep the run under 15 min — docs/results.md),
+# DDIM-10 rollouts on the 5 replay hands; Newton steps of the Coulomb pad cut to 4 (it converges in 2-3).
 methods: [softact, softact_force, softact_no_refine, softact_uniform, kinematic, learned]
 seeds: 5
 policy_seeds: 1
@@ -35,6 +35,7 @@ contact:
   # Coulomb stick/slip pads (softact/study/contact.py, coulomb_pad): a pad sticks where it touched while
   # its tangential force is inside the friction cone, slides kinetically outside it.
   pad_friction: coulomb
+  stick_iterations: 4
 augment:
   copies: 2
   seed: 0
@@ -60,7 +61,7 @@ diffusion:
     clip_sample: true
     prediction_type: epsilon
   train:
-    epochs: 15
+    epochs: 10
     batch_size: 32
     lr: 1.0e-3
     betas: [0.95, 0.999]

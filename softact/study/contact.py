@@ -62,6 +62,7 @@ from softact.demo import Demo
 from softact.errors import InputError
 from softact.geometry import quat_to_matrix
 from softact.hands.spine import QuasiStaticSpineHand
+from softact.study.bodies import BodyContacts, body_contacts
 from softact.synth.contacts import GRAVITY, tangent_basis
 from softact.synth.objects import RigidObject
 from softact.synth.tasks import TASKS, task_spec
@@ -114,6 +115,13 @@ class ContactConfig:
     The hold test (the wrench LP) is the same in both modes."""
     stick_iterations: int = 8
     """Newton steps of the sticking pad's equilibrium (and of the sliding one's normal force)."""
+    finger_bodies: bool = False
+    """Also let the fingers' capsule bodies touch the object (:mod:`softact.study.bodies`); their
+    contacts join the pads' in the hold test."""
+    body_radius: float = 0.008
+    """Radius of the finger-body capsules, m (the FEM finger's radius)."""
+    body_samples: int = 9
+    """Samples per capsule of the closest-point search (then refined)."""
 
     def __post_init__(self) -> None:
         require(self.friction >= 0, "friction", f"must be >= 0, got {self.friction}")
@@ -132,6 +140,8 @@ class ContactConfig:
         require(self.pad_friction in ("frictionless", "coulomb"), "pad_friction",
                 f"must be 'frictionless' or 'coulomb', got {self.pad_friction!r}")
         require(self.stick_iterations >= 1, "stick_iterations", f"must be >= 1, got {self.stick_iterations}")
+        require(self.body_radius > 0, "body_radius", f"must be > 0 m, got {self.body_radius}")
+        require(self.body_samples >= 3, "body_samples", f"must be >= 3, got {self.body_samples}")
 
 
 @dataclass(kw_only=True, eq=False)
@@ -284,6 +294,8 @@ class FingertipContacts:
     anchor_local: np.ndarray | None = None
     """``(N_f, 3)`` stick point of the last frame (the pad centre's rest position of the tangential
     spring), object frame, m; NaN where the pad is free. A plant passes it on as ``previous_anchor``."""
+    bodies: BodyContacts | None = None
+    """Finger-body contacts (``finger_bodies``), or None."""
 
     @property
     def force_on_finger(self) -> np.ndarray:
@@ -406,9 +418,24 @@ def coulomb_pad(tip_of: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], a
     n = np.asarray(normal, dtype=np.float64)
     eye = np.eye(3) / pad_stiffness
     f = np.zeros_like(a)
+    c, dc = tip_of(f)
+    res = a - c
     for _ in range(iterations):
-        c, dc = tip_of(f)
-        f = f + np.linalg.solve(dc + eye, (a - c - f / pad_stiffness)[..., None])[..., 0]
+        step = np.linalg.solve(dc + eye, res[..., None])[..., 0]
+        # Backtracking: accept a (halved) Newton step only where it lowers the residual (a far-bent finger is nonlinear).
+        lam = np.ones(len(a))
+        for _ in range(6):
+            trial = f + lam[:, None] * step
+            c_t, dc_t = tip_of(trial)
+            res_t = a - c_t - trial / pad_stiffness
+            ok = np.isfinite(res_t).all(axis=1) & (np.linalg.norm(res_t, axis=1) <= np.linalg.norm(res, axis=1))
+            if ok.all():
+                break
+            lam = np.where(ok, lam, 0.5 * lam)
+        ok = np.isfinite(res_t).all(axis=1) & (np.linalg.norm(res_t, axis=1) <= np.linalg.norm(res, axis=1))
+        f = np.where(ok[:, None], trial, f)
+        res = np.where(ok[:, None], res_t, res)
+        dc = np.where(ok[:, None, None], dc_t, dc)
     fn = np.einsum("fi,fi->f", n, f)
     ft = f - fn[:, None] * n
     ft_norm = np.linalg.norm(ft, axis=1)
@@ -420,19 +447,38 @@ def coulomb_pad(tip_of: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], a
     if slide.any():
         t_hat = np.where(slide[:, None], ft / np.maximum(ft_norm, 1e-15)[:, None], 0.0)
         d = n + friction * t_hat
-        big = np.where(slide, fn, 0.0)
-        for _ in range(iterations):
-            c, dc = tip_of(big[:, None] * d)
-            g = np.einsum("fi,fi->f", n, c - a) + big / pad_stiffness
-            dg = np.einsum("fi,fij,fj->f", n, dc, d) + 1.0 / pad_stiffness
-            big = np.maximum(big - g / np.maximum(dg, 1e-9 / pad_stiffness), 0.0)
-        big = np.where(slide, big, 0.0)
+
+        def gap(big: np.ndarray) -> np.ndarray:
+            c, _ = tip_of(big[:, None] * d)
+            return np.einsum("fi,fi->f", n, c - a) + big / pad_stiffness
+
+        # Normal force of the sliding pad: bracket the first root of the gap from f_n of the trial, then bisect.
+        lo = np.zeros(len(a))
+        hi = np.where(slide, np.maximum(fn, 1e-9), 0.0)
+        found = ~slide
+        for _ in range(12):
+            g = gap(hi)
+            newly = ~found & (g >= 0)
+            found |= newly
+            lo = np.where(found, lo, hi)
+            hi = np.where(found, hi, 2.0 * hi)
+        for _ in range(4 * iterations):
+            mid = 0.5 * (lo + hi)
+            g = gap(mid)
+            lo, hi = np.where(g < 0, mid, lo), np.where(g < 0, hi, mid)
+        big = np.where(slide & found, 0.5 * (lo + hi), 0.0)
         on = on & ~(slide & (big <= 0))
         slide = slide & on
         force = np.where(slide[:, None], big[:, None] * d, force)
     centre, _ = tip_of(force)
     if slide.any():
         new_anchor = np.where(slide[:, None], centre + force / pad_stiffness, a)
+    bad = ~(np.isfinite(force).all(axis=1) & np.isfinite(centre).all(axis=1) & np.isfinite(new_anchor).all(axis=1))
+    if bad.any():  # a solve that did not converge: release the pad rather than report a force that is not there
+        on, stick = on & ~bad, stick & ~bad
+        force = np.where(bad[:, None], 0.0, force)
+        centre, _ = tip_of(force)
+        new_anchor = np.where(bad[:, None], a, new_anchor)
     return {"force": force, "normal_force": np.einsum("fi,fi->f", n, force), "centre": centre, "anchor": new_anchor,
             "stick": stick, "on": on}
 
@@ -546,10 +592,14 @@ def fingertip_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pos
     point = np.where(active[..., None], point, centre)
     if tangential is not None:
         tangential = np.einsum("tij,tfj->tfi", r_ee, tangential)  # EE → world
+    bodies = None
+    if cfg.finger_bodies:
+        bodies = body_contacts(hand, act, ee_pose, obj, scene.object_pose, body_radius=cfg.body_radius,
+                               pad_stiffness=cfg.pad_stiffness, samples=cfg.body_samples)
     return FingertipContacts(centre=centre, signed_distance=sdf, active=active, point=point, normal=normal,
                              depth=depth, compliance=cn, force=force, resolved_centre=resolved,
                              resolved_local=rest, tangential=tangential, sticking=sticking,
-                             anchor_local=anchor if coulomb else None)
+                             anchor_local=anchor if coulomb else None, bodies=bodies)
 
 
 def _coulomb_frame(centre_hand: QuasiStaticSpineHand, obj: RigidObject, act: np.ndarray, j_theta: np.ndarray, free: np.ndarray,
@@ -684,27 +734,38 @@ def evaluate_grasp(contacts: FingertipContacts, scene: TaskScene, cfg: ContactCo
         normal forces up to ``closure_force``: the contact geometry alone), ``normal_force_median``
         (median over load frames of the summed pad normal forces, N), ``one_sided_fraction`` (of the
         load frames with contact, those whose touching pads' normals are pairwise within 90°: all
-        pads on one side of the object) and ``margins``.
+        pads on one side of the object), ``body_contacts_mean`` and ``body_force_median`` (touching finger-body
+        capsules and their summed normal-force bound, N, with ``finger_bodies``; else 0) and ``margins``.
+        With ``finger_bodies`` the touching capsules join the pads in both LPs.
     """
     frames = scene.load_frames()
     margins = np.zeros(len(frames))
-    for j, t in enumerate(frames):
+    bodies = contacts.bodies
+
+    def touching(t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Points, normals and normal-force bounds of the pads (and finger bodies) touching at frame t."""
         act = contacts.active[t]
-        if not act.any():
+        p, n, f = contacts.point[t, act], contacts.normal[t, act], contacts.force[t, act]
+        if bodies is not None:
+            b = bodies.active[t]
+            p, n, f = np.concatenate([p, bodies.point[t][b]]), np.concatenate([n, bodies.normal[t][b]]), np.concatenate([f, bodies.force[t][b]])
+        return p, n, f
+
+    for j, t in enumerate(frames):
+        p, n, f = touching(int(t))
+        if not len(f):
             continue
-        margins[j] = wrench_margin(contacts.point[t, act], contacts.normal[t, act], contacts.force[t, act],
-                                   scene.object_pose[t, :3], scene.wrench[t], friction=cfg.friction,
+        margins[j] = wrench_margin(p, n, f, scene.object_pose[t, :3], scene.wrench[t], friction=cfg.friction,
                                    edges=cfg.pyramid_edges, rows=scene.rows(int(t)), cap=cfg.margin_cap)
     held = margins >= 1.0 - 1e-9
     # Diagnostic: could the touching pads hold with (almost) unbounded squeeze? Separates a
     # wrong contact geometry (pads all on one side or on top) from too little grip force.
     closure = []
     for t in frames[:: cfg.closure_stride]:
-        act = contacts.active[t]
-        closure.append(bool(act.any()) and wrench_margin(
-            contacts.point[t, act], contacts.normal[t, act], np.full(int(act.sum()), cfg.closure_force),
-            scene.object_pose[t, :3], scene.wrench[t], friction=cfg.friction, edges=cfg.pyramid_edges,
-            rows=scene.rows(int(t)), cap=cfg.margin_cap) >= 1.0 - 1e-9)
+        p, n, f = touching(int(t))
+        closure.append(bool(len(f)) and wrench_margin(
+            p, n, np.full(len(f), cfg.closure_force), scene.object_pose[t, :3], scene.wrench[t], friction=cfg.friction,
+            edges=cfg.pyramid_edges, rows=scene.rows(int(t)), cap=cfg.margin_cap) >= 1.0 - 1e-9)
     drop: int | None = None
     run = 0
     for j, ok in enumerate(held):
@@ -733,5 +794,7 @@ def evaluate_grasp(contacts: FingertipContacts, scene: TaskScene, cfg: ContactCo
         "geometric_hold_fraction": float(np.mean(closure)) if closure else 1.0,
         "normal_force_median": float(np.median(contacts.force[frames].sum(axis=1))) if len(frames) else 0.0,
         "one_sided_fraction": _one_sided(contacts, frames),
+        "body_contacts_mean": float(bodies.active[frames].sum(axis=(1, 2)).mean()) if bodies is not None and len(frames) else 0.0,
+        "body_force_median": float(np.median(bodies.force[frames].sum(axis=(1, 2)))) if bodies is not None and len(frames) else 0.0,
         "margins": margins.tolist(),
     }

@@ -149,7 +149,8 @@ class PlantOfHands:
         self._scenes = list(scenes) if scenes is not None else None
         if self._scenes is not None and len(self._scenes) != len(self.hands):
             raise InputError(f"plant: {len(self._scenes)} scenes for {len(self.hands)} hands")
-        self._contact = contact or ContactConfig(tip_radius=pad_radius)
+        # Finger bodies do not move the contact-resolved fingertips the plant reports: leave them to the evaluation.
+        self._contact = dataclasses.replace(contact or ContactConfig(tip_radius=pad_radius), finger_bodies=False)
         self._frame = 0
         self._steps = 0
         self._previous: list[np.ndarray | None] = [None] * len(self.hands)

@@ -294,7 +294,7 @@ def finger_stiffness(pipe: Pipeline) -> tuple[float, float]:
     return float(min(stiff)), float(max(stiff))
 
 
-TORQUE_SCALES = (0.1, 0.5, 1.0, 2.0)
+TORQUE_SCALES = (0.1, 1.0, 2.0)
 """Multiples of the hand's torque limit in the report's grip-force sensitivity check."""
 SENSITIVITY_METHODS = ("softact", "softact_force", "kinematic")
 """Methods of that check (those of the run among them)."""
@@ -366,6 +366,42 @@ def _task_lines(pipe: Pipeline) -> list[str]:
         lines.append(f"| {d.demo.task} | {o.kind} ({size}), {1000 * o.mass:.0f} g | {int(np.sum(sc.load[: sc.end_frame + 1] == LOAD_CARRIED))} | "
                      f"{int(np.sum(sc.load[: sc.end_frame + 1] == LOAD_AXIAL_TORQUE))} | {lift:.1f} | {ang:.0f} | "
                      f"frame {sc.end_frame} of {sc.num_frames} |")
+    return lines
+
+
+def _torque_lines(pipe: Pipeline) -> list[str]:
+    """The derivation of the study hand's torque limit from the demos (softact.study.strength)."""
+    from softact.hands.spine import SpineHandConfig
+    from softact.study.strength import derive_torque_limit
+
+    hc = pipe.cfg.retarget.hand
+    d = derive_torque_limit([x.demo for x in pipe.inputs], hc)
+    default = SpineHandConfig().torque_limit
+    lines = [
+        (f"The spine hand's global default torque limit ({default:g} N·m per joint and bending axis, `SpineHandConfig`) has "
+         "no physical basis; the study derives its own from the finger's numbers (`softact/study/strength.py`) and sets it "
+         f"as `torque_limit` in the preset (`PipelineConfig.torque_limit`, used for every method, replay hand, dataset and "
+         f"policy): **τ_max = k Θ / J + F_max L = {d['joint_stiffness']:g} × {d['curl']:.3f} / {d['joints']} + "
+         f"{d['contact_force']:.3f} × {d['lever_arm']:.3f} = {d['posture']:.3f} + {d['force']:.3f} = {d['torque_limit']:.3f} N·m**; "
+         f"this run uses {hc.torque_limit:g} N·m."),
+        "",
+        (f"- *Posture* k Θ / J: the joints are springs of k = {d['joint_stiffness']:g} N·m/rad; curling the finger by a total "
+         f"angle Θ spread evenly over its J = {d['joints']} actuated joints (equal torques give equal angles, θ = τ / k) costs "
+         "k Θ / J on each. Θ is the largest total flexion of a demonstrated human finger on a frame where it touches the "
+         "object (sum of the angles between consecutive bones, knuckle bone first; an angle, so the same on the smaller "
+         "robot hand)."),
+        (f"- *Contact force* F_max L: a force F across the finger at its tip needs F L at the first joint, L = "
+         f"{hc.num_capsules} capsules × {1e3 * hc.capsule_length:.0f} mm = {1e3 * d['lever_arm']:.0f} mm (the finger's length "
+         "from its base; the first actuated joint is one capsule up, so its arm to the pad centre is shorter and L bounds it "
+         "from above). F_max is the largest summed demonstrated contact force on one human finger in one frame (robot "
+         "fingers sharing a human finger split it)."),
+        "",
+        "| task | largest contact curl Θ (rad) | k Θ / J (N·m) | largest finger force F (N) | F L (N·m) |",
+        "|---|---|---|---|---|",
+    ]
+    for task, v in d["per_demo"].items():
+        lines.append(f"| {task} | {v['curl']:.3f} | {d['joint_stiffness'] * v['curl'] / d['joints']:.3f} | "
+                     f"{v['contact_force']:.3f} | {v['contact_force'] * d['lever_arm']:.3f} |")
     return lines
 
 
@@ -454,8 +490,9 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                        f"{100 * np.mean([r['geometric_hold_fraction'] for r in a]):.0f} % without, median summed pad force "
                        f"{np.mean([r['normal_force_median'] for r in b]):.2f} N vs {np.mean([r['normal_force_median'] for r in a]):.2f} N, "
                        f"tracking RMSE {1e3 * np.mean([r['tracking_rmse'] for r in b]):.1f} mm vs "
-                       f"{1e3 * np.mean([r['tracking_rmse'] for r in a]):.1f} mm (means over tasks and seeds). In this "
-                       "frictionless quasi-static pad model a pad pushed sideways against a curved surface slides along it.")
+                       f"{1e3 * np.mean([r['tracking_rmse'] for r in a]):.1f} mm (means over tasks and seeds)."
+                       + (" In this frictionless quasi-static pad model a pad pushed sideways against a curved surface slides along it."
+                          if pipe.cfg.contact.pad_friction == "frictionless" else ""))
     if rows["policy"]:
         losses = []
         for m in pipe.cfg.methods:
@@ -545,6 +582,7 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
         "",
     ]
     lines += [f"- `{m}` — {METHODS[m]}" for m in cfg.methods]
+    lines += ["", "## The hand's torque limit", ""] + _torque_lines(pipe)
     lines += [
         "",
         "## Tasks and their success tests",
@@ -564,7 +602,15 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
         "position (bisection on N; for small depths N = d / (nᵀ C n + 1/k_pad), with C = J_θ K⁻¹ J_θᵀ the finger's Cartesian "
         f"compliance at the pad from the hand Jacobian and the {cfg.retarget.hand.joint_stiffness} N·m/rad joints, in series with a "
         f"{cc.pad_stiffness:.0f} N/m pad, the soft cap). The pad then rests at c(τ + J_θᵀ N n): the **contact-resolved fingertip** "
-        "at which tracking is measured."),
+        "at which tracking is measured."
+        + (" **Pad friction: Coulomb stick/slip** (`pad_friction: coulomb`, `coulomb_pad`): a pad that touches gets a stick "
+           "point (object frame, where its centre first met the surface) and is an isotropic "
+           f"{cc.pad_stiffness:.0f} N/m spring to it; the object's force f on the finger (normal and tangential) solves "
+           "c(τ + J_θᵀ f) + f / k_pad = stick point (Newton). The pad **sticks** while ‖f_t‖ ≤ μ f_n; otherwise it **slides** "
+           "with f = N (n + μ t̂) on the cone (kinetic) and its stick point moves along the surface; it is released when f_n "
+           "would pull. So a pad pushed obliquely onto a curved surface stays where it touched instead of sliding off."
+           if cc.pad_friction == "coulomb" else " Pad friction: none in the equilibrium (`pad_friction: frictionless`): a "
+           "pad pushed obliquely slides along the surface.")),
         (f"3. A frame **holds** when forces inside friction cones (μ = {cc.friction}, {cc.pyramid_edges}-edge inscribed pyramids) "
         "with normal parts 0 … N_i can balance the required wrench: an LP maximising the wrench scale s (held: s ≥ 1). "
         "While the object is carried the wrench is gravity plus inertia (m(a − g), I α + ω × I ω, from the demo's object "
@@ -581,7 +627,11 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
         "finger pressed along its axis gives depth × pad stiffness, the required wrench equals the demo's net contact force, "
         "and the drop model fails a 5-frame slip mid-lift but tolerates a 2-frame one; `tests/study/test_contact_resolution.py`: "
         "a touching pad commanded τ + J_θᵀ F presses with F·nᵀCn / (nᵀCn + 1/k_pad), a pad driven through a small sphere stays "
-        "on its near side, and the policy plant reports the same contact-resolved fingertips as the trajectory evaluation."),
+        "on its near side, and the policy plant reports the same contact-resolved fingertips as the trajectory evaluation; "
+        "`tests/study/test_friction.py`: a pad pressed onto a plane tilted by θ sticks iff tan θ ≤ μ and slides otherwise with "
+        "‖f_t‖ = μ f_n along the plane, a spine pad on a box face moving sideways is dragged along (sticks) until the cone is "
+        "reached, then slides; `tests/study/test_strength.py`: the torque-limit formula against hand-computed numbers and "
+        "the curl of a finger chain with known bends."),
         "",
     ]
     lines += _task_lines(pipe)
