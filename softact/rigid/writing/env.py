@@ -149,6 +149,8 @@ class WritingVecEnv:
         est_cfg = cfg.estimator
         if est_cfg.pd_position_delay is None:
             est_cfg = dataclasses.replace(est_cfg, pd_position_delay=cfg.newton.dt if cfg.backend == "newton" else 0.0)
+        if est_cfg.lever_depth is None:
+            est_cfg = dataclasses.replace(est_cfg, lever_depth=cfg.tactile.taxel_radius if cfg.backend == "newton" else 0.0)
         self.est = ExtrinsicEstimator(est_cfg, cfg.hand, E, cfg.tactile.taxel_radius, cfg.sim.plane_height)
         self.ft = WristForceSensor(cfg.wrist, E)
         self.rng = np.random.default_rng(0)

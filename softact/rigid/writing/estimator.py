@@ -79,6 +79,16 @@ class EstimatorConfig:
     observation ``x_int``). The tip force is the small difference of large pad forces: an error of
     1 mm in a contact's height along the finger moves the estimated tip force by ~0.4 N per finger
     at a 2 N grip, and the unweighted mean strays from the force centroid when the patch is lopsided."""
+    lever_depth: float | None = None
+    """Depth below the tactile contact point, along the pad force, at which each pad force acts in
+    the torque and moment rows, m. The taxel positions are hemisphere centres; a force acting on the
+    pen's surface (where the pad surface, the envelope of the taxel tops, touches it) acts one taxel
+    radius further in. That is the Newton backend's contact (its pad sphere has radius pad + taxel
+    radius): there the centre of pressure sat 0.39 mm (median) from Newton's contact point, and
+    referring the levers to the surface halved the tip-force error under the scripted controller
+    (mean 0.14 → 0.08 N; 0.40 → 0.23 N at a 4 N grip). The NumPy backend's penalty forces are referred
+    to the taxel centres (0: its error rose from 0.065 to 0.090 N with one taxel radius). None: the
+    environment picks its backend's value (the taxel radius, or 0)."""
     pd_position_delay: float | None = None
     """Age of the joint angle inside the actuator's position term, s: the estimated PD torque is
     ``Kp (q* − (q − delay·q̇)) − Kd q̇ − I q̈``. 0 for an actuator implicit in position (the NumPy
@@ -91,6 +101,7 @@ class EstimatorConfig:
             require(getattr(self, n) > 0, n, f"must be > 0, got {getattr(self, n)}")
         require(0 < self.length_smoothing <= 1, "length_smoothing", f"must be in (0, 1], got {self.length_smoothing}")
         require(self.lever_point in ("pressure_centre", "mean"), "lever_point", f"must be 'pressure_centre' or 'mean', got {self.lever_point!r}")
+        require(self.lever_depth is None or self.lever_depth >= 0, "lever_depth", f"must be >= 0 m or None, got {self.lever_depth}")
         require(self.pd_position_delay is None or self.pd_position_delay >= 0, "pd_position_delay", f"must be >= 0 s or None, got {self.pd_position_delay}")
 
 
@@ -190,6 +201,16 @@ class ExtrinsicEstimator:
         x_ext = np.where(np.isfinite(x_ext), x_ext, 0.0)
         return Estimate(p_obj=p, x_ext=x_ext, f_ext=f_ext, in_contact=tip_on, pad_force=sol[:, :9].reshape(E, 3, 3))
 
+    def lever_points(self, frame: TactileFrame) -> np.ndarray:
+        """``(E, 3, 3)`` point of application of each pad force, m: the tactile centre of pressure (or the
+        active-taxel mean, ``lever_point``) moved ``lever_depth`` along the pad's force direction."""
+        cfg = self.cfg
+        point = frame.pressure_centre if cfg.lever_point == "pressure_centre" else frame.position
+        contact = frame.in_contact & frame.valid
+        fhat = frame.force / np.maximum(frame.magnitude, 1e-12)[..., None]
+        fhat = np.where(contact[..., None], fhat, 0.0)
+        return point + (cfg.lever_depth or 0.0) * fhat
+
     def force_system(self, frame: TactileFrame, pose: HandPose, q: np.ndarray, qd: np.ndarray, q_target: np.ndarray,
                      a: np.ndarray, p: np.ndarray, x_tip: np.ndarray, qdd: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Rows ``M (E, R, 12)`` and right-hand side ``b (E, R)`` of the force least squares.
@@ -205,7 +226,7 @@ class ExtrinsicEstimator:
         fhat = frame.force / np.maximum(mag, 1e-12)[..., None]
         fhat = np.where(contact[..., None], fhat, 0.0)
         w = contact.astype(float)
-        point = frame.pressure_centre if cfg.lever_point == "pressure_centre" else frame.position
+        point = self.lever_points(frame)
         # Force least squares: unknowns [F0, F1, F2 (3 each), f_ext, t_x, t_y].
         rows: list[np.ndarray] = []
         rhs: list[np.ndarray] = []

@@ -105,3 +105,18 @@ def test_newton_env_runs_and_resets_scenes_independently() -> None:
     np.testing.assert_allclose(sim.state.wrist[1], before[2], atol=1e-6)
     _, _, wrist0, _ = initial_configuration(sim.hand, sim.tac, sim.cfg, sim.params)
     assert abs(sim.state.wrist[0, 2] - wrist0[0, 2]) < 1e-3
+
+
+def test_newton_estimator_levers_sit_at_newton_contact_points() -> None:
+    """The estimator applies each pad force where Newton's contact acts (the pen surface, one taxel radius inside the taxel centres), within 0.2 mm."""
+    env = WritingVecEnv(WritingEnvConfig(num_envs=2, backend="newton", episode_steps=20), shape="circle")
+    env.reset(seed=2)
+    assert env.est.cfg.lever_depth == env.cfg.tactile.taxel_radius
+    dist = []
+    for _ in range(6):
+        _, _, _, _, info = env.step(np.zeros((2, 6)))
+        truth = env.sim.ground_truth()
+        lever = env.est.lever_points(info["record"].frame)
+        on = info["record"].frame.in_contact & (truth.finger_normal > 0)
+        dist.append(np.linalg.norm(lever - truth.finger_point, axis=-1)[on])
+    assert np.median(np.concatenate(dist)) < 2e-4
