@@ -101,7 +101,7 @@ def _policy_episodes(policy: Any, policy_dir: Path) -> list[Path]:
 
 def run_eval(*, policy_dir: str | None, data: Sequence[str], task: str | None, episodes: int, out: str | None,
              baseline: str | None, sampler: str | None, steps: int | None, seed: int, hand_kind: str,
-             tolerance: float, device: str, animate: bool, fast_sampler: bool = False) -> int:
+             tolerance: float, device: str, animate: bool, fast_sampler: str | None = None) -> int:
     """Evaluate a policy or a baseline; write metrics, config and plots; print the summary."""
     from softact.policy.evaluate import (
         EvalConfig, PolicyController, QuasiStaticPlant, ReplayController, evaluate, kinematic_trajectory, write_report,
@@ -118,7 +118,8 @@ def run_eval(*, policy_dir: str | None, data: Sequence[str], task: str | None, e
 
         policy = DiffusionPolicy.from_pretrained(policy_dir, device=resolve_device(device))
         if sampler or steps or fast_sampler:
-            policy.set_sampler(sampler or policy.config.inference_scheduler, steps, fast=fast_sampler)
+            policy.set_sampler(sampler or policy.config.inference_scheduler, steps, fast=fast_sampler is not None,
+                               layout=fast_sampler or "conv")
     if data:
         files, eps = load_episodes(data)
     else:

@@ -105,6 +105,9 @@ def test_cli_train_then_eval_and_baselines(tmp_path: Path, capsys: pytest.Captur
     metrics = json.loads((tmp_path / "ev" / "metrics.json").read_text())
     assert metrics["controller"] == "policy" and metrics["summary"]["rollouts"] == 2
     assert {"tracking.png", "rmse.png", "fingertips.png", "eval_config.json"} <= {p.name for p in (tmp_path / "ev").iterdir()}
+    assert main(["eval", "--policy", str(run), "--episodes", "1", "--sampler", "ddim", "--steps", "2", "--fast-sampler", "gemm",
+                 "--out", str(tmp_path / "ev-gemm"), "--no-animation"]) == 0
+    assert json.loads((tmp_path / "ev-gemm" / "metrics.json").read_text())["summary"]["rollouts"] == 1
     tiny = str(tmp_path / "data" / "tiny.retarget.npz")
     for baseline in ("replay", "kinematic"):
         out = tmp_path / f"ev-{baseline}"
