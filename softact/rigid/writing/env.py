@@ -156,6 +156,8 @@ class WritingVecEnv:
         self.rng = np.random.default_rng(0)
         self.t = np.zeros(E, dtype=np.int64)
         self.no_contact = np.zeros(E, dtype=np.int64)
+        self.touched = np.zeros(E, dtype=bool)
+        """Where the wrist's force reading has reached contact in the current episode."""
         n = cfg.episode_steps + 1
         self.targets = np.zeros((E, n, 2))
         self.target_vel = np.zeros((E, n, 2))
@@ -174,6 +176,7 @@ class WritingVecEnv:
         self.ft.reset(mask)
         self.t[mask] = 0
         self.no_contact[mask] = 0
+        self.touched[mask] = False
         self.prev_action[mask] = 0.0
         truth = self.sim.ground_truth()
         for e in np.flatnonzero(mask):
@@ -247,11 +250,13 @@ class WritingVecEnv:
         est_prev = self._estimate
         v = np.zeros((E, 3))
         if cfg.variant == "full":
-            v[:, 2] = vertical_velocity(cfg.wrist, est_prev.f_ext)
+            self.touched |= est_prev.f_ext >= cfg.wrist.contact_force
+            v[:, 2] = vertical_velocity(cfg.wrist, est_prev.f_ext, self.touched)
             idx = np.minimum(self.t + 1, cfg.episode_steps)
             v[:, :2] = planar_velocity(cfg.wrist, sim.state.wrist[:, :2], self.targets[np.arange(E), idx])
         elif cfg.variant == "compliant_sp":
-            v[:, 2] = vertical_velocity(cfg.wrist, self.ft.value)
+            self.touched |= self.ft.value >= cfg.wrist.contact_force
+            v[:, 2] = vertical_velocity(cfg.wrist, self.ft.value, self.touched)
         sim.set_wrist_velocity(v)
         sim.advance(cfg.control_dt)
         truth = sim.ground_truth()

@@ -34,6 +34,12 @@ class WristConfig:
     """Descent speed while the measured force is below ``contact_force``, m/s."""
     contact_force: float = 0.05
     """Force below which the tip is taken to be off the paper, N."""
+    reapproach_speed: float = 0.002
+    """Descent speed below ``contact_force`` once the tip has touched the paper in this episode, m/s
+    (the admittance speed at zero force, ``admittance·force_target``). At ``approach_speed`` a lost
+    contact was followed by a 0.6 mm descent per 50 ms step against a paper compliance of 0.16 mm at
+    0.5 N: the tip bounced on and off the paper every other step for up to 100 steps (Newton
+    backend, scripted controller)."""
     workspace_radius: float = 0.006
     """Radius of the fingers' workspace on the plane around the wrist axis, m."""
     v_xy_max: float = 0.02
@@ -46,15 +52,20 @@ class WristConfig:
     """Low-pass time constant of the wrist force sensor, s."""
 
     def __post_init__(self) -> None:
-        for n in ("force_target", "admittance", "v_z_max", "approach_speed", "contact_force", "workspace_radius", "v_xy_max", "xy_gain", "sensor_time_constant"):
+        for n in ("force_target", "admittance", "v_z_max", "approach_speed", "reapproach_speed", "contact_force", "workspace_radius", "v_xy_max", "xy_gain", "sensor_time_constant"):
             require(getattr(self, n) > 0, n, f"must be > 0, got {getattr(self, n)}")
         require(self.sensor_noise >= 0, "sensor_noise", f"must be >= 0 N, got {self.sensor_noise}")
 
 
-def vertical_velocity(cfg: WristConfig, force: np.ndarray) -> np.ndarray:
-    """Admittance ``v_z (E,)`` m/s from the measured or estimated tip force ``(E,)`` N (descends at ``approach_speed`` off contact)."""
+def vertical_velocity(cfg: WristConfig, force: np.ndarray, touched: np.ndarray | None = None) -> np.ndarray:
+    """Admittance ``v_z (E,)`` m/s from the measured or estimated tip force ``(E,)`` N.
+
+    Off contact (``force < contact_force``) the wrist descends at ``approach_speed``, or at
+    ``reapproach_speed`` where ``touched`` (``(E,)`` bool: the tip has been on the paper in this episode).
+    """
     v = np.clip(-cfg.admittance * (cfg.force_target - force), -cfg.v_z_max, cfg.v_z_max)
-    return np.where(force < cfg.contact_force, -cfg.approach_speed, v)
+    off = -cfg.approach_speed if touched is None else np.where(touched, -cfg.reapproach_speed, -cfg.approach_speed)
+    return np.where(force < cfg.contact_force, off, v)
 
 
 def planar_velocity(cfg: WristConfig, wrist_xy: np.ndarray, target_xy: np.ndarray) -> np.ndarray:

@@ -40,6 +40,9 @@ def test_wrist_admittance_and_workspace() -> None:
     v = vertical_velocity(cfg, np.array([0.0, 0.5, 0.7, 100.0]))
     assert v[0] == -cfg.approach_speed and v[1] == 0.0
     assert v[2] == pytest.approx(cfg.admittance * 0.2) and v[3] == cfg.v_z_max
+    # Once the tip has touched the paper, a lost contact is re-approached slowly.
+    v = vertical_velocity(cfg, np.array([0.0, 0.0, 0.7]), touched=np.array([True, False, True]))
+    assert v[0] == -cfg.reapproach_speed and v[1] == -cfg.approach_speed and v[2] == pytest.approx(cfg.admittance * 0.2)
     inside = planar_velocity(cfg, np.zeros((1, 2)), np.array([[cfg.workspace_radius * 0.9, 0.0]]))
     outside = planar_velocity(cfg, np.zeros((1, 2)), np.array([[0.0, cfg.workspace_radius + 0.001]]))
     np.testing.assert_allclose(inside, 0.0)

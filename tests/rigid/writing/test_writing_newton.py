@@ -120,3 +120,16 @@ def test_newton_estimator_levers_sit_at_newton_contact_points() -> None:
         on = info["record"].frame.in_contact & (truth.finger_normal > 0)
         dist.append(np.linalg.norm(lever - truth.finger_point, axis=-1)[on])
     assert np.median(np.concatenate(dist)) < 2e-4
+
+
+def test_newton_tip_stays_on_the_paper_after_touchdown() -> None:
+    """After the first touch the tip does not bounce: at most two losses of contact per trial (the 12 mm/s approach after every lost step bounced it every other step)."""
+    from softact.rigid.writing.training import rollout
+
+    r = rollout(WritingEnvConfig(backend="newton", episode_steps=60), None, shape="circle", trials=5, seed=0)
+    on = r.tip_force[:-1] > 0.05
+    for e in range(on.shape[1]):
+        first = int(np.argmax(on[:, e]))
+        assert on[:, e].any()
+        losses = np.sum(on[first:-1, e] & ~on[first + 1:, e])
+        assert losses <= 2, f"trial {e}: {losses} losses of contact after touchdown"
