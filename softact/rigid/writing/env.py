@@ -157,7 +157,7 @@ class WritingVecEnv:
         self.t = np.zeros(E, dtype=np.int64)
         self.no_contact = np.zeros(E, dtype=np.int64)
         self.touched = np.zeros(E, dtype=bool)
-        """Where the wrist's force reading has reached contact in the current episode."""
+        """Where the wrist's force reading has reached ``wrist.touch_force`` in the current episode."""
         n = cfg.episode_steps + 1
         self.targets = np.zeros((E, n, 2))
         self.target_vel = np.zeros((E, n, 2))
@@ -250,12 +250,12 @@ class WritingVecEnv:
         est_prev = self._estimate
         v = np.zeros((E, 3))
         if cfg.variant == "full":
-            self.touched |= est_prev.f_ext >= cfg.wrist.contact_force
+            self.touched |= est_prev.f_ext >= cfg.wrist.touch_force
             v[:, 2] = vertical_velocity(cfg.wrist, est_prev.f_ext, self.touched)
             idx = np.minimum(self.t + 1, cfg.episode_steps)
             v[:, :2] = planar_velocity(cfg.wrist, sim.state.wrist[:, :2], self.targets[np.arange(E), idx])
         elif cfg.variant == "compliant_sp":
-            self.touched |= self.ft.value >= cfg.wrist.contact_force
+            self.touched |= self.ft.value >= cfg.wrist.touch_force
             v[:, 2] = vertical_velocity(cfg.wrist, self.ft.value, self.touched)
         sim.set_wrist_velocity(v)
         sim.advance(cfg.control_dt)

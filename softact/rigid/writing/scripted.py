@@ -45,6 +45,7 @@ _OBS_Q = slice(0, 6)
 _OBS_ERR = slice(6, 8)
 _OBS_VTG = slice(8, 10)
 _OBS_FINT = slice(19, 22)
+_OBS_FEXT = 28
 _CM = 0.01
 
 
@@ -68,8 +69,19 @@ class ScriptedConfig:
     grip_force: float = 2.0
     """Pad force magnitude to hold, N (the settled grasp reads ≈ 1.8–2.1 N per pad)."""
     grip_gain: float = 0.0
-    """Inward radial pad motion per step per newton of missing pad force, m/N: the fingers that
-    retreat while the pen lags would otherwise lose it."""
+    """Inward radial pad motion per step per newton of missing pad force, m/N. On the paper the tilt
+    must drag the tip against its friction (``μ_tip·f_ext``, 0.06–0.3 of the tip force on a ~40 mm
+    lever), and the pads' friction, on a lever of one pen radius, must carry that moment: with the
+    settled ~2 N grip the pads slipped along the pen and the tip did not move (Newton backend: 0–0.4
+    of 3 mm requested at μ_tip 0.06–0.3; 1.6–1.8 mm at a ~4–7 N grip). ``configs/writing_newton_bc.yaml``
+    holds 3 N with 2e-4 m/N."""
+    grip_on_paper_only: bool = True
+    """Apply the grip term only while the observed tip-force estimate exceeds ``contact_force``. The
+    estimator's tare is taken at the settled grip; squeezing harder in the air shifted its tip-force
+    estimate above the wrist's touch threshold, and the wrist then crept down slowly (one trial of
+    five reached the paper 20 steps late)."""
+    contact_force: float = 0.05
+    """Tip-force estimate above which the tip is taken to be on the paper, N (the estimator's)."""
     vertical_weight: float = 1.0
     """Weight of the vertical row (``δz_i``) against the radial one in each finger's least squares.
     The radial–vertical Jacobian of a near-vertical finger is ill-conditioned (condition number
@@ -172,6 +184,8 @@ class ScriptedController:
         lo, hi = c.hand.lower, c.hand.upper
         q = lo + obs[:, _OBS_Q].reshape(E, 3, 2) * (hi - lo)
         grip = -c.grip_gain * (c.grip_force - obs[:, _OBS_FINT])
+        if c.grip_on_paper_only:
+            grip = np.where(obs[:, _OBS_FEXT, None] > c.contact_force, grip, 0.0)
         dq = self.joint_increment(q, self.displacement(obs), grip).reshape(E, 6)
         a = dq / (c.hand.v_max * c.control_dt)
         peak = np.abs(a).max(axis=-1, keepdims=True)

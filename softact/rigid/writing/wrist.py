@@ -34,6 +34,11 @@ class WristConfig:
     """Descent speed while the measured force is below ``contact_force``, m/s."""
     contact_force: float = 0.05
     """Force below which the tip is taken to be off the paper, N."""
+    touch_force: float = 0.25
+    """Force reading at which the tip counts as having touched the paper (switching the descent below
+    ``contact_force`` to ``reapproach_speed``), N. Higher than ``contact_force``: while the fingers
+    move in the air the estimate strays above 0.05 N, and a wrist that took that for a touch crept
+    down at 2 mm/s (NumPy backend, scripted controller: 53 % of steps in contact instead of 84 %)."""
     reapproach_speed: float = 0.002
     """Descent speed below ``contact_force`` once the tip has touched the paper in this episode, m/s
     (the admittance speed at zero force, ``admittance·force_target``). At ``approach_speed`` a lost
@@ -52,7 +57,7 @@ class WristConfig:
     """Low-pass time constant of the wrist force sensor, s."""
 
     def __post_init__(self) -> None:
-        for n in ("force_target", "admittance", "v_z_max", "approach_speed", "reapproach_speed", "contact_force", "workspace_radius", "v_xy_max", "xy_gain", "sensor_time_constant"):
+        for n in ("force_target", "admittance", "v_z_max", "approach_speed", "reapproach_speed", "touch_force", "contact_force", "workspace_radius", "v_xy_max", "xy_gain", "sensor_time_constant"):
             require(getattr(self, n) > 0, n, f"must be > 0, got {getattr(self, n)}")
         require(self.sensor_noise >= 0, "sensor_noise", f"must be >= 0 N, got {self.sensor_noise}")
 
@@ -61,7 +66,8 @@ def vertical_velocity(cfg: WristConfig, force: np.ndarray, touched: np.ndarray |
     """Admittance ``v_z (E,)`` m/s from the measured or estimated tip force ``(E,)`` N.
 
     Off contact (``force < contact_force``) the wrist descends at ``approach_speed``, or at
-    ``reapproach_speed`` where ``touched`` (``(E,)`` bool: the tip has been on the paper in this episode).
+    ``reapproach_speed`` where ``touched`` (``(E,)`` bool: the reading has reached ``touch_force`` in this
+    episode, see the environment).
     """
     v = np.clip(-cfg.admittance * (cfg.force_target - force), -cfg.v_z_max, cfg.v_z_max)
     off = -cfg.approach_speed if touched is None else np.where(touched, -cfg.reapproach_speed, -cfg.approach_speed)

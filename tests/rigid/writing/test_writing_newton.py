@@ -133,3 +133,31 @@ def test_newton_tip_stays_on_the_paper_after_touchdown() -> None:
         assert on[:, e].any()
         losses = np.sum(on[first:-1, e] & ~on[first + 1:, e])
         assert losses <= 2, f"trial {e}: {losses} losses of contact after touchdown"
+
+
+def test_newton_tilt_moves_the_tip_on_the_paper_only_with_a_firm_grip() -> None:
+    """On the paper (tip friction 0.06) the scripted tilt moves the tip by under 30 % of the request at the settled ~2 N grip (the pads slip along the pen), by over 45 % at a ~4 N grip."""
+    import dataclasses
+
+    from softact.rigid.writing.newton_sim import NewtonSimConfig
+    from softact.rigid.writing.scripted import ScriptedConfig, controller_for_task
+    from softact.rigid.writing.wrist import WristConfig
+
+    moved = {}
+    for squeeze in (0.0002, 0.0005):
+        dr = RandomisationConfig(tip_friction=(0.06, 0.06), finger_static_friction=(0.75, 0.75), finger_sliding_friction=(0.5, 0.5), grasp_vertical=(0.0, 0.002))
+        cfg = WritingEnvConfig(num_envs=2, backend="newton", randomisation=dr, wrist=WristConfig(workspace_radius=1.0), newton=NewtonSimConfig(squeeze=squeeze))
+        env = WritingVecEnv(cfg, shape="circle")
+        env.reset(seed=0)
+        for _ in range(20):
+            env.step(np.zeros((2, 6)))
+        assert np.all(env.sim.ground_truth().tip_force > 0.2)
+        ctl = controller_for_task(ScriptedConfig(), cfg)
+        tip0 = env.sim.ground_truth().tip.copy()
+        for _ in range(10):
+            dq = ctl.joint_increment(env.sim.state.q, np.tile([3e-4, 0.0], (2, 1))).reshape(2, 6)
+            env.step(dq / (cfg.hand.v_max * cfg.control_dt))
+        assert np.all(env.sim.ground_truth().tip_force > 0.05)
+        moved[squeeze] = (env.sim.ground_truth().tip - tip0)[:, 0] / 3e-3
+    assert np.all(moved[0.0002] < 0.3), moved
+    assert np.all(moved[0.0005] > 0.45) and np.all(moved[0.0005] > 2 * moved[0.0002]), moved

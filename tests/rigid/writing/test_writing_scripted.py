@@ -122,3 +122,23 @@ def test_cli_eval_accepts_the_scripted_policy(capsys: pytest.CaptureFixture[str]
     assert rc == 0
     m = json.loads(capsys.readouterr().out)
     assert m["summary"]["steps_alive"] == 4
+
+
+def test_grip_term_acts_only_with_the_tip_on_the_paper() -> None:
+    """The grip term squeezes (inward radial pad motion) only where the observed tip-force estimate shows contact; in the air the action is the pure tilt."""
+    cfg = ScriptedConfig(grip_force=3.0, grip_gain=2e-4)
+    ctl, tilt_only = ScriptedController(cfg), ScriptedController(dataclasses.replace(cfg, grip_gain=0.0))
+    obs = np.zeros((2, OBS_DIM), np.float32)
+    lo, hi = HandConfig().lower, HandConfig().upper
+    obs[:, :6] = ((_grasp_q(2) - lo) / (hi - lo)).reshape(2, 6)
+    obs[:, 6:8] = [0.01, 0.0]
+    obs[:, 19:22] = 2.0  # pads read 2 N: 1 N below the grip force
+    obs[0, 28], obs[1, 28] = 0.0, 0.5  # tip force estimate: in the air, on the paper
+    a, a0 = ctl.action(obs), tilt_only.action(obs)
+    np.testing.assert_allclose(a[0], a0[0], atol=1e-12)
+    assert np.abs(a[1] - a0[1]).max() > 0.1
+    # The extra motion moves every pad inward (towards the pen).
+    q = lo + obs[1, :6].reshape(1, 3, 2) * (hi - lo)
+    pts, J = contact_jacobian(HandConfig(), q, PAD_R)
+    dq = ((a[1] - a0[1]) * HandConfig().v_max * 0.05).reshape(1, 3, 2)
+    assert np.all(np.einsum("efk,efk->ef", J[..., 0, :], dq) < 0)

@@ -1,0 +1,34 @@
+# Newton backend (SolverMuJoCo, MuJoCo C library): the scripted controller with a firmer grip on the
+# paper and its behaviour clone (softact writing bc), docs/writing.md "The method on the Newton backend".
+# At the settled ~2 N grip the pads slip along the pen instead of dragging the tip over the paper;
+# the scripted controller squeezes to 3 N per pad while its tip-force estimate shows contact.
+env:
+  num_envs: 12
+  backend: newton
+  variant: full
+  control_dt: 0.05
+  episode_steps: 140
+scripted:
+  grip_force: 3.0
+  grip_gain: 0.0002
+bc:
+  steps_per_round: 8400
+  dagger_rounds: 2
+  epochs: 40
+  augment: 4
+  augment_noise: 0.05
+  batch_size: 256
+  learning_rate: 0.001
+  log_std: -1.5
+  seed: 0
+ppo:
+  total_timesteps: 42000
+  num_envs: 12
+  num_steps: 350
+  update_epochs: 2
+  num_minibatches: 4
+  learning_rate: 0.0001
+  init_log_std: -1.5
+  hidden: 256
+  seed: 0
+  checkpoint_every: 1
