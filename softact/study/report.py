@@ -446,9 +446,25 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
             per = ", ".join(f"{m} {sum(r['success'] for r in rep if r['method'] == m)}/{sum(r['method'] == m for r in rep)} replays, "
                             f"{sum(r['success'] for r in pol if r['method'] == m)}/{sum(r['method'] == m for r in pol)} rollouts"
                             for m in pipe.cfg.methods)
+            def rate(rs: Sequence[dict[str, Any]], ms: Sequence[str]) -> str:
+                sel = [r for r in rs if r["method"] in ms]
+                return f"{sum(bool(r['success']) for r in sel)}/{len(sel)}"
+
+            ours = [m for m in pipe.cfg.methods if m.startswith("softact")]
+            base = [m for m in pipe.cfg.methods if m in ("kinematic", "learned")]
+            versus = ""
+            if "softact" in pipe.cfg.methods and base:
+                sa_r, sa_p = (sum(bool(r["success"]) for r in x if r["method"] == "softact") for x in (rep, pol))
+                best_r = max(sum(bool(r["success"]) for r in rep if r["method"] == b) for b in base)
+                best_p = max(sum(bool(r["success"]) for r in pol if r["method"] == b) for b in base)
+                verdict = ("more often than" if sa_p > best_p else "as often as" if sa_p == best_p else "less often than")
+                versus = (f" Against the paper's claim that policies trained on SoftAct trajectories succeed more often than "
+                          f"on the baselines': here SoftAct's policy rollouts succeed {verdict} the best baseline's ({sa_p} vs "
+                          f"{best_p} of {sum(r['method'] == 'softact' for r in pol)}; open-loop replay {sa_r} vs {best_r}); all "
+                          f"SoftAct variants together {rate(rep, ours)} replays and {rate(pol, ours)} rollouts, the baselines "
+                          f"{rate(rep, base)} and {rate(pol, base)}.")
             out.append(f"- **Task success.** {n_ok} of {len(rep)} open-loop replays and {p_ok} of {len(pol)} policy rollouts pass "
-                       f"the success test ({per}); the paper claims that policies trained on SoftAct trajectories succeed more "
-                       "often than on the baselines'. Where trajectories fail, the contact model shows why:")
+                       f"the success test ({per}).{versus} Where trajectories fail, the contact model shows why:")
         per_m = {m: [r for r in rep if r["method"] == m] for m in pipe.cfg.methods}
         geo_m = ", ".join(f"{m} {100 * np.mean([r['geometric_hold_fraction'] for r in v]):.0f} %" for m, v in per_m.items() if v)
         side_m = ", ".join(f"{m} {100 * np.mean([r['one_sided_fraction'] for r in v]):.0f} %" for m, v in per_m.items() if v)
@@ -621,6 +637,12 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
         f"of the demo's. The object pose is not simulated: it follows the demo while held and is dropped at the first run of "
         f"more than {cc.max_slip_frames} failing load frames (a carried object falls back to the table, a twisted bulb "
         "stays at its angle), so the pose test fails when a slip interrupts the lift, twist or reorientation."),
+        *([(f"5. **Finger bodies** (`finger_bodies: true`, `softact/study/bodies.py`): the capsules of each spine (radius "
+            f"{1e3 * cc.body_radius:.0f} mm around the segments between its joints; the fixed base capsule and the last one, "
+            "which ends in the pad, excluded) touch the object where their closest point is nearer than the radius; each "
+            "touching capsule adds a frictional contact with normal-force bound d / (nᵀ C_x n + 1/k_pad) (the compliance at "
+            "that point of the capsule, at the commanded pose) to both LPs. They do not move the contact-resolved fingertips.")]
+          if cc.finger_bodies else []),
         "",
         ("Tests with known answers (`tests/study/test_contact.py`): an antipodal pinch holds with the analytic margin, one "
         "pad or zero friction or pads all on top do not, the compliance equals an energy minimisation of the spine, a "
@@ -631,7 +653,9 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
         "`tests/study/test_friction.py`: a pad pressed onto a plane tilted by θ sticks iff tan θ ≤ μ and slides otherwise with "
         "‖f_t‖ = μ f_n along the plane, a spine pad on a box face moving sideways is dragged along (sticks) until the cone is "
         "reached, then slides; `tests/study/test_strength.py`: the torque-limit formula against hand-computed numbers and "
-        "the curl of a finger chain with known bends."),
+        "the curl of a finger chain with known bends; `tests/study/test_bodies.py`: the closest point of a segment to a sphere "
+        "against the analytic capsule–sphere distance, the compliance across a straight finger, and two fingers squeezing a "
+        "sphere between their bodies hold it only with finger bodies on."),
         "",
     ]
     lines += _task_lines(pipe)
