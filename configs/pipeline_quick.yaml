@@ -35,6 +35,8 @@ contact:
   # Coulomb stick/slip pads (softact/study/contact.py, coulomb_pad): a pad sticks where it touched while
   # its tangential force is inside the friction cone, slides kinetically outside it.
   pad_friction: coulomb
+  # Finger-body capsules touch the object too (softact/study/bodies.py); pass-throughs are not contacts.
+  finger_bodies: true
   stick_iterations: 4
 augment:
   copies: 2

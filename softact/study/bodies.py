@@ -17,6 +17,11 @@ in the pad, which the pad model handles). Per frame, finger and capsule (world f
    s ∂P_{k+1}/∂τ``, exact on a rigid capsule) in series with the pad stiffness (the soft body).
    The commanded pose is used (no blocking of the body itself), so this is the force a small
    penetration asks for; it is capped at ``d k_pad``.
+3. **Pass-through.** A capsule whose axis point is inside the object (``sdf(x) < 0``, deeper than its
+   radius) is in a pose the real finger cannot reach — it would have been stopped at the surface,
+   and the object normal there may point to the far side. Such capsules are not contacts; they are
+   flagged in ``through`` (the object pose follows the demonstration, not the hand, so the EE path
+   can drive finger bodies through it).
 
 These contacts join the pads' in the hold test (:func:`softact.study.contact.evaluate_grasp`,
 ``ContactConfig.finger_bodies``); they do not move the contact-resolved fingertips.
@@ -46,6 +51,8 @@ class BodyContacts:
     """``(T, N_f, K)`` penetration of the capsule, m (0 without contact)."""
     force: np.ndarray
     """``(T, N_f, K)`` normal force bound N, N (0 without contact)."""
+    through: np.ndarray | None = None
+    """``(T, N_f, K)`` bool: the capsule's axis passed into the object (not counted as a contact)."""
 
     @property
     def active(self) -> np.ndarray:
@@ -142,7 +149,8 @@ def body_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pose: np
     s, dist = closest_on_segments(obj, a, b, samples=samples)
     x = a + s[:, None] * (b - a)
     n_loc = obj.normal(x)
-    depth = np.maximum(body_radius - dist, 0.0).reshape(t_n, nf, kk)
+    through = (dist < 0).reshape(t_n, nf, kk)
+    depth = np.where(through, 0.0, np.maximum(body_radius - dist, 0.0).reshape(t_n, nf, kk))
     s = s.reshape(t_n, nf, kk)
     n_loc = n_loc.reshape(t_n, nf, kk, 3)
     point_loc = (x - dist[:, None] * n_loc.reshape(-1, 3)).reshape(t_n, nf, kk, 3)
@@ -154,4 +162,4 @@ def body_contacts(hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pose: np
     jn = np.einsum("tfki,tfkia->tfka", n_ee, j_x)
     cn = hand.config.joint_stiffness * np.sum(jn**2, axis=-1) + 1.0 / pad_stiffness
     force = np.minimum(depth / cn, depth * pad_stiffness)
-    return BodyContacts(point=point, normal=normal, depth=depth, force=np.where(depth > 0, force, 0.0))
+    return BodyContacts(point=point, normal=normal, depth=depth, force=np.where(depth > 0, force, 0.0), through=through)

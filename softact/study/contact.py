@@ -735,7 +735,8 @@ def evaluate_grasp(contacts: FingertipContacts, scene: TaskScene, cfg: ContactCo
         (median over load frames of the summed pad normal forces, N), ``one_sided_fraction`` (of the
         load frames with contact, those whose touching pads' normals are pairwise within 90°: all
         pads on one side of the object), ``body_contacts_mean`` and ``body_force_median`` (touching finger-body
-        capsules and their summed normal-force bound, N, with ``finger_bodies``; else 0) and ``margins``.
+        capsules and their summed normal-force bound, N, with ``finger_bodies``; else 0), ``body_through_mean``
+        (capsules whose axis passed into the object, not counted) and ``margins``.
         With ``finger_bodies`` the touching capsules join the pads in both LPs.
     """
     frames = scene.load_frames()
@@ -796,5 +797,6 @@ def evaluate_grasp(contacts: FingertipContacts, scene: TaskScene, cfg: ContactCo
         "one_sided_fraction": _one_sided(contacts, frames),
         "body_contacts_mean": float(bodies.active[frames].sum(axis=(1, 2)).mean()) if bodies is not None and len(frames) else 0.0,
         "body_force_median": float(np.median(bodies.force[frames].sum(axis=(1, 2)))) if bodies is not None and len(frames) else 0.0,
+        "body_through_mean": float(bodies.through[frames].sum(axis=(1, 2)).mean()) if bodies is not None and len(frames) else 0.0,
         "margins": margins.tolist(),
     }

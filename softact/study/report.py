@@ -277,14 +277,15 @@ def _table_fem(fem: Sequence[dict[str, Any]]) -> list[str]:
 
 
 def finger_stiffness(pipe: Pipeline) -> tuple[float, float]:
-    """Range of the two soft Cartesian stiffnesses of a spine finger's pad, straight and half curled, N/m (from J K⁻¹ Jᵀ)."""
+    """Range of the two soft Cartesian stiffnesses of a spine finger's pad, straight and curled by 90°, N/m (from J K⁻¹ Jᵀ)."""
     from softact.hands.spine import QuasiStaticSpineHand
     from softact.study.contact import pad_hand
 
     hand = QuasiStaticSpineHand(pipe.cfg.retarget.hand)
     centre = pad_hand(hand, pipe.cfg.contact.tip_radius)
     curled = hand.rest_actuation()
-    curled[:, 0::2] = 0.5 * hand.config.torque_limit  # half-way flexion on every joint
+    # A 90° curl spread evenly over the joints (independent of the torque limit, which may allow far more).
+    curled[:, 0::2] = hand.config.joint_stiffness * (np.pi / 2) / (hand.config.num_capsules - 1)
     k = hand.config.joint_stiffness
     stiff = []
     for act in (hand.rest_actuation(), curled):
@@ -481,7 +482,7 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
             per_task.setdefault(e["task"], []).append(e["normal_force_median"]["mean"])
         forces = ", ".join(f"{t}: {max(v):.2f} N vs {weights[t]:.2f} N" for t, v in per_task.items() if t in weights)
         out.append(f"  - *Grip force.* The spine finger is soft sideways: its pad's stiffness across the finger is {lo:.0f}–{hi:.0f} N/m "
-                   f"(straight to half curled; J K⁻¹ Jᵀ with {pipe.cfg.retarget.hand.joint_stiffness} N·m/rad joints), so a pad "
+                   f"(straight to curled by 90°; J K⁻¹ Jᵀ with {pipe.cfg.retarget.hand.joint_stiffness} N·m/rad joints), so a pad "
                    f"pushed a centimetre past the surface presses with {lo / 100:.2f}–{hi / 100:.2f} N; only pads pressed along "
                    "the finger axis (where the spine is stiff) reach newtons. "
                    f"Largest median summed pad force per task vs the object's weight: {forces}. Holding against gravity with "
@@ -641,7 +642,9 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
             f"{1e3 * cc.body_radius:.0f} mm around the segments between its joints; the fixed base capsule and the last one, "
             "which ends in the pad, excluded) touch the object where their closest point is nearer than the radius; each "
             "touching capsule adds a frictional contact with normal-force bound d / (nᵀ C_x n + 1/k_pad) (the compliance at "
-            "that point of the capsule, at the commanded pose) to both LPs. They do not move the contact-resolved fingertips.")]
+            "that point of the capsule, at the commanded pose) to both LPs. A capsule whose axis has passed into the object "
+            "(a pose the blocked finger cannot reach; the object follows the demo, not the hand) is not a contact. Finger "
+            "bodies do not move the contact-resolved fingertips.")]
           if cc.finger_bodies else []),
         "",
         ("Tests with known answers (`tests/study/test_contact.py`): an antipodal pinch holds with the analytic margin, one "

@@ -73,6 +73,15 @@ def test_a_sphere_beside_a_straight_finger_presses_its_body() -> None:
     for kk in range(c.depth.shape[2]):
         _, dist = _segment_point_distance(pts[0, 0, kk], pts[0, 0, kk + 1], centre)
         assert c.depth[0, 0, kk] == pytest.approx(max(body + radius - dist, 0.0), abs=1e-7)
+    assert not c.through.any()
+    # A sphere over the finger's axis: capsules whose axis is inside are pass-throughs, not contacts.
+    inside = np.concatenate([[0.0, 0.0, 0.035], [1.0, 0, 0, 0]])[None]
+    c2 = body_contacts(hand, np.zeros((1, 1, hand.actuation_dim)), IDENTITY[None], sphere, inside, body_radius=body, pad_stiffness=500.0)
+    for kk in range(c2.depth.shape[2]):
+        _, dist = _segment_point_distance(pts[0, 0, kk], pts[0, 0, kk + 1], inside[0, :3])
+        assert c2.through[0, 0, kk] == (dist < radius)
+        assert c2.depth[0, 0, kk] == pytest.approx(0.0 if dist < radius else max(body + radius - dist, 0.0), abs=1e-7)
+    assert c2.through.any()
 
 
 def test_body_contacts_join_the_hold_test() -> None:
