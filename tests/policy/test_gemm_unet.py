@@ -109,3 +109,19 @@ def test_gemm_unet_rejects_wrong_film_width() -> None:
     net = GemmUnet(unet.float())
     with pytest.raises(InputError, match="film: expected shape"):
         net(torch.zeros(1, 8, 3), torch.zeros(1, 5))
+
+
+@pytest.mark.slow
+def test_compiled_gemm_step_equals_eager() -> None:
+    """FastSampler.compile() (inductor, one graph for all steps) gives the eager gemm-layout sample."""
+    unet, sampler = _unet_and_sampler("ddpm", 6)
+    unet = unet.float()
+    eager = FastSampler(unet, sampler, layout="gemm")
+    compiled = FastSampler(unet, sampler, layout="gemm").compile("default")
+    gen = torch.Generator().manual_seed(5)
+    x0, cond = torch.randn((1, 8, 3), generator=gen), torch.randn((1, 6), generator=gen)
+    noise = torch.randn((6, 1, 8, 3), generator=gen)
+    with torch.no_grad():
+        ref = eager.sample(cond, x0, step_noise=noise)
+        got = compiled.sample(cond, x0, step_noise=noise)
+    torch.testing.assert_close(got, ref, rtol=1e-4, atol=1e-5)
