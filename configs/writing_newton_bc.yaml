@@ -13,8 +13,8 @@ scripted:
   grip_gain: 0.0002
 bc:
   steps_per_round: 8400
-  dagger_rounds: 2
-  epochs: 40
+  dagger_rounds: 3
+  epochs: 80
   augment: 4
   augment_noise: 0.05
   batch_size: 256
