@@ -7,6 +7,8 @@
 # see docs/policy.md) trained for 10 epochs at batch 32 and lr 1e-3 (15 epochs took 118 CPU-s per
 # method on 2026-12-18, 70 % of the run; 10 epochs keep the run under 15 min — docs/results.md),
 # DDIM-10 rollouts on the 5 replay hands; Newton steps of the Coulomb pad cut to 4 (it converges in 2-3).
+# The cut costs no task success here: with 15 epochs (final loss 0.32 vs 0.45) the softact_force and kinematic
+# policies still succeed 0/20 and miss their targets by 46.5 / 45.5 mm (10 epochs: 46.3 / 46.5 mm), 2026-12-18.
 methods: [softact, softact_force, softact_no_refine, softact_uniform, kinematic, learned]
 seeds: 5
 policy_seeds: 1
