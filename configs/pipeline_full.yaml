@@ -73,6 +73,9 @@ diffusion:
     device: auto
     checkpoint_every_epochs: 50
     val_every_epochs: 10
+# The policies train on the contact-resolved fingertips their rollouts observe (not a paper setting: the
+# consistency of training and rollout observations; PipelineConfig.observe_contacts, default true).
+observe_contacts: true
 eval_hands: 10
 eval_sampler: ddpm
 eval_steps: 100

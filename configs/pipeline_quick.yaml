@@ -3,12 +3,17 @@
 #   softact pipeline demos/*.npz --out runs/quick --preset quick [--set key=value ...]
 # Retargeting uses the RetargetConfig defaults (= configs/retarget.yaml): the 3-finger spine hand.
 # CPU budget choices: 5 seeds for retargeting/replay (the metrics need >= 5), one policy per
-# method (seed 0), 2 perturbed copies per demo, a small UNet (first stage >= 2 Da = 84 channels,
-# see docs/policy.md) trained for 10 epochs at batch 32 and lr 1e-3 (15 epochs took 118 CPU-s per
-# method on 2026-12-18, 70 % of the run; 10 epochs keep the run under 15 min — docs/results.md),
+# method (seed 0), 2 perturbed copies per demo, the small UNet of configs/diffusion_small.yaml
+# ((96, 96, 128), embedding 64; first stage >= 2 Da = 84 channels, docs/policy.md) with its
+# prediction_type: sample, trained for a fixed budget of 650 optimiser steps (policy_steps; cosine
+# schedule over those steps) at batch 32 and lr 1e-3 (about 70 CPU-s per method on this CPU),
 # DDIM-10 rollouts on the 5 replay hands; Newton steps of the Coulomb pad cut to 4 (it converges in 2-3).
-# The cut costs no task success here: with 15 epochs (final loss 0.32 vs 0.45) the softact_force and kinematic
-# policies still succeed 0/20 and miss their targets by 46.5 / 45.5 mm (10 epochs: 46.3 / 46.5 mm), 2026-12-18.
+# Why sample prediction (2026-12-18, runs/quick5 vs runs/expA, same data and 650 steps): with epsilon
+# (the paper's target) the narrow UNet ended at loss 0.45 (0.32 after 15 epochs) and its rollouts missed
+# their targets by 46 mm (softact_force, kinematic: 0/20 each); with sample 0.004 and 26 / 20 mm (1/20, 4/20).
+# observe_contacts: the policies train on the contact-resolved fingertips their rollouts observe (the
+# retargeter saves free-space ones, 3-22 mm away on average, up to 79 mm where a pad is pushed into the
+# object): softact_force 4/20 rollouts, 22.7 mm (runs/expB).
 methods: [softact, softact_force, softact_no_refine, softact_uniform, kinematic, learned]
 seeds: 5
 policy_seeds: 1
@@ -63,7 +68,7 @@ diffusion:
     inference_scheduler: ddpm
     beta_schedule: squaredcos_cap_v2
     clip_sample: true
-    prediction_type: epsilon
+    prediction_type: sample
   train:
     epochs: 10
     batch_size: 32
@@ -78,6 +83,8 @@ diffusion:
     device: auto
     checkpoint_every_epochs: 5
     val_every_epochs: 5
+policy_steps: 650
+observe_contacts: true
 eval_hands: 5
 eval_sampler: ddim
 eval_steps: 10

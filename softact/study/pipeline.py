@@ -85,6 +85,15 @@ class PipelineConfig(CompareConfig):
     """Perturbed re-retargeted copies per demo in each dataset (see docs/policy.md)."""
     diffusion: DiffusionTrainConfig = field(default_factory=DiffusionTrainConfig)
     """Diffusion policy and its training (``augment`` inside it is unused: the pipeline augments)."""
+    policy_steps: int | None = None
+    """Optimiser steps of every policy, whatever its dataset's size (None = ``diffusion.train.epochs``
+    passes). Sets ``diffusion.train.max_steps`` and ``schedule_steps`` (the cosine schedule ends at the
+    last step) and raises ``epochs`` to at least this (an epoch has at least one step)."""
+    observe_contacts: bool = True
+    """Train on the fingertips the rollouts observe: each training episode's ``fingertip_actual`` (the
+    retargeter's free-space pad centres) is replaced by the contact-resolved pad centres of its actuation
+    on the hand it was retargeted for, against its task's object (as :class:`PlantOfHands` reports them
+    in the evaluation). False = train on the free-space ones."""
     eval_hands: int = 5
     """Randomised replay hands (seeds 0 … eval_hands−1) each policy is rolled out on, once per demo."""
     eval_sampler: Literal["ddpm", "ddim"] = "ddim"
@@ -107,6 +116,18 @@ class PipelineConfig(CompareConfig):
         if self.torque_limit is not None and self.retarget.hand.torque_limit != self.torque_limit:
             hand = dataclasses.replace(self.retarget.hand, torque_limit=float(self.torque_limit))
             object.__setattr__(self, "retarget", dataclasses.replace(self.retarget, hand=hand))
+        if self.policy_steps is not None:
+            tc = self.diffusion.train
+            require(self.policy_steps >= 1, "policy_steps", f"must be >= 1, got {self.policy_steps}")
+            require(tc.max_steps in (None, self.policy_steps), "diffusion.train.max_steps",
+                    f"must be null or equal policy_steps = {self.policy_steps}, got {tc.max_steps}")
+            require(tc.schedule_steps in (None, self.policy_steps), "diffusion.train.schedule_steps",
+                    f"must be null or equal policy_steps = {self.policy_steps}, got {tc.schedule_steps}")
+            require(tc.warmup_steps < self.policy_steps, "diffusion.train.warmup_steps",
+                    f"must be < policy_steps = {self.policy_steps}, got {tc.warmup_steps}")
+            train = dataclasses.replace(tc, max_steps=self.policy_steps, schedule_steps=self.policy_steps,
+                                        epochs=max(tc.epochs, self.policy_steps))
+            object.__setattr__(self, "diffusion", dataclasses.replace(self.diffusion, train=train))
         super().__post_init__()
         require(abs(self.contact.tip_radius - self.retarget.stage2.pad_radius) < 1e-12, "contact.tip_radius",
                 f"must equal retarget.stage2.pad_radius = {self.retarget.stage2.pad_radius} m (Stage 2 tracks the pad "
@@ -333,17 +354,14 @@ class Pipeline:
         spec = {"stage": "dataset", "retarget": upstream, "augment": config_to_dict(self.cfg.augment)}
 
         def body(folder: Path, resume: bool) -> dict[str, Any]:
-            from softact.policy.augment import perturb_demo, perturb_hand
-
             rcfg = self.retarget_config(seed)
             reg = self.regressor(seed) if method == "learned" else None
             files = []
             (folder / "episodes").mkdir(exist_ok=True)
             for i, d in enumerate(self.inputs):
                 for k in range(self.cfg.augment.copies):
-                    rng = np.random.default_rng([self.cfg.augment.seed, seed, i, k])
-                    hand_cfg = perturb_hand(rcfg.hand, rng, self.cfg.augment)
-                    res = run_method(method, perturb_demo(d.demo, rng, self.cfg.augment), QuasiStaticSpineHand(hand_cfg),
+                    hand_cfg, demo = self.perturbed(seed, i, k)
+                    res = run_method(method, demo, QuasiStaticSpineHand(hand_cfg),
                                      dataclasses.replace(rcfg, hand=hand_cfg), regressor=reg, demo_path=str(d.path))
                     path = folder / "episodes" / f"{d.stem}.aug{k}.retarget.npz"
                     res.save(path)
@@ -353,21 +371,58 @@ class Pipeline:
         _, h = self.runner.run(f"dataset/{method}/seed{seed}", self._dir("dataset", method, seed), spec, body)
         return h
 
+    def perturbed(self, seed: int, index: int, copy: int) -> tuple[Any, Demo]:
+        """Hand config and demo of perturbed copy ``copy`` of input ``index`` in the dataset of seed ``seed``."""
+        from softact.policy.augment import perturb_demo, perturb_hand
+
+        rng = np.random.default_rng([self.cfg.augment.seed, seed, index, copy])
+        hand_cfg = perturb_hand(self.retarget_config(seed).hand, rng, self.cfg.augment)
+        return hand_cfg, perturb_demo(self.inputs[index].demo, rng, self.cfg.augment)
+
+    def perturbed_scene(self, demo: Demo, source: Demo) -> TaskScene:
+        """The :class:`TaskScene` of a perturbed copy ``demo`` of ``source``: the per-frame extras (phase labels,
+        support flags) resampled to its frames, nearest source frame (:func:`softact.policy.augment.perturb_demo`
+        resamples the poses, not the extras)."""
+        extras = dict(source.extras)
+        if demo.num_frames != source.num_frames:
+            idx = np.round(np.arange(demo.num_frames) * (source.num_frames - 1) / max(demo.num_frames - 1, 1)).astype(np.int64)
+            for key, value in source.extras.items():
+                arr = np.asarray(value)
+                if arr.ndim >= 1 and arr.shape[0] == source.num_frames:
+                    extras[key] = arr[idx]
+        return task_scene(dataclasses.replace(demo, extras=extras), include_inertia=self.cfg.contact.include_inertia)
+
+    def resolved_fingertips(self, hand_cfg: Any, actuation: np.ndarray, ee_pose: np.ndarray, scene: TaskScene) -> np.ndarray:
+        """Contact-resolved pad centres ``(T, N_f, 3)`` (EE frame, m) of ``actuation`` on ``hand_cfg`` against ``scene``,
+        as :class:`PlantOfHands` reports them (finger bodies off)."""
+        contact = dataclasses.replace(self.cfg.contact, finger_bodies=False)
+        return fingertip_contacts(QuasiStaticSpineHand(hand_cfg), actuation, ee_pose, scene, contact).resolved_centre
+
     def episodes(self, method: str, seed: int) -> tuple[list[Any], list[str]]:
-        """Training episodes of (method, seed): sources named ``<demo>``, copies ``<demo>#augK``."""
+        """Training episodes of (method, seed): sources named ``<demo>``, copies ``<demo>#augK``.
+
+        With ``observe_contacts`` their ``fingertip_actual`` are the contact-resolved pad centres
+        (:meth:`resolved_fingertips`; copies against the scene of their perturbed demo, on their perturbed hand).
+        """
         from softact.policy.data import load_episode
 
         eps, files = [], []
         for d, f in zip(self.inputs, self._files(method, seed)):
             ep = load_episode(f)
             ep.name = d.stem
+            if self.cfg.observe_contacts:
+                ep.fingertip_actual = self.resolved_fingertips(self.retarget_config(seed).hand, ep.actuation, ep.ee_pose, d.scene)
             eps.append(ep)
             files.append(str(f))
-        for d in self.inputs:
+        for i, d in enumerate(self.inputs):
             for k in range(self.cfg.augment.copies):
                 f = self._dir("dataset", method, seed) / "episodes" / f"{d.stem}.aug{k}.retarget.npz"
                 ep = load_episode(f)
                 ep.name = f"{d.stem}#aug{k}"
+                if self.cfg.observe_contacts:
+                    hand_cfg, demo = self.perturbed(seed, i, k)
+                    scene = self.perturbed_scene(demo, d.demo)
+                    ep.fingertip_actual = self.resolved_fingertips(hand_cfg, ep.actuation, ep.ee_pose, scene)
                 eps.append(ep)
                 files.append(str(f))
         return eps, files
@@ -382,6 +437,8 @@ class Pipeline:
         """Train the diffusion policy of (method, seed) (resumes a partial run from its checkpoint)."""
         tcfg = self.train_config(seed)
         spec = {"stage": "train", "dataset": upstream, "diffusion": config_to_dict(tcfg)}
+        if self.cfg.observe_contacts:
+            spec["observe_contacts"] = config_to_dict(self.cfg.contact)
 
         def body(folder: Path, resume: bool) -> dict[str, Any]:
             from softact.policy.train import train

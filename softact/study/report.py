@@ -588,9 +588,14 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
         (f"Settings: methods {', '.join(cfg.methods)}; {cfg.seeds} seeds for retargeting and replay; {cfg.policy_seeds} policy "
         f"seed(s) per method, each rolled out once per demo on {cfg.eval_hands} randomised hands; datasets of the "
         f"{len(pipe.inputs)} retargeted demos + {cfg.augment.copies} perturbed re-retargeted copies each; UNet down_dims "
-        f"{list(dc.policy.down_dims)}, step embedding {dc.policy.diffusion_step_embed_dim}, {dc.train.epochs} epochs"
-        f"{f' (at most {dc.train.max_steps} steps)' if dc.train.max_steps else ''}, batch {dc.train.batch_size}, lr "
-        f"{dc.train.lr:g}; evaluation sampler {cfg.eval_sampler}"
+        f"{list(dc.policy.down_dims)}, step embedding {dc.policy.diffusion_step_embed_dim}, prediction type "
+        f"{dc.policy.prediction_type}, "
+        + (f"{cfg.policy_steps} optimiser steps per policy" if cfg.policy_steps else
+           f"{dc.train.epochs} epochs{f' (at most {dc.train.max_steps} steps)' if dc.train.max_steps else ''}")
+        + f", batch {dc.train.batch_size}, lr {dc.train.lr:g}; the policies observe "
+        + ("the contact-resolved fingertips in training as in the rollouts" if cfg.observe_contacts else
+           "free-space fingertips in training, contact-resolved ones in the rollouts")
+        + f"; evaluation sampler {cfg.eval_sampler}"
         f"{f'-{cfg.eval_steps}' if cfg.eval_steps else ''}; replay hands: joint stiffness ±{100 * cfg.stiffness_scale:.0f} %, "
         f"capsule length ±{100 * cfg.length_scale:.0f} %, base radius ±{100 * cfg.radius_scale:.0f} %. The full config is "
         "`config.json` in the run folder; each stage's own config is its `stage.json`."),

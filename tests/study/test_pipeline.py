@@ -11,13 +11,15 @@ import pytest
 from softact.cli import main
 from softact.config import load_config
 from softact.demo import save_demo
-from softact.study.pipeline import Pipeline, PipelineConfig
+from softact.hands.spine import QuasiStaticSpineHand
+from softact.policy.config import DiffusionTrainConfig, TrainConfig
+from softact.study.pipeline import Pipeline, PipelineConfig, PlantOfHands
 from softact.study.stages import MARKER, STAGE_FILE, StageRunner
 from softact.synth.virtual_demo import make_demo
 
 REPO = Path(__file__).resolve().parents[2]
 TINY = ["methods=[softact,kinematic]", "seeds=2", "augment.copies=1", "diffusion.policy.down_dims=[88]",
-        "diffusion.policy.diffusion_step_embed_dim=16", "diffusion.train.epochs=1", "eval_hands=1", "eval_steps=2"]
+        "diffusion.policy.diffusion_step_embed_dim=16", "diffusion.train.epochs=1", "policy_steps=null", "eval_hands=1", "eval_steps=2"]
 
 
 @pytest.fixture(scope="module")
@@ -34,6 +36,47 @@ def test_presets_load_and_validate() -> None:
     assert full.diffusion.policy.down_dims == (256, 512, 1024) and full.diffusion.train.epochs == 3000
     with pytest.raises(ValueError, match="policy_seeds"):
         PipelineConfig(seeds=2, policy_seeds=3)
+    assert quick.policy_steps is not None and quick.diffusion.train.max_steps == quick.policy_steps
+    assert quick.diffusion.policy.prediction_type == "sample" and full.diffusion.policy.prediction_type == "epsilon"
+    assert full.policy_steps is None and full.diffusion.train.max_steps is None
+
+
+def test_policy_steps_sets_the_step_budget() -> None:
+    """policy_steps fixes max_steps and the schedule length and raises epochs; conflicting values name the field."""
+    train = TrainConfig(epochs=5, warmup_steps=10)
+    cfg = PipelineConfig(policy_steps=120, diffusion=DiffusionTrainConfig(train=train))
+    t = cfg.diffusion.train
+    assert (t.max_steps, t.schedule_steps, t.epochs, t.warmup_steps) == (120, 120, 120, 10)
+    assert PipelineConfig(diffusion=DiffusionTrainConfig(train=train)).diffusion.train.max_steps is None
+    with pytest.raises(ValueError, match="max_steps"):
+        PipelineConfig(policy_steps=120, diffusion=DiffusionTrainConfig(train=TrainConfig(warmup_steps=10, max_steps=50)))
+    with pytest.raises(ValueError, match="warmup_steps"):
+        PipelineConfig(policy_steps=120, diffusion=DiffusionTrainConfig(train=TrainConfig(warmup_steps=120)))
+    with pytest.raises(ValueError, match="policy_steps"):
+        PipelineConfig(policy_steps=0)
+
+
+def test_training_episodes_observe_contact_resolved_fingertips(pinch: Path, tmp_path: Path) -> None:
+    """With observe_contacts the training fingertips are the pad centres the rollout plant reports, not the free-space ones."""
+    over = TINY + ["methods=[kinematic]", "seeds=1"]
+    cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", over)
+    assert cfg.observe_contacts
+    pipe = Pipeline([pinch], cfg, tmp_path / "run")
+    pipe.run(("retarget", "dataset"))
+    eps, _ = pipe.episodes("kinematic", 0)
+    free, _ = Pipeline([pinch], load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml",
+                                            over + ["observe_contacts=false"]), tmp_path / "run").episodes("kinematic", 0)
+    assert [e.name for e in eps] == ["pinch", "pinch#aug0"]
+    src = eps[0]
+    plant = PlantOfHands([QuasiStaticSpineHand(cfg.retarget.hand)], pad_radius=cfg.retarget.stage2.pad_radius,
+                         scenes=[(pipe.inputs[0].scene, src.ee_pose)], contact=cfg.contact)
+    plant.reset(src.actuation[:1])  # as in evaluate(): reset, then one step per frame (the first step is frame 0)
+    tips = [plant.step(src.actuation[t : t + 1])[0] for t in range(len(src.actuation))]
+    np.testing.assert_allclose(src.fingertip_actual, np.array(tips), atol=1e-9)
+    moved = [np.max(np.linalg.norm(a.fingertip_actual - b.fingertip_actual, axis=-1)) for a, b in zip(eps, free)]
+    assert all(m > 1e-4 for m in moved), moved  # the pinch touches the sphere in both episodes
+    aug = eps[1]
+    assert aug.fingertip_actual.shape == free[1].fingertip_actual.shape and np.isfinite(aug.fingertip_actual).all()
 
 
 def test_stage_runner_markers_and_resume(tmp_path: Path) -> None:
@@ -102,7 +145,7 @@ def test_replay_stages_resume_after_interruption(pinch: Path, tmp_path: Path, mo
 
 @pytest.mark.slow
 def test_pipeline_end_to_end_resume_and_redo(pinch: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Interrupted in training, a rerun does not redo retarget/replay/dataset; a second rerun runs nothing; a contact change redoes replay and eval only."""
+    """Interrupted in training, a rerun does not redo retarget/replay/dataset; a second rerun runs nothing; a contact change redoes replay, train (its observations) and eval only."""
     cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY)
     out = tmp_path / "run"
     import softact.policy.train as train_module
@@ -136,7 +179,7 @@ def test_pipeline_end_to_end_resume_and_redo(pinch: Path, tmp_path: Path, monkey
     changed = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY + ["contact.friction=0.3"])
     third = Pipeline([pinch], changed, out).run()
     assert _ran(third) == {f"{k}/{m}/seed{s}" for k in ("replay",) for m in ("softact", "kinematic") for s in (0, 1)} | \
-        {"eval/softact/seed0", "eval/kinematic/seed0"}
+        {f"{k}/{m}/seed0" for k in ("train", "eval") for m in ("softact", "kinematic")}  # training observes contacts
 
 
 def test_pipeline_command_errors(pinch: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
