@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from softact.fileio import save_npz_atomic
 from softact.hands.spine import QuasiStaticSpineHand, SpineHandConfig
@@ -43,3 +44,19 @@ def tiny_run(**train: object) -> DiffusionTrainConfig:
     base = dict(epochs=4, batch_size=16, warmup_steps=3, val_every_epochs=2, checkpoint_every_epochs=2, device="cpu")
     base.update(train)
     return DiffusionTrainConfig(policy=TINY_POLICY, train=TrainConfig(**base))  # type: ignore[arg-type]
+
+
+def fast_vs_unrolled(fast: object, unet: torch.nn.Module, sampler: object, kind: str, shape: tuple[int, int, int],
+                     cond_dim: int, seed: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """``fast.sample`` and the float64 unrolled loop on ``unet`` for the same initial and step noise."""
+    gen = torch.Generator().manual_seed(seed)
+    x0 = torch.randn(shape, generator=gen)
+    cond = torch.randn((shape[0], cond_dim), generator=gen)
+    steps = len(sampler.timesteps)  # type: ignore[attr-defined]
+    noise = torch.randn((steps, *shape), generator=gen)
+    with torch.no_grad():
+        ref = x0.double()
+        for i, t in enumerate(sampler.timesteps):  # type: ignore[attr-defined]
+            ref = sampler.update(i, ref, unet(ref, torch.tensor(t), cond.double()), noise[i].double())  # type: ignore[attr-defined]
+        got = fast.sample(cond, x0, step_noise=noise if kind == "ddpm" else None)  # type: ignore[attr-defined]
+    return got, ref.float()

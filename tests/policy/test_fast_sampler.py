@@ -11,6 +11,7 @@ from softact.policy.fast_sampler import CudaGraphSampler, FastSampler
 from softact.policy.model import make_inference_scheduler
 from softact.policy.sampling import UnrolledSampler
 from softact.policy.unet import ConditionalUnet1D
+from .helpers import fast_vs_unrolled
 
 
 def _setup(kind: str, steps: int, pred: str, cond_dim: int = 6, dtype: torch.dtype = torch.float64) -> tuple[ConditionalUnet1D, UnrolledSampler]:
@@ -46,16 +47,8 @@ def test_fast_sample_equals_unrolled_loop(kind: str, steps: int, pred: str) -> N
     """Same initial and step noise: FastSampler.sample equals the unrolled loop on the original UNet."""
     unet, sampler = _setup(kind, steps, pred)
     fast = FastSampler(unet, sampler, dtype=torch.float64)
-    gen = torch.Generator().manual_seed(2)
-    x0 = torch.randn((2, 8, 2), generator=gen)
-    cond = torch.randn((2, 6), generator=gen)
-    noise = torch.randn((steps, 2, 8, 2), generator=gen)
-    with torch.no_grad():
-        ref = x0.double()
-        for i, t in enumerate(sampler.timesteps):
-            ref = sampler.update(i, ref, unet(ref, torch.tensor(t), cond.double()), noise[i].double())
-        got = fast.sample(cond, x0, step_noise=noise if kind == "ddpm" else None)
-    torch.testing.assert_close(got, ref.float(), rtol=1e-5, atol=1e-5)
+    got, ref = fast_vs_unrolled(fast, unet, sampler, kind, (2, 8, 2), 6, seed=2)
+    torch.testing.assert_close(got, ref, rtol=1e-5, atol=1e-5)
     assert got.dtype == torch.float32
 
 

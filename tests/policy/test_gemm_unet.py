@@ -13,6 +13,7 @@ from softact.policy.gemm_unet import GemmConv, GemmUnet, GemmUpsample
 from softact.policy.model import make_inference_scheduler
 from softact.policy.sampling import UnrolledSampler
 from softact.policy.unet import ConditionalUnet1D
+from .helpers import fast_vs_unrolled
 
 
 @pytest.mark.parametrize(("k", "stride", "pad", "t"), [(5, 1, 2, 16), (3, 2, 1, 16), (3, 2, 1, 8), (1, 1, 0, 4), (3, 1, 1, 5)])
@@ -77,16 +78,8 @@ def test_gemm_sampler_equals_unrolled_loop(kind: str, steps: int) -> None:
     """Same noise: the gemm-layout FastSampler (tensor-coefficient step) equals the unrolled loop on the UNet."""
     unet, sampler = _unet_and_sampler(kind, steps)
     fast = FastSampler(unet, sampler, dtype=torch.float64, layout="gemm")
-    gen = torch.Generator().manual_seed(4)
-    x0 = torch.randn((2, 8, 3), generator=gen)
-    cond = torch.randn((2, 6), generator=gen)
-    noise = torch.randn((steps, 2, 8, 3), generator=gen)
-    with torch.no_grad():
-        ref = x0.double()
-        for i, t in enumerate(sampler.timesteps):
-            ref = sampler.update(i, ref, unet(ref, torch.tensor(t), cond.double()), noise[i].double())
-        got = fast.sample(cond, x0, step_noise=noise if kind == "ddpm" else None)
-    torch.testing.assert_close(got, ref.float(), rtol=1e-5, atol=1e-5)
+    got, ref = fast_vs_unrolled(fast, unet, sampler, kind, (2, 8, 3), 6, seed=4)
+    torch.testing.assert_close(got, ref, rtol=1e-5, atol=1e-5)
 
 
 def test_gemm_unet_bf16_close_to_fp32() -> None:
