@@ -2,6 +2,11 @@
 # paper and its behaviour clone (softact writing bc), docs/writing.md "The method on the Newton backend".
 # At the settled ~2 N grip the pads slip along the pen instead of dragging the tip over the paper;
 # the scripted controller squeezes to 3 N per pad while its tip-force estimate shows contact.
+# On the paper the tip sticks and slips: the fingers' tilt winds up while the pads slide along the
+# pen, then the pen releases in one jump (5 mm) and jams at a large tilt. The tilt is therefore
+# bounded (max_pad_offset: the amplitude of the pads' vertical offsets, from the joint angles,
+# 1.12 mm; max_tip_offset: the estimated tip within 2.5 mm of the wrist axis), with the target
+# velocity fed forward and twice the rigid tilt gain (docs/writing.md, "Small shapes").
 env:
   num_envs: 12
   backend: newton
@@ -11,6 +16,10 @@ env:
 scripted:
   grip_force: 3.0
   grip_gain: 0.0002
+  tilt_gain: 0.112
+  k_ff: 1.0
+  max_tip_offset: 0.0025
+  max_pad_offset: 0.00112
 bc:
   steps_per_round: 8400
   dagger_rounds: 3

@@ -45,6 +45,7 @@ _OBS_Q = slice(0, 6)
 _OBS_ERR = slice(6, 8)
 _OBS_VTG = slice(8, 10)
 _OBS_FINT = slice(19, 22)
+_OBS_TIP_REL = slice(25, 27)
 _OBS_FEXT = 28
 _CM = 0.01
 
@@ -59,6 +60,27 @@ class ScriptedConfig:
     """Weight of the target-velocity feed-forward ``v_tg·Δt``."""
     max_step: float = 0.0006
     """Largest requested pen displacement per step, m."""
+    max_tip_offset: float = 0.0
+    """Largest in-plane distance of the estimated tip from the wrist axis the tilt may request, m
+    (0: no limit). The requested displacement is cut so that ``x̂_ext − x_wrist + d`` stays within
+    this disc (and pulls back into it from outside); farther targets are left to the wrist's planar
+    motion. Read from the observation (``x̂_ext − x_wrist``; zero for the variants without
+    extrinsic perception, where the limit then only bounds ``d``)."""
+    max_pad_offset: float = 0.0
+    """Largest tilt of the pads the request may add to, m (0: no limit). The pad centres' heights
+    ``z_i`` (from the joint angles) are fitted as ``z_i = z̄ + g·u_i``, ``g = ⅔ Σ z_i u_i``; ``|g|`` is
+    the amplitude of the pads' vertical offsets, 0 for the settled symmetric grasp. The request is cut
+    so that ``g/g_z + d`` stays within ``max_pad_offset/g_z`` (``g_z`` = ``tilt_gain``; pulled back onto
+    it from outside). A tilt step moves the pad centres ~2.8× as far vertically as the contact points
+    (the pads roll on the pen), so ``|g|`` reaches the bound a little before the sum says. While the
+    tip sticks on the paper the pads slide along the pen and ``g`` keeps growing (wind-up) until the
+    pen releases in one jump (up to 5 mm) and jams at a large tilt; this bounds it."""
+    move_on_paper_only: bool = False
+    """Request no pen displacement while the observed tip-force estimate is at or below
+    ``contact_force`` (the grip term is gated separately by ``grip_on_paper_only``)."""
+    deadband: float = 0.0
+    """Soft deadband on the tip-to-target error, m: the error's magnitude is reduced by this much
+    (to zero below it) before ``k_p`` applies."""
     translation_gain: float = 0.0
     """Radial pad motion per unit of requested pen displacement (``δr_i = g_t·d·u_i``)."""
     tilt_gain: float = 0.056
@@ -100,11 +122,21 @@ class ScriptedConfig:
         require(self.k_p >= 0, "k_p", f"must be >= 0, got {self.k_p}")
         require(self.k_ff >= 0, "k_ff", f"must be >= 0, got {self.k_ff}")
         require(self.max_step > 0, "max_step", f"must be > 0 m, got {self.max_step}")
+        require(self.max_tip_offset >= 0, "max_tip_offset", f"must be >= 0 m, got {self.max_tip_offset}")
+        require(self.max_pad_offset >= 0, "max_pad_offset", f"must be >= 0 m, got {self.max_pad_offset}")
+        require(self.deadband >= 0, "deadband", f"must be >= 0 m, got {self.deadband}")
         require(self.grip_force >= 0 and self.grip_gain >= 0, "grip_gain", f"grip_force and grip_gain must be >= 0, got {self.grip_force}, {self.grip_gain}")
         require(self.vertical_weight >= 0, "vertical_weight", f"must be >= 0, got {self.vertical_weight}")
         require(self.regularisation > 0, "regularisation", f"must be > 0, got {self.regularisation}")
         require(self.control_dt > 0, "control_dt", f"must be > 0 s, got {self.control_dt}")
         require(self.pad_radius > 0, "pad_radius", f"must be > 0 m, got {self.pad_radius}")
+
+
+def _clip_to_disc(base: np.ndarray, d: np.ndarray, radius: float) -> np.ndarray:
+    """``d (E, 2)`` cut so that ``base + d`` lies within ``radius`` of the origin (pulled back onto it from outside)."""
+    goal = base + d
+    n = np.linalg.norm(goal, axis=-1, keepdims=True)
+    return goal * np.minimum(1.0, radius / np.maximum(n, 1e-12)) - base
 
 
 def contact_jacobian(hand: HandConfig, q: np.ndarray, pad_radius: float) -> tuple[np.ndarray, np.ndarray]:
@@ -172,17 +204,36 @@ class ScriptedController:
         obs = np.asarray(obs, float)
         err = obs[:, _OBS_ERR] * _CM
         vtg = obs[:, _OBS_VTG] * _CM
+        if c.deadband > 0:
+            ne = np.linalg.norm(err, axis=-1, keepdims=True)
+            err = err * np.maximum(0.0, 1.0 - c.deadband / np.maximum(ne, 1e-12))
         d = c.k_p * err + c.k_ff * vtg * c.control_dt
+        if c.max_tip_offset > 0:
+            d = _clip_to_disc(obs[:, _OBS_TIP_REL] * _CM, d, c.max_tip_offset)
+        if c.max_pad_offset > 0 and c.tilt_gain > 0:
+            d = _clip_to_disc(self.pad_offset(obs) / c.tilt_gain, d, c.max_pad_offset / c.tilt_gain)
+        if c.move_on_paper_only:
+            d = np.where(obs[:, _OBS_FEXT, None] > c.contact_force, d, 0.0)
         n = np.linalg.norm(d, axis=-1, keepdims=True)
         return d * np.minimum(1.0, c.max_step / np.maximum(n, 1e-12))
+
+    def joint_angles(self, obs: np.ndarray) -> np.ndarray:
+        """Joint angles ``(E, 3, 2)`` rad from observations ``(E, 29)``."""
+        lo, hi = self.cfg.hand.lower, self.cfg.hand.upper
+        return lo + np.asarray(obs, float)[:, _OBS_Q].reshape(-1, 3, 2) * (hi - lo)
+
+    def pad_offset(self, obs: np.ndarray) -> np.ndarray:
+        """Tilt of the pads ``g (E, 2)`` m from the joint angles of observations ``(E, 29)`` (see ``max_pad_offset``)."""
+        u, _ = finger_axes()
+        pts, _ = contact_jacobian(self.cfg.hand, self.joint_angles(obs), self.cfg.pad_radius)
+        return (2.0 / 3.0) * (pts[..., 2:3] * u[:, :2]).sum(axis=-2)
 
     def action(self, obs: np.ndarray) -> np.ndarray:
         """Actions ``(E, 6)`` in [−1, 1] for observations ``(E, 29)`` (the env's layout)."""
         c = self.cfg
         obs = np.asarray(obs, float)
         E = obs.shape[0]
-        lo, hi = c.hand.lower, c.hand.upper
-        q = lo + obs[:, _OBS_Q].reshape(E, 3, 2) * (hi - lo)
+        q = self.joint_angles(obs)
         grip = -c.grip_gain * (c.grip_force - obs[:, _OBS_FINT])
         if c.grip_on_paper_only:
             grip = np.where(obs[:, _OBS_FEXT, None] > c.contact_force, grip, 0.0)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from softact.rigid.writing.env import WritingEnvConfig, WritingVecEnv
 from softact.rigid.writing.hand import HandConfig, cross, finger_axes
@@ -161,3 +162,21 @@ def test_newton_tilt_moves_the_tip_on_the_paper_only_with_a_firm_grip() -> None:
         moved[squeeze] = (env.sim.ground_truth().tip - tip0)[:, 0] / 3e-3
     assert np.all(moved[0.0002] < 0.3), moved
     assert np.all(moved[0.0005] > 0.45) and np.all(moved[0.0005] > 2 * moved[0.0002]), moved
+
+
+@pytest.mark.slow
+def test_newton_scripted_beats_still_fingers_on_the_small_shapes() -> None:
+    """Newton, seed 0, 5 trials: with the tip-offset and pad-tilt limits of configs/writing_newton_bc.yaml the scripted controller tracks the heart and the figure-eight better than still fingers; the previous controller (no limits, no feed-forward, rigid tilt gain) tracks them worse."""
+    from pathlib import Path
+
+    from softact.config import load_config
+    from softact.rigid.writing.training import WritingRunConfig, rollout, scripted_controller
+
+    cfg = load_config(WritingRunConfig, Path(__file__).parents[3] / "configs" / "writing_newton_bc.yaml", [])
+    assert cfg.scripted.max_pad_offset > 0 and cfg.scripted.max_tip_offset > 0
+    previous = load_config(WritingRunConfig, Path(__file__).parents[3] / "configs" / "writing_newton_bc.yaml",
+                           ["scripted.max_pad_offset=0", "scripted.max_tip_offset=0", "scripted.k_ff=0", "scripted.tilt_gain=0.056"])
+    for shape in ("heart", "figure_eight"):
+        err = {name: rollout(cfg.env, agent, shape=shape, trials=5, seed=0).metrics()["summary"]["rms_tracking_error_mm"]
+               for name, agent in (("hold", None), ("limited", scripted_controller(cfg)), ("previous", scripted_controller(previous)))}
+        assert err["limited"] < 0.95 * err["hold"] < err["previous"], (shape, err)

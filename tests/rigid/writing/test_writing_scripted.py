@@ -142,3 +142,61 @@ def test_grip_term_acts_only_with_the_tip_on_the_paper() -> None:
     pts, J = contact_jacobian(HandConfig(), q, PAD_R)
     dq = ((a[1] - a0[1]) * HandConfig().v_max * 0.05).reshape(1, 3, 2)
     assert np.all(np.einsum("efk,efk->ef", J[..., 0, :], dq) < 0)
+
+
+def _obs_of(q: np.ndarray) -> np.ndarray:
+    lo, hi = HandConfig().lower, HandConfig().upper
+    obs = np.zeros((q.shape[0], OBS_DIM))
+    obs[:, :6] = ((q - lo) / (hi - lo)).reshape(q.shape[0], 6)
+    return obs
+
+
+def test_pad_offset_follows_the_requested_tilt() -> None:
+    """The pads' tilt read from the joint angles is zero for the symmetric grasp and grows along the requested displacement, linearly in it."""
+    ctl = ScriptedController(ScriptedConfig())
+    q0 = _grasp_q(1)
+    np.testing.assert_allclose(ctl.pad_offset(_obs_of(q0)), 0.0, atol=1e-12)
+    d = np.array([[2e-4, -1e-4]])
+    q1 = q0 + ctl.joint_increment(q0, d)
+    q2 = q1 + ctl.joint_increment(q1, d)
+    g1, g2 = ctl.pad_offset(_obs_of(q1))[0], ctl.pad_offset(_obs_of(q2))[0]
+    assert g1 @ d[0] / (np.linalg.norm(g1) * np.linalg.norm(d)) > 0.999
+    np.testing.assert_allclose(g2, 2 * g1, rtol=0.05)
+
+
+def test_pad_tilt_limit_stops_the_wind_up_but_lets_the_tilt_come_back() -> None:
+    """Beyond ``max_pad_offset`` the controller requests no further tilt outward and pulls back onto the bound; a request back inside passes unchanged; without the limit the outward request stands."""
+    base = ScriptedConfig(max_step=0.1)
+    free = ScriptedController(base)
+    q = _grasp_q(1)
+    for _ in range(40):  # tilt the pads along +x
+        q = q + free.joint_increment(q, np.array([[1e-4, 0.0]]))
+    obs = _obs_of(np.repeat(q, 3, 0))
+    g = free.pad_offset(obs)[0]
+    assert g[0] > 0 and abs(g[1]) < 0.05 * g[0]
+    limited = ScriptedController(dataclasses.replace(base, max_pad_offset=0.8 * g[0]))
+    radius = 0.8 * g[0] / base.tilt_gain
+    obs[0, 6:8] = [0.1, 0.0]  # target 1 mm further out (+x, cm units)
+    obs[1, 6:8] = [-0.1, 0.0]  # target 1 mm back
+    obs[2, 6:8] = [0.0, 0.1]  # sideways
+    d_lim, d_free = limited.displacement(obs), free.displacement(obs)
+    D = g / base.tilt_gain
+    assert d_free[0, 0] > 0 and d_lim[0, 0] < 0  # outward request replaced by a pull back onto the bound
+    np.testing.assert_allclose(np.linalg.norm(D + d_lim[0]), radius, rtol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(D + d_lim[2]), radius, rtol=1e-9)
+    loose = ScriptedController(dataclasses.replace(base, max_pad_offset=2.0 * g[0]))
+    np.testing.assert_allclose(loose.displacement(obs)[1], d_free[1], atol=1e-12)  # well inside the bound: unchanged
+
+
+def test_tip_offset_limit_keeps_the_requested_tip_near_the_wrist_axis() -> None:
+    """With ``max_tip_offset`` the estimated tip plus the request stays within the disc around the wrist axis (observed ``x̂_ext − x_wrist``)."""
+    ctl = ScriptedController(ScriptedConfig(max_step=0.1, k_p=1.0, max_tip_offset=0.0025))
+    obs = np.zeros((2, OBS_DIM))
+    lo, hi = HandConfig().lower, HandConfig().upper
+    obs[:, :6] = ((_grasp_q(2) - lo) / (hi - lo)).reshape(2, 6)
+    obs[:, 25:27] = [0.2, 0.0]  # tip estimated 2 mm from the wrist axis along +x
+    obs[0, 6:8] = [0.3, 0.0]  # target 3 mm further out
+    obs[1, 6:8] = [-0.3, 0.0]  # target 3 mm back through the axis
+    d = ctl.displacement(obs)
+    np.testing.assert_allclose(d[0], [0.0005, 0.0], atol=1e-12)
+    np.testing.assert_allclose(d[1], [-0.003, 0.0], atol=1e-12)
