@@ -273,7 +273,10 @@ def train(
             "schedule_steps": schedule_steps, "world_size": info.world_size, "device": str(device), **metadata,
             "versions": _versions(),
         })
-    bar = tqdm(total=tc.epochs, initial=epoch, desc="train-diffusion", unit="epoch", disable=not (progress and info.is_main))
+    # With a step budget the run ends after ceil(max_steps / steps_per_epoch) epochs, not tc.epochs.
+    bar_epochs = tc.epochs if tc.max_steps is None else min(tc.epochs, -(-tc.max_steps // max(steps_per_epoch, 1)))
+    bar = tqdm(total=bar_epochs, initial=min(epoch, bar_epochs), desc="train-diffusion", unit="epoch",
+               disable=not (progress and info.is_main))
     t0, samples = time.perf_counter(), 0
     stop = False
     while epoch < tc.epochs and not stop:
