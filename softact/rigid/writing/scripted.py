@@ -23,7 +23,14 @@ Each finger's joint step solves the damped least squares of its contact point's 
 vertical Jacobian (:func:`contact_jacobian`, from the hand kinematics of :mod:`hand`). The action
 is ``Δq / (v_max · Δt)``, scaled down uniformly when a component exceeds 1 so the direction is
 kept. Only observable quantities enter: the joint angles (``x_fg``), the target relative to the
-estimated tip, the target velocity and the pad force magnitudes (grip term, off by default).
+estimated tip, the target velocity, the pad force magnitudes and the tip-force estimate (grip
+term, off by default), and the estimated tip relative to the wrist (tip-offset bound).
+
+Two bounds, off by default and set for the Newton backend (``configs/writing_newton_bc.yaml``),
+keep the stick–slip of the tip on the paper from running away: ``max_pad_offset`` bounds how far
+the fingers have tilted the pads (read from the joint angles), which otherwise winds up while the
+tip sticks and releases in one jump; ``max_tip_offset`` keeps the estimated tip near the wrist
+axis, leaving farther targets to the wrist.
 """
 
 from __future__ import annotations
