@@ -525,7 +525,7 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
             lo_s, hi_s = min(s for _, s in losses), max(s for _, s in losses)
             steps = f"{lo_s}" if lo_s == hi_s else f"{lo_s}–{hi_s}"
             out.append(f"- **Policies.** Each policy here trained for {steps} "
-                       f"optimiser steps to a final diffusion loss of {min(x for x, _ in losses):.2f}–{max(x for x, _ in losses):.2f}; "
+                       f"optimiser steps to a final diffusion loss of {min(x for x, _ in losses):.2g}–{max(x for x, _ in losses):.2g}; "
                        f"their rollouts miss the retargeted targets by {pol_rmse:.1f} mm RMS on average, against {rep_rmse:.1f} mm "
                        "for open-loop replay of the same trajectories. The paper trains 3000 epochs of a 256-512-1024 UNet "
                        "(the `full` preset); policy numbers from a CPU-sized run measure the pipeline more than the method.")
