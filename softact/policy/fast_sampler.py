@@ -22,7 +22,7 @@ Shapes: ``cond (B, C)`` with ``C = To · Do``; action sequences ``(B, H, Da)``; 
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import torch
 import torch.nn.functional as F
@@ -94,7 +94,7 @@ class FastSampler(nn.Module):
                 blk.film = nn.Identity()  # tabulated above; the copy never calls it
             net.step_encoder = nn.Identity()
             self.net = net
-        self._step_fn = self.step
+        self._compiled_step: Callable[..., torch.Tensor] | None = None  # set by compile()
 
     def film(self, cond: torch.Tensor) -> torch.Tensor:
         """Observation part of every block's FiLM output: ``cond (B, G)`` → ``(B, F)`` float32."""
@@ -151,7 +151,7 @@ class FastSampler(nn.Module):
 
     def compile(self, mode: str = "default") -> FastSampler:
         """Compile :meth:`step` with ``torch.compile`` (static shapes, one graph for every step); returns self."""
-        self._step_fn = torch.compile(self.step, mode=mode, fullgraph=True, dynamic=False)
+        self._compiled_step = torch.compile(self.step, mode=mode, fullgraph=True, dynamic=False)
         return self
 
     @torch.no_grad()
@@ -180,8 +180,9 @@ class FastSampler(nn.Module):
             raise InputError(f"step_noise: expected shape ({len(steps)}, {', '.join(map(str, x.shape))}), got {tuple(step_noise.shape)}")
         g = self.film(cond)
         x = x.float()
+        step = self._compiled_step or self.step
         for i in range(len(steps)):
-            x = self._step_fn(x, self.step_film[i], g, self.coef[i], None if step_noise is None else step_noise[i])
+            x = step(x, self.step_film[i], g, self.coef[i], None if step_noise is None else step_noise[i])
         return x
 
 
