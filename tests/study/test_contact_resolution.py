@@ -13,19 +13,14 @@ from softact.hands.spine import SpineHandConfig
 from softact.retarget import RetargetConfig, retarget
 from softact.retarget.pipeline import tracking_hand
 from softact.retarget.stage2 import force_feedforward
-from softact.study.contact import LOAD_CARRIED, ContactConfig, TaskScene, fingertip_contacts, pad_hand, task_scene
+from softact.study.contact import ContactConfig, fingertip_contacts, pad_hand, task_scene
 from softact.study.pipeline import PlantOfHands
 from softact.synth.objects import make_object
 
+from .helpers import carried_scene
+
 DEMOS = Path(__file__).resolve().parents[2] / "demos"
 IDENTITY = np.array([0, 0, 0, 1.0, 0, 0, 0])
-
-
-def _scene(obj, positions: np.ndarray) -> TaskScene:
-    t = len(positions)
-    pose = np.concatenate([positions, np.tile([1.0, 0, 0, 0], (t, 1))], axis=1)
-    return TaskScene(task="test", obj=obj, fps=60.0, object_pose=pose, load=np.full(t, LOAD_CARRIED),
-                     wrench=np.zeros((t, 6)), axis=np.tile([0, 0, 1.0], (t, 1)), end_frame=t - 1)
 
 
 def test_feedforward_force_reaches_the_object_within_the_pad_compliance_factor() -> None:
@@ -42,7 +37,7 @@ def test_feedforward_force_reaches_the_object_within_the_pad_compliance_factor()
     centre = c0[0, 0] - (cfg.tip_radius + half) * n  # face exactly a pad radius from the pad centre: touching, no force
     f = 0.02  # N
     tau = tau0 + force_feedforward(pad, tau0, (-f * n)[None, None], k)
-    c = fingertip_contacts(hand, tau, IDENTITY[None], _scene(box, centre[None]), cfg)
+    c = fingertip_contacts(hand, tau, IDENTITY[None], carried_scene(box, centre[None]), cfg)
     compliance = float(n @ (k * jac[0, 0]) @ (k * jac[0, 0]).T @ n / k)  # nᵀ J_θ K⁻¹ J_θᵀ n
     expected = f * compliance / (compliance + 1.0 / cfg.pad_stiffness)
     assert compliance > 0.02  # sideways the spine is soft (tens of mm per N)
@@ -64,7 +59,7 @@ def test_pad_driven_through_a_small_sphere_stays_on_the_near_side() -> None:
     rel = np.linspace(-0.03, 0.03, 25)
     positions = c0[None] - np.stack([rel, np.zeros_like(rel), np.zeros_like(rel)], axis=1)
     t = len(rel)
-    c = fingertip_contacts(hand, np.zeros((t, 1, hand.actuation_dim)), np.tile(IDENTITY, (t, 1)), _scene(sphere, positions), cfg)
+    c = fingertip_contacts(hand, np.zeros((t, 1, hand.actuation_dim)), np.tile(IDENTITY, (t, 1)), carried_scene(sphere, positions), cfg)
     first = int(np.argmax(c.active[:, 0]))
     assert rel[first] > -0.018 - 1e-9 and c.active[first:, 0].all()
     assert np.all(c.normal[first:, 0, 0] < -0.5)  # the side it came from (sliding round it frictionlessly), also past the middle

@@ -8,8 +8,10 @@ import pytest
 from softact.hands import QuasiStaticSpineHand
 from softact.hands.spine import SpineHandConfig
 from softact.retarget.stage2 import force_feedforward
-from softact.study.contact import LOAD_CARRIED, ContactConfig, TaskScene, coulomb_pad, fingertip_contacts, pad_hand
+from softact.study.contact import ContactConfig, coulomb_pad, fingertip_contacts, pad_hand
 from softact.synth.objects import make_object
+
+from .helpers import carried_scene
 
 IDENTITY = np.array([0, 0, 0, 1.0, 0, 0, 0])
 
@@ -55,13 +57,6 @@ def test_pad_pulled_away_is_released() -> None:
     assert not sol["on"][0] and np.all(sol["force"] == 0)
 
 
-def _scene(obj, positions: np.ndarray) -> TaskScene:
-    t = len(positions)
-    pose = np.concatenate([positions, np.tile([1.0, 0, 0, 0], (t, 1))], axis=1)
-    return TaskScene(task="test", obj=obj, fps=60.0, object_pose=pose, load=np.full(t, LOAD_CARRIED),
-                     wrench=np.zeros((t, 6)), axis=np.tile([0, 0, 1.0], (t, 1)), end_frame=t - 1)
-
-
 def test_spine_pad_is_dragged_by_a_sliding_face_until_the_cone_is_reached() -> None:
     """A box face pressed on a spine pad and then moved along itself drags the pad (stick), then slides past it with ‖f_t‖ = μ f_n."""
     hand = QuasiStaticSpineHand(SpineHandConfig(num_fingers=1, base_radius=0.0))
@@ -79,8 +74,8 @@ def test_spine_pad_is_dragged_by_a_sliding_face_until_the_cone_is_reached() -> N
     ramp = np.clip(np.arange(t) / 4.0, 0.0, 1.0)[:, None, None]
     acts = tau0 + ramp * (tau - tau0)
     ees = np.tile(IDENTITY, (t, 1))
-    free = fingertip_contacts(hand, acts, ees, _scene(box, positions), base)
-    stick = fingertip_contacts(hand, acts, ees, _scene(box, positions), ContactConfig(tip_radius=0.008, pad_friction="coulomb"))
+    free = fingertip_contacts(hand, acts, ees, carried_scene(box, positions), base)
+    stick = fingertip_contacts(hand, acts, ees, carried_scene(box, positions), ContactConfig(tip_radius=0.008, pad_friction="coulomb"))
     assert stick.active[1:].all() and free.active[1:].all()
     # Pressed straight on, the normal forces of both models nearly agree before the face moves (sticking
     # also stops the pad's small arc along the face, which the frictionless pad follows).
