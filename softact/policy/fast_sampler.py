@@ -132,22 +132,10 @@ class FastSampler(nn.Module):
             noise: ``(B, H, D)`` DDPM step noise; None for DDIM.
 
         Returns:
-            The next sample ``(B, H, D)``, float32; same arithmetic as :meth:`UnrolledSampler.update`.
+            The next sample ``(B, H, D)``, float32 (:meth:`UnrolledSampler.combine`, as ``update`` uses).
         """
         out = self.denoise(x, step_film + g)
-        s = self.sampler
-        sqrt_alpha, sqrt_beta, coef_x0, coef_xt, std = coef[0], coef[1], coef[2], coef[3], coef[4]
-        if s.prediction_type == "epsilon":
-            x0, eps = (x - sqrt_beta * out) / sqrt_alpha, out
-        else:
-            x0 = out
-            eps = (x - sqrt_alpha * x0) / sqrt_beta
-        if s.clip:
-            x0 = x0.clamp(-s.clip_range, s.clip_range)
-        if s.kind == "ddim":
-            return coef_x0 * x0 + coef_xt * eps
-        x = coef_x0 * x0 + coef_xt * x
-        return x if noise is None else x + std * noise
+        return self.sampler.combine(x, out, coef[0], coef[1], coef[2], coef[3], coef[4], noise)
 
     def compile(self, mode: str = "default") -> FastSampler:
         """Compile :meth:`step` with ``torch.compile`` (static shapes, one graph for every step); returns self."""

@@ -108,19 +108,36 @@ class UnrolledSampler:
                 last DDPM step; required by the other DDPM steps).
         """
         s = self.steps[i]
+        if self.kind == "ddpm" and s.std is not None and noise is None:
+            raise InputError(f"update: DDPM step {i} (t = {s.t}) needs its noise")
+        return self.combine(x, out, s.sqrt_alpha, s.sqrt_beta, s.coef_x0, s.coef_xt, s.std, noise)
+
+    def combine(self, x: torch.Tensor, out: torch.Tensor, sqrt_alpha: float | torch.Tensor, sqrt_beta: float | torch.Tensor,
+                coef_x0: float | torch.Tensor, coef_xt: float | torch.Tensor, std: float | torch.Tensor | None,
+                noise: torch.Tensor | None) -> torch.Tensor:
+        """The update arithmetic from one step's coefficients (Python floats, or 0-d tensors for a compiled step).
+
+        Args:
+            x: ``(B, H, D)`` current sample.
+            out: ``(B, H, D)`` UNet prediction.
+            sqrt_alpha: ``sqrt(ᾱ_t)``.
+            sqrt_beta: ``sqrt(1 − ᾱ_t)``.
+            coef_x0: Coefficient of the predicted clean sample.
+            coef_xt: Coefficient of the current sample (DDPM) or of the noise estimate (DDIM).
+            std: DDPM noise std; None (or with ``noise`` None) adds no noise.
+            noise: ``(B, H, D)`` standard Gaussian noise, or None.
+        """
         if self.prediction_type == "epsilon":
-            x0 = (x - s.sqrt_beta * out) / s.sqrt_alpha
+            x0 = (x - sqrt_beta * out) / sqrt_alpha
             eps = out
         else:
             x0 = out
-            eps = (x - s.sqrt_alpha * x0) / s.sqrt_beta
+            eps = (x - sqrt_alpha * x0) / sqrt_beta
         if self.clip:
             x0 = x0.clamp(-self.clip_range, self.clip_range)
         if self.kind == "ddim":
-            return s.coef_x0 * x0 + s.coef_xt * eps
-        x = s.coef_x0 * x0 + s.coef_xt * x
-        if s.std is not None:
-            if noise is None:
-                raise InputError(f"update: DDPM step {i} (t = {s.t}) needs its noise")
-            x = x + s.std * noise
+            return coef_x0 * x0 + coef_xt * eps
+        x = coef_x0 * x0 + coef_xt * x
+        if std is not None and noise is not None:
+            x = x + std * noise
         return x
