@@ -105,7 +105,11 @@ class GemmConvBlock(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """``x (B, T, Cin)`` → ``Mish(GroupNorm(conv(x)))`` ``(B, T, Cout)`` float32 (statistics in float32)."""
-        y = self.conv(x).float()
+        return self.norm_act(self.conv(x))
+
+    def norm_act(self, y: torch.Tensor) -> torch.Tensor:
+        """The block after its convolution: ``Mish(GroupNorm(y))`` for ``y (B, T, Cout)``, float32."""
+        y = y.float()
         b, t, c = y.shape
         g = y.view(b, t, self.groups, c // self.groups)
         mean = g.mean(dim=(1, 3), keepdim=True)
@@ -124,12 +128,31 @@ class GemmResidualBlock(nn.Module):
         self.block1 = GemmConvBlock(blk.block1, dtype)
         self.block2 = GemmConvBlock(blk.block2, dtype)
         self.residual = GemmConv(blk.residual, dtype) if isinstance(blk.residual, nn.Conv1d) else None
+        self.fused: GemmConv | None = None
+        conv1 = self.block1.conv
+        if self.residual is not None and self.residual.k == 1 and conv1.stride == 1 and conv1.pad == conv1.k // 2 and conv1.k % 2:
+            # The 1×1 residual reads the centre column of conv1's windows: one product gives both.
+            cout, cin = blk.out_channels, self.residual.weight.shape[1]
+            res_w = conv1.weight.new_zeros(cout, cin, conv1.k)
+            res_w[:, :, conv1.k // 2] = self.residual.weight
+            self.fused = conv1
+            self.register_buffer("fused_weight", torch.cat([conv1.weight, res_w.reshape(cout, -1)]).contiguous())
+            zeros = conv1.weight.new_zeros(cout)
+            self.register_buffer("fused_bias", torch.cat([zeros if conv1.bias is None else conv1.bias,
+                                                          zeros if self.residual.bias is None else self.residual.bias]))
 
     def forward(self, x: torch.Tensor, film: torch.Tensor) -> torch.Tensor:
         """``x (B, T, Cin)``, ``film (B, 2 Cout)`` float32 ``[scale, bias]`` → ``(B, T, Cout)`` in ``dtype``."""
         scale, bias = film.unsqueeze(1).chunk(2, dim=-1)
-        h = (self.block1(x) * scale + bias).to(self.dtype)
-        res = x if self.residual is None else self.residual(x)
+        if self.fused is not None:
+            c = self.fused
+            cols = F.pad(x, (0, 0, c.pad, c.pad)).unfold(1, c.k, 1)
+            y1, res = F.linear(cols.reshape(cols.shape[0], cols.shape[1], -1), self.fused_weight, self.fused_bias).chunk(2, dim=-1)
+            y1 = self.block1.norm_act(y1)
+        else:
+            y1 = self.block1(x)
+            res = x if self.residual is None else self.residual(x)
+        h = (y1 * scale + bias).to(self.dtype)
         return (self.block2(h) + res.float()).to(self.dtype)
 
 

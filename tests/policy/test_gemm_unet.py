@@ -118,3 +118,22 @@ def test_compiled_gemm_step_equals_eager() -> None:
         ref = eager.sample(cond, x0, step_noise=noise)
         got = compiled.sample(cond, x0, step_noise=noise)
     torch.testing.assert_close(got, ref, rtol=1e-4, atol=1e-5)
+
+
+def test_fused_residual_equals_separate_products() -> None:
+    """Blocks whose 1×1 residual is merged into conv1's product equal the two separate products."""
+    unet, _ = _unet_and_sampler("ddpm", 2)
+    net = GemmUnet(unet, dtype=torch.float64)
+    fused = [b for b in net.blocks() if b.fused is not None]
+    assert fused, "the test UNet has blocks with a 1x1 residual (channel changes)"
+    gen = torch.Generator().manual_seed(5)
+    for blk in fused:
+        cin = blk.fused_weight.shape[1] // blk.fused.k
+        x = torch.randn((2, 8, cin), generator=gen, dtype=torch.float64)
+        film = torch.randn((2, 2 * blk.out_channels), generator=gen, dtype=torch.float64)
+        with torch.no_grad():
+            merged = blk(x, film)
+            keep, blk.fused = blk.fused, None
+            separate = blk(x, film)
+            blk.fused = keep
+        torch.testing.assert_close(merged, separate, rtol=1e-12, atol=1e-12)
