@@ -23,7 +23,7 @@ in the pad, which the pad model handles). Per frame, finger and capsule (world f
    flagged in ``through`` (the object pose follows the demonstration, not the hand, so the EE path
    can drive finger bodies through it).
 
-These contacts join the pads' in the hold test (:func:`softact.study.contact.evaluate_grasp`,
+These contacts join the pads' in the hold test (:func:`softact.study.hold.evaluate_grasp`,
 ``ContactConfig.finger_bodies``); they do not move the contact-resolved fingertips.
 """
 

@@ -51,10 +51,10 @@ from softact.study.compare import CompareConfig, perturbed_hand, replay_metrics
 from softact.study.contact import (
     ContactConfig,
     TaskScene,
-    evaluate_grasp,
     fingertip_contacts,
     task_scene,
 )
+from softact.study.hold import evaluate_grasp
 from softact.study.fem import FemReplayConfig
 from softact.study.forces import demo_finger_forces, force_error
 from softact.study.learned import KeypointRegressor

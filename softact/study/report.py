@@ -315,7 +315,8 @@ def torque_limit_sensitivity(pipe: Pipeline) -> list[dict[str, Any]]:
     import dataclasses
 
     from softact.hands.spine import QuasiStaticSpineHand
-    from softact.study.contact import evaluate_grasp, fingertip_contacts
+    from softact.study.contact import fingertip_contacts
+    from softact.study.hold import evaluate_grasp
     from softact.study.methods import run_method
 
     base = pipe.retarget_config(0)

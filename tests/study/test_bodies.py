@@ -8,7 +8,8 @@ import pytest
 from softact.hands import QuasiStaticSpineHand
 from softact.hands.spine import SpineHandConfig
 from softact.study.bodies import body_contacts, closest_on_segments, joint_points
-from softact.study.contact import LOAD_CARRIED, ContactConfig, TaskScene, evaluate_grasp, fingertip_contacts
+from softact.study.contact import LOAD_CARRIED, ContactConfig, TaskScene, fingertip_contacts
+from softact.study.hold import evaluate_grasp
 from softact.synth.objects import make_object
 
 IDENTITY = np.array([0, 0, 0, 1.0, 0, 0, 0])

@@ -19,12 +19,11 @@ from softact.study.contact import (
     ContactConfig,
     FingertipContacts,
     TaskScene,
-    evaluate_grasp,
     fingertip_contacts,
     pad_hand,
     task_scene,
-    wrench_margin,
 )
+from softact.study.hold import evaluate_grasp, wrench_margin
 from softact.synth.objects import make_object
 
 DEMOS = Path(__file__).resolve().parents[2] / "demos"
