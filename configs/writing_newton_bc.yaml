@@ -7,12 +7,21 @@
 # bounded (max_pad_offset: the amplitude of the pads' vertical offsets, from the joint angles,
 # 1.12 mm; max_tip_offset: the estimated tip within 2.5 mm of the wrist axis), with the target
 # velocity fed forward and twice the rigid tilt gain (docs/writing.md, "Small shapes").
+# The wrist (full method) keeps the target within the fingers' reach: it translates when the target
+# is farther than scripted.max_tip_offset (2.5 mm) from the wrist axis, or the estimated tip farther
+# than scripted.max_step / scripted.k_p (2 mm, where the fingers' request saturates) from the target,
+# with the target velocity fed forward while it does (docs/writing.md, "The wrist: keeping the target
+# within the fingers' reach"). Tested to stay consistent with the scripted section.
 env:
   num_envs: 12
   backend: newton
   variant: full
   control_dt: 0.05
   episode_steps: 140
+  wrist:
+    workspace_radius: 0.0025
+    tip_tolerance: 0.002
+    xy_feedforward: 1.0
 scripted:
   grip_force: 3.0
   grip_gain: 0.0002

@@ -253,7 +253,7 @@ class WritingVecEnv:
             self.touched |= est_prev.f_ext >= cfg.wrist.touch_force
             v[:, 2] = vertical_velocity(cfg.wrist, est_prev.f_ext, self.touched)
             idx = np.minimum(self.t + 1, cfg.episode_steps)
-            v[:, :2] = planar_velocity(cfg.wrist, sim.state.wrist[:, :2], self.targets[np.arange(E), idx])
+            v[:, :2] = planar_velocity(cfg.wrist, sim.state.wrist[:, :2], self.targets[np.arange(E), idx], self.target_vel[np.arange(E), idx], est_prev.x_ext[:, :2])
         elif cfg.variant == "compliant_sp":
             self.touched |= self.ft.value >= cfg.wrist.touch_force
             v[:, 2] = vertical_velocity(cfg.wrist, self.ft.value, self.touched)

@@ -49,6 +49,64 @@ def test_wrist_admittance_and_workspace() -> None:
     assert outside[0, 1] == pytest.approx(cfg.xy_gain * 0.001) and outside[0, 0] == 0.0
 
 
+def test_wrist_keeps_the_target_within_the_fingers_reach() -> None:
+    """With the Newton config's wrist: no motion for a reachable target, motion towards it beyond the reach or a large tip error, feed-forward only then."""
+    cfg = WristConfig(workspace_radius=0.0025, tip_tolerance=0.002, xy_feedforward=1.0)
+    w = np.zeros((4, 2))
+    target = np.array([[0.002, 0.0], [0.0, 0.003], [0.001, 0.0], [0.002, 0.0]])
+    tip = np.array([[0.0015, 0.0], [0.0, 0.003], [0.001, -0.003], [0.0, 0.0]])
+    vtg = np.full((4, 2), 0.001)
+    v = planar_velocity(cfg, w, target, vtg, tip)
+    # Target within 2.5 mm of the wrist axis and the tip within 2 mm of it: the fingers' job.
+    np.testing.assert_allclose(v[0], 0.0)
+    np.testing.assert_allclose(v[3], 0.0)
+    # Target 3 mm off the axis: k·0.5 mm towards it, plus the target velocity.
+    np.testing.assert_allclose(v[1], [0.001, cfg.xy_gain * 0.0005 + 0.001], atol=1e-12)
+    # Target reachable but the estimated tip 3 mm away from it (the fingers did not get there): k·1 mm towards the target from the tip.
+    np.testing.assert_allclose(v[2], [0.001, cfg.xy_gain * 0.001 + 0.001], atol=1e-12)
+    # The wrist-axis reference alone (defaults: 6 mm, no tip term, no feed-forward) does not move for any of these.
+    np.testing.assert_allclose(planar_velocity(WristConfig(), w, target, vtg, tip), 0.0)
+    # The speed limit bounds the norm of the sum.
+    fast = planar_velocity(cfg, np.zeros((1, 2)), np.array([[0.05, 0.05]]), np.array([[0.05, 0.0]]), np.zeros((1, 2)))
+    assert np.linalg.norm(fast) == pytest.approx(cfg.v_xy_max)
+
+
+def test_wrist_translation_uses_the_estimated_tip() -> None:
+    """In the full method the wrist's tip term acts on the estimator's tip, not the simulator's: a shifted estimate moves the wrist along the shift."""
+    import dataclasses
+
+    wrist = WristConfig(workspace_radius=1.0, tip_tolerance=0.002, v_xy_max=1.0)
+    cfg = WritingEnvConfig(num_envs=2, episode_steps=10, sim=SimConfig(dt=0.002), wrist=wrist, randomisation=RandomisationConfig(grasp_vertical=(0.0, 0.0)))
+    env = WritingVecEnv(cfg, shape="circle")
+    env.reset(seed=0)
+    assert env._estimate is not None
+    target = env.targets[:, 1]
+    fake = env._estimate.x_ext.copy()
+    fake[0, :2] = target[0] - np.array([0.005, 0.0])  # estimate 5 mm behind the target in -x
+    fake[1, :2] = target[1]  # estimate on the target
+    env._estimate = dataclasses.replace(env._estimate, x_ext=fake)
+    w0 = env.sim.state.wrist.copy()
+    env.step(np.zeros((2, 6)))
+    moved = (env.sim.state.wrist - w0)[:, :2]
+    np.testing.assert_allclose(moved[0], [wrist.xy_gain * 0.003 * cfg.control_dt, 0.0], rtol=0.05, atol=1e-7)
+    np.testing.assert_allclose(moved[1], 0.0, atol=1e-9)
+
+
+def test_newton_config_ties_the_wrist_to_the_finger_controller() -> None:
+    """configs/writing_newton_bc.yaml: wrist workspace = the tilt's tip-offset bound, tip tolerance = where the finger request saturates; the NumPy defaults are unchanged."""
+    from pathlib import Path
+
+    from softact.config import load_config
+    from softact.rigid.writing.training import WritingRunConfig
+
+    cfg = load_config(WritingRunConfig, Path(__file__).parents[3] / "configs" / "writing_newton_bc.yaml", [])
+    assert cfg.env.wrist.workspace_radius == pytest.approx(cfg.scripted.max_tip_offset) and cfg.scripted.max_tip_offset > 0
+    assert cfg.env.wrist.tip_tolerance == pytest.approx(cfg.scripted.max_step / cfg.scripted.k_p)
+    assert cfg.env.wrist.xy_feedforward == 1.0
+    default = WristConfig()
+    assert (default.workspace_radius, default.tip_tolerance, default.xy_feedforward) == (0.006, 0.0, 0.0)
+
+
 def test_shapes_start_at_the_origin() -> None:
     """Every target shape starts at the pen's start point and has finite velocity."""
     for name in SHAPES:

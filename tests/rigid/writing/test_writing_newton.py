@@ -166,17 +166,21 @@ def test_newton_tilt_moves_the_tip_on_the_paper_only_with_a_firm_grip() -> None:
 
 @pytest.mark.slow
 def test_newton_scripted_beats_still_fingers_on_the_small_shapes() -> None:
-    """Newton, seed 0, 5 trials: with the tip-offset and pad-tilt limits of configs/writing_newton_bc.yaml the scripted controller tracks the heart and the figure-eight better than still fingers; the previous controller (no limits, no feed-forward, rigid tilt gain) tracks them worse."""
+    """Newton, seed 0, 5 trials, heart and figure-eight: the shipped config (tilt bounds, wrist tied to the fingers' reach) beats still fingers and the same controller with the 6 mm wrist; with that wrist the bounds beat still fingers and the unbounded controller does not."""
     from pathlib import Path
 
     from softact.config import load_config
     from softact.rigid.writing.training import WritingRunConfig, rollout, scripted_controller
 
-    cfg = load_config(WritingRunConfig, Path(__file__).parents[3] / "configs" / "writing_newton_bc.yaml", [])
-    assert cfg.scripted.max_pad_offset > 0 and cfg.scripted.max_tip_offset > 0
-    previous = load_config(WritingRunConfig, Path(__file__).parents[3] / "configs" / "writing_newton_bc.yaml",
-                           ["scripted.max_pad_offset=0", "scripted.max_tip_offset=0", "scripted.k_ff=0", "scripted.tilt_gain=0.056"])
+    path = Path(__file__).parents[3] / "configs" / "writing_newton_bc.yaml"
+    cfg = load_config(WritingRunConfig, path, [])
+    assert cfg.scripted.max_pad_offset > 0 and cfg.scripted.max_tip_offset > 0 and cfg.env.wrist.tip_tolerance > 0
+    old_wrist = ["env.wrist.workspace_radius=0.006", "env.wrist.tip_tolerance=0", "env.wrist.xy_feedforward=0"]
+    wide = load_config(WritingRunConfig, path, old_wrist)
+    previous = load_config(WritingRunConfig, path, old_wrist + ["scripted.max_pad_offset=0", "scripted.max_tip_offset=0", "scripted.k_ff=0", "scripted.tilt_gain=0.056"])
     for shape in ("heart", "figure_eight"):
-        err = {name: rollout(cfg.env, agent, shape=shape, trials=5, seed=0).metrics()["summary"]["rms_tracking_error_mm"]
-               for name, agent in (("hold", None), ("limited", scripted_controller(cfg)), ("previous", scripted_controller(previous)))}
-        assert err["limited"] < 0.95 * err["hold"] < err["previous"], (shape, err)
+        err = {name: rollout(c.env, agent, shape=shape, trials=5, seed=0).metrics()["summary"]["rms_tracking_error_mm"]
+               for name, c, agent in (("hold", cfg, None), ("shipped", cfg, scripted_controller(cfg)), ("hold_6mm", wide, None),
+                                      ("limited_6mm", wide, scripted_controller(wide)), ("previous_6mm", previous, scripted_controller(previous)))}
+        assert err["shipped"] < 0.95 * err["hold"] and err["shipped"] < 0.8 * err["limited_6mm"], (shape, err)
+        assert err["limited_6mm"] < 0.95 * err["hold_6mm"] < err["previous_6mm"], (shape, err)
