@@ -46,6 +46,9 @@ class FemReplayConfig:
     """Longest settling at the first frame before the replay starts, s."""
     max_frames: int | None = None
     """Replay only the first frames of every trajectory (None = all; for CPU smoke runs)."""
+    seeds: int | None = None
+    """Replay only the trajectories of the first ``seeds`` retargeting seeds of every method (None = all;
+    on a CPU, where the step cost grows with the worlds, one seed of every method and demo is 1/5 of the work)."""
     cell: float | None = None
     """FEM tet-grid edge length, m (None = the simulator's default 5.3 mm; 8 mm for CPU smoke runs)."""
     substeps: int | None = None
@@ -56,6 +59,7 @@ class FemReplayConfig:
                 f"expected 'auto', 'cpu' or 'cuda:N', got {self.device!r}")
         require(self.settle_time >= 0, "fem.settle_time", f"must be >= 0 s, got {self.settle_time}")
         require(self.max_frames is None or self.max_frames >= 1, "fem.max_frames", f"must be >= 1, got {self.max_frames}")
+        require(self.seeds is None or self.seeds >= 1, "fem.seeds", f"must be >= 1, got {self.seeds}")
         require(self.cell is None or self.cell > 0, "fem.cell", f"must be > 0 m, got {self.cell}")
         require(self.substeps is None or self.substeps >= 1, "fem.substeps", f"must be >= 1, got {self.substeps}")
 

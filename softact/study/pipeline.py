@@ -486,7 +486,12 @@ class Pipeline:
         return h
 
     def stage_fem(self, upstream: dict[tuple[str, int], str]) -> str:
-        """Replay every retargeted trajectory of every method and seed in the FEM simulator, batched as worlds."""
+        """Replay every retargeted trajectory of every method and seed in the FEM simulator, batched as worlds.
+
+        With ``fem.seeds`` set, only the trajectories of the first ``fem.seeds`` seeds of every method.
+        """
+        if self.cfg.fem.seeds is not None:
+            upstream = {k: h for k, h in upstream.items() if k[1] < self.cfg.fem.seeds}
         spec = {"stage": "fem", "retarget": {f"{m}/{s}": h for (m, s), h in sorted(upstream.items())},
                 "fem": config_to_dict(self.cfg.fem)}
 

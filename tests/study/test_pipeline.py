@@ -202,3 +202,23 @@ def test_pipeline_fem_stage_on_cpu(pinch: Path, tmp_path: Path) -> None:
     assert fem["info"]["worlds"] == 4 and fem["info"]["frames"] == 2 and len(fem["rows"]) == 4
     assert all(np.isfinite(r["tracking_rmse"]) and r["frames"] == 2 for r in fem["rows"])
     assert "FEM tracking RMSE" in (out / "report" / "results.md").read_text()
+
+
+def test_fem_seeds_replays_only_the_first_seeds(pinch: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """fem.seeds = 1 sends only seed 0's trajectory of every method to the FEM replay; 0 is rejected."""
+    import softact.study.fem as fem_module
+
+    seen: list[int] = []
+
+    def fake_replay(actuation: list, ee_pose: list, fps: float, hand: dict, cfg: object) -> tuple[list, dict]:
+        seen.append(len(actuation))
+        return [np.zeros((a.shape[0], a.shape[1], 3)) for a in actuation], {"device": "cpu", "worlds": len(actuation), "replay_s": 0.0}
+
+    monkeypatch.setattr(fem_module, "replay_fem", fake_replay)
+    cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY + ["replay=fem", "fem.seeds=1"])
+    out = tmp_path / "run"
+    Pipeline([pinch], cfg, out).run(("retarget", "fem"))
+    rows = json.loads((out / "fem" / "metrics.json").read_text())["rows"]
+    assert seen == [2] and sorted((r["method"], r["seed"]) for r in rows) == [("kinematic", 0), ("softact", 0)]
+    with pytest.raises(ValueError, match="fem.seeds"):
+        load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY + ["fem.seeds=0"])
