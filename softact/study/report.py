@@ -219,6 +219,8 @@ def write_report(pipe: Pipeline, seconds: float) -> Path:
              "run_seconds": seconds, "command": pipe.command, "fem": fem_info,
              "rmse_vs_baselines": paper_comparison(tables["replay"], "tracking_rmse") if tables["replay"] else {},
              "variance_vs_baselines": paper_comparison(tables["replay"], "tracking_var") if tables["replay"] else {},
+             "fem_rmse_vs_baselines": paper_comparison(tables["fem"], "tracking_rmse") if tables["fem"] else {},
+             "fem_variance_vs_baselines": paper_comparison(tables["fem"], "tracking_var") if tables["fem"] else {},
              "torque_sensitivity": torque_limit_sensitivity(pipe)}
     write_json_atomic(folder / "metrics.json", {"tables": tables, "rows": rows, "facts": facts, "config": config_to_dict(pipe.cfg)})
     targets = [folder] + ([pipe.docs] if pipe.docs is not None else [])
@@ -424,8 +426,10 @@ def _policy_lines(pipe: Pipeline) -> list[str]:
 def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any], rows: dict[str, Any], pipe: Pipeline) -> list[str]:
     out = []
     for key, label, claim in (("rmse_vs_baselines", "tracking RMSE", PAPER_RMSE_REDUCTION),
-                              ("variance_vs_baselines", "tracking variance", PAPER_VARIANCE_REDUCTION)):
-        for base, c in facts[key].items():
+                              ("variance_vs_baselines", "tracking variance", PAPER_VARIANCE_REDUCTION),
+                              ("fem_rmse_vs_baselines", "FEM tracking RMSE", PAPER_RMSE_REDUCTION),
+                              ("fem_variance_vs_baselines", "FEM tracking variance", PAPER_VARIANCE_REDUCTION)):
+        for base, c in facts.get(key, {}).items():
             best_task = min(c["per_task"], key=c["per_task"].get)
             out.append(f"- **{label[0].upper() + label[1:]}, SoftAct vs {base}:** lower on {c['better']} of {c['tasks']} tasks; best "
                        f"{100 * c['best']:+.0f} % ({best_task}), mean over tasks {100 * c['mean']:+.0f} %. The paper claims up to "
@@ -536,8 +540,17 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                    "numbers above come from the randomised quasi-static hand, not from the FEM hand as in the paper.")
     else:
         info = facts["fem"]
+        seeds = sorted({int(r["seed"]) for r in rows["fem"]})
+        fc = info.get("config", {})
+        subset = (f"retargeting seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))} of {pipe.cfg.seeds} "
+                  f"(`fem.seeds`; mean ± std in the FEM table is over these)" if len(seeds) < pipe.cfg.seeds else f"all {len(seeds)} retargeting seeds")
         out.append(f"- **FEM replay.** {info['worlds']} trajectories × {info['frames']} frames replayed on {info['device']} "
-                   f"({info['ms_per_step']:.1f} ms per 1 ms step for all worlds); see the FEM table for the tracking error on the soft hand.")
+                   f"({info['ms_per_step']:.1f} ms per 1 ms step for all worlds), {subset}; tet cells of "
+                   f"{1e3 * fc.get('cell', float('nan')):.1f} mm, {fc.get('substeps')} VBD substeps per step. The FEM hand is "
+                   "the soft finger around the same spine, with its own weight and dynamics, in free space (no object, so no "
+                   "task success there): it measures how well each method's actuation, computed on the quasi-static hand, tracks "
+                   "its targets on the soft hand; the last column of the FEM table is the distance between the FEM and the "
+                   "quasi-static fingertips.")
     return out
 
 
