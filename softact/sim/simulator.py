@@ -317,8 +317,15 @@ class HandSim:
 
     def is_finite(self) -> bool:
         """True when every particle and body coordinate is finite."""
-        arrays = [self.state_0.body_q, self.state_0.particle_q]
-        return all(bool(np.all(np.isfinite(a.numpy()))) for a in arrays if a is not None and a.shape[0] > 0)
+        return bool(np.all(self.finite_worlds()))
+
+    def finite_worlds(self) -> np.ndarray:
+        """``(W,)`` True for the worlds whose particle and body coordinates are all finite."""
+        ok = np.ones(self.num_worlds, dtype=bool)
+        for a, width in ((self.state_0.particle_q, 3), (self.state_0.body_q, 7)):
+            if a is not None and a.shape[0] > 0:
+                ok &= np.all(np.isfinite(a.numpy().reshape(self.num_worlds, -1, width)), axis=(1, 2))
+        return ok
 
     def kinetic_energy(self) -> np.ndarray:
         """Translational kinetic energy of the FEM nodes plus the spine and object bodies, ``(W,)``, J."""

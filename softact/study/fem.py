@@ -130,10 +130,13 @@ def replay_fem(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: floa
 
     Returns:
         Per trajectory ``(T'_k, N_f, 3)`` fingertips in the EE frame (``T'_k = min(T_k, max_frames)``),
-        and facts about the run (device, worlds, steps, wall time).
+        and facts about the run (device, worlds, steps, wall time, ``diverged``: the indices of the
+        trajectories whose world became non-finite — their fingertips are NaN from then on; the
+        worlds are independent, so the others are unaffected).
 
     Raises:
         InputError: Empty input, mismatched lengths or hand layouts.
+        RuntimeError: Every world diverged.
     """
     if not actuation or len(actuation) != len(ee_pose):
         raise InputError(f"FEM replay: expected as many EE pose trajectories as actuation ones, got {len(actuation)} and {len(ee_pose)}")
@@ -164,6 +167,7 @@ def replay_fem(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: floa
     settled = sim.settle(max_time=cfg.settle_time, kinetic_damping=True) if cfg.settle_time > 0 else 0.0
     tips[:, 0] = sim.fingertip_positions_ee()
     steps = 0
+    diverged_at = np.full(w, -1)
     from tqdm import tqdm
 
     for t in tqdm(range(1, t_max), desc=f"FEM replay ({w} worlds, {device})", unit="frame", disable=t_max < 10):
@@ -175,10 +179,22 @@ def replay_fem(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: floa
             sim.step(1)
             steps += 1
         tips[:, t] = sim.fingertip_positions_ee()
+        if t % 20 == 0 or t == t_max - 1:
+            bad = ~sim.finite_worlds()
+            new = np.flatnonzero(bad & (diverged_at < 0))
+            diverged_at[new] = t
+            tips[bad, t] = np.nan
+            if len(new):
+                log.warning("FEM replay: world(s) %s non-finite by frame %d", new.tolist(), t)
     run_s = time.perf_counter() - t1
-    if not sim.is_finite():
-        raise RuntimeError("FEM replay: the simulation diverged (non-finite state)")
-    info = {"device": device, "worlds": w, "frames": t_max, "steps": steps, "settle_time_s": float(settled),
+    finite = sim.finite_worlds() & np.all(np.isfinite(tips), axis=(1, 2, 3))
+    diverged = [int(k) for k in np.flatnonzero(~finite)]
+    if not finite.any():
+        raise RuntimeError(f"FEM replay: every one of the {w} worlds diverged (non-finite state)")
+    if diverged:
+        log.warning("FEM replay: %d of %d worlds diverged (non-finite state): trajectories %s", len(diverged), w, diverged)
+    info = {"device": device, "worlds": w, "frames": t_max, "steps": steps, "settle_time_s": float(settled), "diverged": diverged,
+            "diverged_at_frame": {int(k): int(diverged_at[k]) for k in diverged if diverged_at[k] >= 0},
             "build_s": build_s, "replay_s": run_s, "ms_per_step": 1e3 * run_s / max(steps, 1),
             "config": {"cell": hcfg.finger.cell, "substeps": hcfg.solver.substeps, "gravity": list(hcfg.gravity),
                        "follow_ee": cfg.follow_ee}}

@@ -508,14 +508,17 @@ class Pipeline:
             if len(fps) != 1:
                 raise InputError(f"FEM replay: the demos have different frame rates {sorted(fps)}; replay them separately")
             tips, info = replay_fem([r.actuation for r in results], [r.ee_pose for r in results], fps.pop(), results[0].hand, self.cfg.fem)
-            rows = []
-            for (m, s, d), r, tip in zip(keys, results, tips):
+            rows, diverged = [], []
+            for k, ((m, s, d), r, tip) in enumerate(zip(keys, results, tips)):
+                if k in info.get("diverged", ()):  # reported, not averaged: its fingertips are NaN from the divergence on
+                    diverged.append({"demo": d.stem, "task": d.demo.task, "method": m, "seed": s})
+                    continue
                 n = tip.shape[0]
                 rows.append({"demo": d.stem, "task": d.demo.task, "method": m, "seed": s, "frames": n,
                              **replay_metrics(tip, r.fingertip_target[:n], r.fingertip_reference[:n]),
                              "quasi_static_rmse": float(np.sqrt(np.mean(np.sum((r.fingertip_actual[:n] - tip) ** 2, axis=-1))))})
-            write_json_atomic(folder / "metrics.json", {"rows": rows, "info": info})
-            return {"device": info["device"], "worlds": info["worlds"], "replay_s": info["replay_s"]}
+            write_json_atomic(folder / "metrics.json", {"rows": rows, "diverged": diverged, "info": info})
+            return {"device": info["device"], "worlds": info["worlds"], "replay_s": info["replay_s"], "diverged": len(diverged)}
 
         _, h = self.runner.run("fem", self.out / "fem", spec, body)
         return h

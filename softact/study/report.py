@@ -214,9 +214,11 @@ def write_report(pipe: Pipeline, seconds: float) -> Path:
     tables = {"replay": aggregate(rows["replay"], REPLAY_KEYS), "policy": aggregate(rows["policy"], POLICY_KEYS),
               "fem": aggregate(rows["fem"], FEM_KEYS)}
     folder = pipe.out / "report"
-    fem_info = json.loads((pipe.out / "fem" / "metrics.json").read_text(encoding="utf-8"))["info"] if rows["fem"] else None
+    fem_file = json.loads((pipe.out / "fem" / "metrics.json").read_text(encoding="utf-8")) if rows["fem"] else {}
+    fem_info = fem_file.get("info")
     facts = {"versions": versions(bool(rows["fem"])), "machine": machine(), "stage_seconds": stage_times(pipe),
              "run_seconds": seconds, "command": pipe.command, "fem": fem_info,
+             "fem_diverged": fem_file.get("diverged", []),
              "rmse_vs_baselines": paper_comparison(tables["replay"], "tracking_rmse") if tables["replay"] else {},
              "variance_vs_baselines": paper_comparison(tables["replay"], "tracking_var") if tables["replay"] else {},
              "fem_rmse_vs_baselines": paper_comparison(tables["fem"], "tracking_rmse") if tables["fem"] else {},
@@ -551,6 +553,13 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                    "task success there): it measures how well each method's actuation, computed on the quasi-static hand, tracks "
                    "its targets on the soft hand; the last column of the FEM table is the distance between the FEM and the "
                    "quasi-static fingertips.")
+        div = facts.get("fem_diverged", [])
+        if div:
+            by = {}
+            for d in div:
+                by.setdefault(d["method"], []).append(f"{d['task']} seed {d['seed']}")
+            out.append(f"  {len(div)} of {info['worlds']} FEM worlds diverged (non-finite state; left out of the FEM table): "
+                       + "; ".join(f"{m}: {', '.join(v)}" for m, v in sorted(by.items())) + ".")
     return out
 
 

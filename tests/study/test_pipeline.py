@@ -222,3 +222,22 @@ def test_fem_seeds_replays_only_the_first_seeds(pinch: Path, tmp_path: Path, mon
     assert seen == [2] and sorted((r["method"], r["seed"]) for r in rows) == [("kinematic", 0), ("softact", 0)]
     with pytest.raises(ValueError, match="fem.seeds"):
         load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY + ["fem.seeds=0"])
+
+
+def test_fem_diverged_worlds_are_listed_not_averaged(pinch: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A trajectory whose FEM world diverged is listed under 'diverged' and left out of the metric rows."""
+    import softact.study.fem as fem_module
+
+    def fake_replay(actuation: list, ee_pose: list, fps: float, hand: dict, cfg: object) -> tuple[list, dict]:
+        tips = [np.zeros((a.shape[0], a.shape[1], 3)) for a in actuation]
+        tips[1][5:] = np.nan
+        return tips, {"device": "cpu", "worlds": len(actuation), "replay_s": 0.0, "diverged": [1]}
+
+    monkeypatch.setattr(fem_module, "replay_fem", fake_replay)
+    cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY + ["replay=fem", "fem.seeds=1"])
+    out = tmp_path / "run"
+    Pipeline([pinch], cfg, out).run(("retarget", "fem"))
+    fem = json.loads((out / "fem" / "metrics.json").read_text())
+    assert len(fem["rows"]) == 1 and len(fem["diverged"]) == 1
+    assert all(np.isfinite(r["tracking_rmse"]) for r in fem["rows"])
+    assert {fem["rows"][0]["method"], fem["diverged"][0]["method"]} == {"softact", "kinematic"}
