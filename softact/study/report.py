@@ -574,7 +574,12 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
     total_cpu = sum(t["cpu"] for t in times.values())
     load_wall = sum(t["load_wall"] for t in times.values())
     load = sum(t["load_x_wall"] for t in times.values()) / load_wall if load_wall > 0 else None
-    if "--preset quick" in (facts["command"] or ""):
+    cmd = facts["command"] or ""
+    if "--preset quick" in cmd and ("--set" in cmd or "--replay fem" in cmd or "--config" in cmd):
+        load_target = (" This run changes the quick preset (the `--set` / `--replay` options above), so its time is not "
+                       "held against the preset's target (under 15 min on this 2-core CPU); that is timed by the command "
+                       "without them.")
+    elif "--preset quick" in cmd:
         met_wall, met_cpu = ("met" if x < 900 else "not met" for x in (total, total_cpu))
         load_target = (f" Target of the quick preset: under 15 min on this 2-core CPU — {met_wall} in wall time "
                        f"({total / 60:.1f} min), {met_cpu} in CPU time ({total_cpu / 60:.1f} min; the run is "
