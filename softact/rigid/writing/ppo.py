@@ -71,6 +71,15 @@ class PPOConfig:
     """Normalise advantages per minibatch."""
     target_kl: float | None = None
     """Stop an update's epochs early above this approximate KL, or None."""
+    value_warmup_updates: int = 0
+    """Updates at the start of the run (updates 1..N, counted over resumes) that fit only the value:
+    the policy and entropy losses are not applied and, with separate trunks, the actor's parameters
+    get no gradient, so Adam leaves them unchanged. For fine-tunes from a behaviour clone
+    (``softact writing bc``), whose value head is untrained."""
+    value_warmup_learning_rate: float = 1e-3
+    """Adam learning rate during the value warm-up (only the value's parameters move then)."""
+    value_warmup_epochs: int = 20
+    """Passes over each batch during the value warm-up."""
     hidden: int = 256
     """Units per hidden layer (two layers, ReLU)."""
     shared_trunk: bool = False
@@ -89,6 +98,9 @@ class PPOConfig:
     def __post_init__(self) -> None:
         for n in ("total_timesteps", "num_envs", "num_steps", "update_epochs", "num_minibatches", "hidden", "checkpoint_every"):
             require(getattr(self, n) >= 1, n, f"must be >= 1, got {getattr(self, n)}")
+        require(self.value_warmup_updates >= 0, "value_warmup_updates", f"must be >= 0, got {self.value_warmup_updates}")
+        require(self.value_warmup_epochs >= 1 and self.value_warmup_learning_rate > 0, "value_warmup_epochs",
+                f"value_warmup_epochs must be >= 1 and value_warmup_learning_rate > 0, got {self.value_warmup_epochs}, {self.value_warmup_learning_rate}")
         require((self.num_envs * self.num_steps) % self.num_minibatches == 0, "num_minibatches",
                 f"must divide the batch num_envs*num_steps = {self.num_envs * self.num_steps}")
         require(0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1, "gamma", "gamma in (0, 1], gae_lambda in [0, 1]")
@@ -314,8 +326,13 @@ def train(
     bar = tqdm(range(start_update, cfg.num_updates + 1), disable=not progress, desc="ppo", unit="update")
     for update in bar:
         t0 = time.perf_counter()
-        if cfg.anneal_lr:
+        warmup = update <= cfg.value_warmup_updates
+        if warmup:
+            opt.param_groups[0]["lr"] = cfg.value_warmup_learning_rate
+        elif cfg.anneal_lr:
             opt.param_groups[0]["lr"] = cfg.learning_rate * (1.0 - (update - 1.0) / cfg.num_updates)
+        else:
+            opt.param_groups[0]["lr"] = cfg.learning_rate
         finished: list[float] = []
         finished_len: list[int] = []
 
@@ -368,10 +385,20 @@ def train(
         clipfracs: list[float] = []
         approx_kl = torch.zeros(())
         pg_loss = v_loss = entropy = torch.zeros(())
-        for _epoch in range(cfg.update_epochs):
+        for _epoch in range(cfg.value_warmup_epochs if warmup else cfg.update_epochs):
             perm = torch.randperm(cfg.batch_size, device=dev)
             for start in range(0, cfg.batch_size, mb):
                 idx = perm[start:start + mb]
+                if warmup:
+                    # Critic warm-up: the value alone (the actor's graph is not built, so its
+                    # gradients stay None and Adam skips it).
+                    new_v = agent.value(b_obs[idx])
+                    v_loss = 0.5 * ((new_v - b_ret[idx]) ** 2).mean()
+                    opt.zero_grad(set_to_none=True)
+                    (cfg.vf_coef * v_loss).backward()
+                    nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
+                    opt.step()
+                    continue
                 _, new_logp, ent, new_v = agent.act(b_obs[idx], b_act[idx])
                 log_ratio = new_logp - b_logp[idx]
                 ratio = log_ratio.exp()
@@ -389,7 +416,7 @@ def train(
                     v_loss = 0.5 * ((new_v - b_ret[idx]) ** 2).mean()
                 entropy = ent.mean()
                 loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
-                opt.zero_grad()
+                opt.zero_grad(set_to_none=True)
                 loss.backward()
                 nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
                 opt.step()
@@ -402,7 +429,7 @@ def train(
             "episode_length": float(np.mean(finished_len)) if finished_len else float("nan"),
             "episodes": float(len(finished)), "policy_loss": float(pg_loss.item()), "value_loss": float(v_loss.item()),
             "entropy": float(entropy.item()), "approx_kl": float(approx_kl.item()), "clipfrac": float(np.mean(clipfracs)) if clipfracs else 0.0,
-            "seconds": time.perf_counter() - t0,
+            "seconds": time.perf_counter() - t0, "value_warmup": float(warmup),
         }
         history.append(row)
         bar.set_postfix(ret=f"{row['episode_return']:.2f}", steps=global_step)

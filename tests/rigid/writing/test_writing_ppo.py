@@ -36,6 +36,36 @@ def test_ppo_smoke_run_writes_outputs_and_resumes(tmp_path: Path) -> None:
     assert r.tip.shape == (3, 2, 3) and np.isfinite(r.metrics()["summary"]["rms_tracking_error_mm"])
 
 
+def test_value_warmup_leaves_the_actor_unchanged(tmp_path: Path) -> None:
+    """Resuming a saved agent with value_warmup_updates=1 fits only the value in update 1; update 2 moves the actor."""
+    import dataclasses
+
+    import torch
+
+    from softact.rigid.writing.env import ACT_DIM, OBS_DIM
+    from softact.rigid.writing.ppo import Agent, _save_checkpoint
+
+    run = tmp_path / "ft"
+    run.mkdir()
+    torch.manual_seed(3)
+    start = Agent(OBS_DIM, ACT_DIM, hidden=32)
+    _save_checkpoint(run / "checkpoint.pt", start, torch.optim.Adam(start.parameters(), lr=1e-3), 0, 0, [])
+    init = {k: v.clone() for k, v in start.state_dict().items()}
+
+    def cfg(total: int) -> WritingRunConfig:
+        base = _tiny(total)
+        return dataclasses.replace(base, ppo=dataclasses.replace(base.ppo, value_warmup_updates=1, learning_rate=1e-2))
+
+    def moved(agent: torch.nn.Module, prefix: str) -> bool:
+        return any(not torch.equal(v, init[k]) for k, v in agent.state_dict().items() if k.startswith(prefix))
+
+    res = train_writing(cfg(16), run, resume=True, progress=False)
+    assert [h["value_warmup"] for h in res.history] == [1.0]
+    assert not moved(res.agent, "pi_") and not moved(res.agent, "log_std") and moved(res.agent, "v_")
+    res2 = train_writing(cfg(32), run, resume=True, progress=False)
+    assert [h["value_warmup"] for h in res2.history] == [1.0, 0.0] and moved(res2.agent, "pi_")
+
+
 def test_cli_calibrate_and_sysid(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """The calibrate and sysid commands fit synthetic data and print JSON with the documented keys."""
     assert main(["writing", "synth-data", "--out", str(tmp_path)]) == 0
