@@ -52,7 +52,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _argv(args: argparse.Namespace) -> list[str]:
-    """The command's arguments, normalised (for the report's command line)."""
+    """The command's arguments, normalised (for the report's command line).
+
+    ``--stages`` is left out: stages resume from the run folder, so the command without it
+    reproduces the run (a partial invocation such as ``--stages report`` only re-renders it).
+    """
     out = list(args.demos) + ["--out", args.out]
     if args.config:
         out += ["--config", args.config]
@@ -60,7 +64,7 @@ def _argv(args: argparse.Namespace) -> list[str]:
         out += ["--preset", args.preset]
     for o in args.overrides:
         out += ["--set", o]
-    for flag in ("replay", "stages", "docs", "threads"):
+    for flag in ("replay", "docs", "threads"):
         value = getattr(args, flag)
         if value is not None:
             out += [f"--{flag}", str(value)]
