@@ -551,8 +551,10 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                    f"{1e3 * fc.get('cell', float('nan')):.1f} mm, {fc.get('substeps')} VBD substeps per step. The FEM hand is "
                    "the soft finger around the same spine, with its own weight and dynamics, in free space (no object, so no "
                    "task success there): it measures how well each method's actuation, computed on the quasi-static hand, tracks "
-                   "its targets on the soft hand; the last column of the FEM table is the distance between the FEM and the "
-                   "quasi-static fingertips.")
+                   "its targets on the soft hand; the last column of the FEM table is the RMS distance between the FEM "
+                   "fingertips and the quasi-static hand's under the same actuation, both in free space — the model "
+                   "mismatch itself (the FEM body adds bending stiffness and weight to the spine's joint springs), which "
+                   "no retargeting method here corrects, since all of them plan on the quasi-static hand.")
         div = facts.get("fem_diverged", [])
         if div:
             by = {}
