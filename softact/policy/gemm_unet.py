@@ -54,10 +54,14 @@ class GemmConv(nn.Module):
         """``x (B, T, Cin)`` → ``(B, T', Cout)``, ``T' = (T + 2p − k) // stride + 1``."""
         if self.k == 1 and self.stride == 1 and self.pad == 0:
             return F.linear(x, self.weight, self.bias)
+        return F.linear(self.windows(x), self.weight, self.bias)
+
+    def windows(self, x: torch.Tensor) -> torch.Tensor:
+        """The convolution's input windows: ``x (B, T, Cin)`` → ``(B, T', Cin·k)`` (column ``ci·k + j``)."""
         if self.pad:
             x = F.pad(x, (0, 0, self.pad, self.pad))
         cols = x.unfold(1, self.k, self.stride)  # (B, T', C, k)
-        return F.linear(cols.reshape(cols.shape[0], cols.shape[1], -1), self.weight, self.bias)
+        return cols.reshape(cols.shape[0], cols.shape[1], -1)
 
 
 class GemmUpsample(nn.Module):
@@ -145,9 +149,7 @@ class GemmResidualBlock(nn.Module):
         """``x (B, T, Cin)``, ``film (B, 2 Cout)`` float32 ``[scale, bias]`` → ``(B, T, Cout)`` in ``dtype``."""
         scale, bias = film.unsqueeze(1).chunk(2, dim=-1)
         if self.fused is not None:
-            c = self.fused
-            cols = F.pad(x, (0, 0, c.pad, c.pad)).unfold(1, c.k, 1)
-            y1, res = F.linear(cols.reshape(cols.shape[0], cols.shape[1], -1), self.fused_weight, self.fused_bias).chunk(2, dim=-1)
+            y1, res = F.linear(self.fused.windows(x), self.fused_weight, self.fused_bias).chunk(2, dim=-1)
             y1 = self.block1.norm_act(y1)
         else:
             y1 = self.block1(x)
