@@ -54,9 +54,9 @@ from softact.study.contact import (
     fingertip_contacts,
     task_scene,
 )
-from softact.study.hold import evaluate_grasp
 from softact.study.fem import FemReplayConfig
 from softact.study.forces import demo_finger_forces, force_error
+from softact.study.hold import evaluate_grasp
 from softact.study.learned import KeypointRegressor
 from softact.study.methods import run_method
 from softact.study.stages import StageRunner, file_digest
