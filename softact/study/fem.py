@@ -14,6 +14,11 @@ retargeted for (the same mapping as ``softact eval --hand sim``). Per world:
 Gravity acts on the soft fingers (``gravity``); there is no ground and no object, so this
 measures how well an actuation trajectory computed on the quasi-static model tracks on the FEM
 hand (soft body, dynamics, own weight), as the paper's open-loop replay does.
+
+On the CPU, ``workers`` > 1 splits the worlds into contiguous shares replayed by as many spawned
+processes; the worlds are independent, so the fingertips are one process's to float32 rounding
+(differences of ~0.1 µm in the tests: the solver's arithmetic is not bitwise the same in a model of
+another size).
 """
 
 from __future__ import annotations
@@ -53,6 +58,9 @@ class FemReplayConfig:
     """FEM tet-grid edge length, m (None = the simulator's default 5.3 mm; 8 mm for CPU smoke runs)."""
     substeps: int | None = None
     """VBD substeps per 1 ms step (None = the simulator's validated default)."""
+    workers: int = 1
+    """Processes the worlds are split across on the CPU (Warp's CPU kernels run on one thread, so up to one per
+    core; each worker builds its own model of its share of the worlds). Must be 1 on a GPU."""
 
     def __post_init__(self) -> None:
         require(self.device == "auto" or self.device == "cpu" or self.device.startswith("cuda"), "fem.device",
@@ -62,6 +70,9 @@ class FemReplayConfig:
         require(self.seeds is None or self.seeds >= 1, "fem.seeds", f"must be >= 1, got {self.seeds}")
         require(self.cell is None or self.cell > 0, "fem.cell", f"must be > 0 m, got {self.cell}")
         require(self.substeps is None or self.substeps >= 1, "fem.substeps", f"must be >= 1, got {self.substeps}")
+        require(self.workers >= 1, "fem.workers", f"must be >= 1, got {self.workers}")
+        require(self.workers == 1 or not self.device.startswith("cuda"), "fem.workers",
+                f"splits the worlds across CPU processes; use 1 with device {self.device!r}")
 
 
 def fem_hand_config(hand: dict[str, Any], cfg: FemReplayConfig) -> Any:
@@ -135,26 +146,70 @@ def replay_fem(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: floa
         worlds are independent, so the others are unaffected).
 
     Raises:
-        InputError: Empty input, mismatched lengths or hand layouts.
+        InputError: Empty input, mismatched lengths or hand layouts, or ``workers`` > 1 on a GPU.
         RuntimeError: Every world diverged.
     """
     if not actuation or len(actuation) != len(ee_pose):
         raise InputError(f"FEM replay: expected as many EE pose trajectories as actuation ones, got {len(actuation)} and {len(ee_pose)}")
+    hcfg = fem_hand_config(hand, cfg)
+    shape = (hcfg.num_fingers, hcfg.finger.actuation_dim)
+    for k, (a, e) in enumerate(zip(actuation, ee_pose)):
+        if a.ndim != 3 or a.shape[1:] != shape or e.shape != (a.shape[0], 7):
+            raise InputError(f"FEM replay: trajectory {k}: actuation {a.shape} / ee_pose {e.shape} do not fit the hand's (T, {shape[0]}, {shape[1]}) / (T, 7)")
+    device = resolve_warp_device(cfg.device)
+    workers = min(cfg.workers, len(actuation))
+    if workers > 1 and device != "cpu":
+        raise InputError(f"fem.workers: {cfg.workers} worker processes split the worlds on the CPU only, not on {device}")
+    t0 = time.perf_counter()
+    if workers == 1:
+        tips, info = _replay_share(actuation, ee_pose, fps, hand, cfg, device, 0)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        bounds = np.linspace(0, len(actuation), workers + 1).round().astype(int)
+        shares = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+        log.info("FEM replay: %d worlds split across %d CPU processes: %s", len(actuation), workers, shares)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(_replay_share, actuation[a:b], ee_pose[a:b], fps, hand, cfg, device, i) for i, (a, b) in enumerate(shares)]
+            parts = [f.result() for f in futures]
+        tips = [t for part, _ in parts for t in part]
+        infos = [i for _, i in parts]
+        diverged = [a + k for (a, _), i in zip(shares, infos) for k in i["diverged"]]
+        at = {a + int(k): f for (a, _), i in zip(shares, infos) for k, f in i["diverged_at_frame"].items()}
+        run_s = max(i["replay_s"] for i in infos)
+        info = {**infos[0], "worlds": len(actuation), "frames": max(i["frames"] for i in infos), "diverged": diverged,
+                "diverged_at_frame": at, "build_s": max(i["build_s"] for i in infos), "replay_s": run_s,
+                "ms_per_step": 1e3 * run_s / max(infos[0]["steps"], 1), "workers": [{"worlds": b - a, **{k: i[k] for k in
+                ("build_s", "replay_s", "ms_per_step")}} for (a, b), i in zip(shares, infos)]}
+    info["wall_s"] = time.perf_counter() - t0
+    if len(info["diverged"]) == len(actuation):
+        raise RuntimeError(f"FEM replay: every one of the {len(actuation)} worlds diverged (non-finite state)")
+    if info["diverged"]:
+        log.warning("FEM replay: %d of %d worlds diverged (non-finite state): trajectories %s", len(info["diverged"]),
+                    len(actuation), info["diverged"])
+    log.info("FEM replay: %d worlds x %d frames on %s: %.1f s (%.1f ms per step)", len(actuation), info["frames"], device,
+             info["replay_s"], info["ms_per_step"])
+    return tips, info
+
+
+def _replay_share(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: float, hand: dict[str, Any],
+                  cfg: FemReplayConfig, device: str, position: int) -> tuple[list[np.ndarray], dict[str, Any]]:
+    """The replay of one process's worlds (all of them when ``workers`` is 1); inputs checked by :func:`replay_fem`.
+
+    ``position`` is the worker's index (its progress bar's line). The same returns as :func:`replay_fem`,
+    without raising when every world diverged.
+    """
     from softact.sim.simulator import HandSimBuilder
 
     hcfg = fem_hand_config(hand, cfg)
     shape = (hcfg.num_fingers, hcfg.finger.actuation_dim)
-    lengths = []
-    for k, (a, e) in enumerate(zip(actuation, ee_pose)):
-        if a.ndim != 3 or a.shape[1:] != shape or e.shape != (a.shape[0], 7):
-            raise InputError(f"FEM replay: trajectory {k}: actuation {a.shape} / ee_pose {e.shape} do not fit the hand's (T, {shape[0]}, {shape[1]}) / (T, 7)")
-        lengths.append(a.shape[0] if cfg.max_frames is None else min(a.shape[0], cfg.max_frames))
+    lengths = [a.shape[0] if cfg.max_frames is None else min(a.shape[0], cfg.max_frames) for a in actuation]
     w, t_max = len(actuation), max(lengths)
     act = np.stack([np.concatenate([a[:n], np.repeat(a[n - 1 : n], t_max - n, axis=0)]) for a, n in zip(actuation, lengths)])
     ee = np.stack([np.concatenate([e[:n], np.repeat(e[n - 1 : n], t_max - n, axis=0)]) for e, n in zip(ee_pose, lengths)])
     if not cfg.follow_ee:
         ee = np.repeat(ee[:, :1], t_max, axis=1)
-    device = resolve_warp_device(cfg.device)
     t0 = time.perf_counter()
     sim = HandSimBuilder(hcfg, num_worlds=w).finalize(device=device)
     build_s = time.perf_counter() - t0
@@ -170,7 +225,7 @@ def replay_fem(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: floa
     diverged_at = np.full(w, -1)
     from tqdm import tqdm
 
-    for t in tqdm(range(1, t_max), desc=f"FEM replay ({w} worlds, {device})", unit="frame", disable=t_max < 10):
+    for t in tqdm(range(1, t_max), desc=f"FEM replay ({w} worlds, {device})", unit="frame", disable=t_max < 10, position=position):
         n = round((t + 1) / (fps * dt)) - round(t / (fps * dt))
         sim.set_actuation(act[:, t])
         for s in range(max(n, 1)):
@@ -189,14 +244,9 @@ def replay_fem(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: floa
     run_s = time.perf_counter() - t1
     finite = sim.finite_worlds() & np.all(np.isfinite(tips), axis=(1, 2, 3))
     diverged = [int(k) for k in np.flatnonzero(~finite)]
-    if not finite.any():
-        raise RuntimeError(f"FEM replay: every one of the {w} worlds diverged (non-finite state)")
-    if diverged:
-        log.warning("FEM replay: %d of %d worlds diverged (non-finite state): trajectories %s", len(diverged), w, diverged)
     info = {"device": device, "worlds": w, "frames": t_max, "steps": steps, "settle_time_s": float(settled), "diverged": diverged,
             "diverged_at_frame": {int(k): int(diverged_at[k]) for k in diverged if diverged_at[k] >= 0},
             "build_s": build_s, "replay_s": run_s, "ms_per_step": 1e3 * run_s / max(steps, 1),
             "config": {"cell": hcfg.finger.cell, "substeps": hcfg.solver.substeps, "gravity": list(hcfg.gravity),
                        "follow_ee": cfg.follow_ee}}
-    log.info("FEM replay: %d worlds x %d frames on %s: %.1f s (%.1f ms per step)", w, t_max, device, run_s, info["ms_per_step"])
     return [tips[k, :n] for k, n in enumerate(lengths)], info

@@ -9,7 +9,7 @@ once complete, the atomic marker ``DONE.json`` (:mod:`softact.study.stages`)::
     dataset/<method>/seed<p>/episodes/*.npz         re-retargeted perturbed copies (the sources are in retarget/)
     train/<method>/seed<p>/                         the diffusion policy (softact.policy.train)
     eval/<method>/seed<p>/metrics.json              receding-horizon rollouts on the randomised hands
-    fem/metrics.json                                with replay = fem: every trajectory replayed in softact.sim
+    fem/seed<k>/metrics.json                        with replay = fem: the seed's trajectories replayed in softact.sim
     report/results.md, report/figures/*.png, report/metrics.json
 
 Seeds: ``k = 0 … seeds−1`` seed the retargeter (workspace sampling), the learned baseline and the
@@ -485,43 +485,50 @@ class Pipeline:
         _, h = self.runner.run(f"eval/{method}/seed{seed}", self._dir("eval", method, seed), spec, body)
         return h
 
-    def stage_fem(self, upstream: dict[tuple[str, int], str]) -> str:
-        """Replay every retargeted trajectory of every method and seed in the FEM simulator, batched as worlds.
+    def stage_fem(self, upstream: dict[tuple[str, int], str]) -> list[str]:
+        """Replay the retargeted trajectories in the FEM simulator: one stage per retargeting seed (``fem/seedS``),
+        whose worlds are that seed's trajectories of every method and demo; returns the stages' hashes.
 
-        With ``fem.seeds`` set, only the trajectories of the first ``fem.seeds`` seeds of every method.
+        With ``fem.seeds`` set, only the first ``fem.seeds`` seeds. ``fem.seeds`` and ``fem.workers`` change
+        which stages run and how, not their results, so they are left out of the stages' specifications (raising
+        ``fem.seeds`` later replays only the new seeds).
         """
-        if self.cfg.fem.seeds is not None:
-            upstream = {k: h for k, h in upstream.items() if k[1] < self.cfg.fem.seeds}
-        spec = {"stage": "fem", "retarget": {f"{m}/{s}": h for (m, s), h in sorted(upstream.items())},
-                "fem": config_to_dict(self.cfg.fem)}
+        n = self.cfg.seeds if self.cfg.fem.seeds is None else min(self.cfg.fem.seeds, self.cfg.seeds)
+        fem = {k: v for k, v in config_to_dict(self.cfg.fem).items() if k not in ("seeds", "workers")}
+        hashes = []
+        for seed in range(n):
+            mine = {m: h for (m, s), h in sorted(upstream.items()) if s == seed}
+            spec = {"stage": "fem", "seed": seed, "retarget": mine, "fem": fem}
 
-        def body(folder: Path, resume: bool) -> dict[str, Any]:
-            from softact.retarget import load_result
-            from softact.study.fem import replay_fem
+            def body(folder: Path, resume: bool, seed: int = seed, methods: tuple[str, ...] = tuple(mine)) -> dict[str, Any]:
+                from softact.retarget import load_result
+                from softact.study.fem import replay_fem
 
-            keys, results = [], []
-            for (m, s) in sorted(upstream):
-                for d, f in zip(self.inputs, self._files(m, s)):
-                    keys.append((m, s, d))
-                    results.append(load_result(f))
-            fps = {r.fps for r in results}
-            if len(fps) != 1:
-                raise InputError(f"FEM replay: the demos have different frame rates {sorted(fps)}; replay them separately")
-            tips, info = replay_fem([r.actuation for r in results], [r.ee_pose for r in results], fps.pop(), results[0].hand, self.cfg.fem)
-            rows, diverged = [], []
-            for k, ((m, s, d), r, tip) in enumerate(zip(keys, results, tips)):
-                if k in info.get("diverged", ()):  # reported, not averaged: its fingertips are NaN from the divergence on
-                    diverged.append({"demo": d.stem, "task": d.demo.task, "method": m, "seed": s})
-                    continue
-                n = tip.shape[0]
-                rows.append({"demo": d.stem, "task": d.demo.task, "method": m, "seed": s, "frames": n,
-                             **replay_metrics(tip, r.fingertip_target[:n], r.fingertip_reference[:n]),
-                             "quasi_static_rmse": float(np.sqrt(np.mean(np.sum((r.fingertip_actual[:n] - tip) ** 2, axis=-1))))})
-            write_json_atomic(folder / "metrics.json", {"rows": rows, "diverged": diverged, "info": info})
-            return {"device": info["device"], "worlds": info["worlds"], "replay_s": info["replay_s"], "diverged": len(diverged)}
+                keys, results = [], []
+                for m in methods:
+                    for d, f in zip(self.inputs, self._files(m, seed)):
+                        keys.append((m, d))
+                        results.append(load_result(f))
+                fps = {r.fps for r in results}
+                if len(fps) != 1:
+                    raise InputError(f"FEM replay: the demos have different frame rates {sorted(fps)}; replay them separately")
+                tips, info = replay_fem([r.actuation for r in results], [r.ee_pose for r in results], fps.pop(), results[0].hand,
+                                        self.cfg.fem)
+                rows, diverged = [], []
+                for k, ((m, d), r, tip) in enumerate(zip(keys, results, tips)):
+                    if k in info.get("diverged", ()):  # reported, not averaged: its fingertips are NaN from the divergence on
+                        diverged.append({"demo": d.stem, "task": d.demo.task, "method": m, "seed": seed})
+                        continue
+                    t = tip.shape[0]
+                    rows.append({"demo": d.stem, "task": d.demo.task, "method": m, "seed": seed, "frames": t,
+                                 **replay_metrics(tip, r.fingertip_target[:t], r.fingertip_reference[:t]),
+                                 "quasi_static_rmse": float(np.sqrt(np.mean(np.sum((r.fingertip_actual[:t] - tip) ** 2, axis=-1))))})
+                write_json_atomic(folder / "metrics.json", {"rows": rows, "diverged": diverged, "info": info})
+                return {"device": info["device"], "worlds": info["worlds"], "replay_s": info["replay_s"], "diverged": len(diverged)}
 
-        _, h = self.runner.run("fem", self.out / "fem", spec, body)
-        return h
+            _, h = self.runner.run(f"fem/seed{seed}", self.out / "fem" / f"seed{seed}", spec, body)
+            hashes.append(h)
+        return hashes
 
     # -- the run ---------------------------------------------------------------------------
     def run(self, stages: Sequence[str] = STAGES) -> dict[str, Any]:
@@ -554,7 +561,8 @@ class Pipeline:
             jobs = [(m, s) for m in cfg.methods for s in range(cfg.seeds)]
             n_jobs = len(jobs) * (("retarget" in want) + ("replay" in want)) + \
                 cfg.policy_seeds * len(cfg.methods) * sum(k in want for k in ("dataset", "train", "eval"))
-            bar = tqdm(total=n_jobs + ("fem" in want and cfg.replay == "fem"), desc="pipeline", unit="stage")
+            n_fem = (cfg.seeds if cfg.fem.seeds is None else min(cfg.fem.seeds, cfg.seeds)) if "fem" in want and cfg.replay == "fem" else 0
+            bar = tqdm(total=n_jobs + n_fem, desc="pipeline", unit="stage")
             retarget_hash: dict[tuple[str, int], str] = {}
             for m, s in jobs:
                 bar.set_postfix_str(f"retarget {m} seed {s}")
@@ -577,7 +585,7 @@ class Pipeline:
             if "fem" in want and cfg.replay == "fem":
                 bar.set_postfix_str("fem replay")
                 self.stage_fem(retarget_hash)
-                bar.update(1)
+                bar.update(n_fem)
             bar.close()
             seconds = time.perf_counter() - t0
             report_path = None

@@ -47,13 +47,28 @@ def collect(pipe: Pipeline) -> dict[str, list[dict[str, Any]]]:
     cfg, out = pipe.cfg, pipe.out
 
     def done(kind: str, m: str, s: int) -> Path | None:
-        d = out / kind / m / f"seed{s}"
+        d = out / kind / m / f"seed{s}" if m else out / kind / f"seed{s}"
         return d / "metrics.json" if (d / "DONE.json").is_file() else None
 
     replay = [p for m in cfg.methods for s in range(cfg.seeds) if (p := done("replay", m, s))]
     policy = [p for m in cfg.methods for s in range(cfg.policy_seeds) if (p := done("eval", m, s))]
-    fem = [out / "fem" / "metrics.json"] if (out / "fem" / "DONE.json").is_file() else []
+    fem = [p for s in range(cfg.seeds) if (p := done("fem", "", s))]
     return {"replay": _rows(replay), "policy": _rows(policy), "fem": _rows(fem)}
+
+
+def fem_summary(pipe: Pipeline) -> dict[str, Any]:
+    """The completed FEM stages (one per seed) in one: ``info`` (device, worlds and frames over all of them, the
+    mean per-step cost of one stage's worlds, replay seconds summed, the first stage's settings), and ``diverged``."""
+    files = [pipe.out / "fem" / f"seed{s}" for s in range(pipe.cfg.seeds)]
+    parts = [json.loads((f / "metrics.json").read_text(encoding="utf-8")) for f in files if (f / "DONE.json").is_file()]
+    if not parts:
+        return {}
+    infos = [p["info"] for p in parts]
+    info = {"device": ", ".join(sorted({i["device"] for i in infos})), "worlds": sum(i["worlds"] for i in infos),
+            "worlds_per_stage": max(i["worlds"] for i in infos), "stages": len(infos), "frames": max(i["frames"] for i in infos),
+            "ms_per_step": float(np.mean([i["ms_per_step"] for i in infos])), "replay_s": sum(i["replay_s"] for i in infos),
+            "workers": max(len(i.get("workers", [])) for i in infos) or 1, "config": infos[0].get("config", {})}
+    return {"info": info, "diverged": [d for p in parts for d in p.get("diverged", [])]}
 
 
 def aggregate(rows: Sequence[dict[str, Any]], keys: Sequence[str]) -> list[dict[str, Any]]:
@@ -214,7 +229,7 @@ def write_report(pipe: Pipeline, seconds: float) -> Path:
     tables = {"replay": aggregate(rows["replay"], REPLAY_KEYS), "policy": aggregate(rows["policy"], POLICY_KEYS),
               "fem": aggregate(rows["fem"], FEM_KEYS)}
     folder = pipe.out / "report"
-    fem_file = json.loads((pipe.out / "fem" / "metrics.json").read_text(encoding="utf-8")) if rows["fem"] else {}
+    fem_file = fem_summary(pipe)
     fem_info = fem_file.get("info")
     facts = {"versions": versions(bool(rows["fem"])), "machine": machine(), "stage_seconds": stage_times(pipe),
              "run_seconds": seconds, "command": pipe.command, "fem": fem_info,
@@ -547,7 +562,9 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
         subset = (f"retargeting seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))} of {pipe.cfg.seeds} "
                   f"(`fem.seeds`; mean ± std in the FEM table is over these)" if len(seeds) < pipe.cfg.seeds else f"all {len(seeds)} retargeting seeds")
         out.append(f"- **FEM replay.** {info['worlds']} trajectories × {info['frames']} frames replayed on {info['device']} "
-                   f"({info['ms_per_step']:.1f} ms per 1 ms step for all worlds), {subset}; tet cells of "
+                   f"(one stage per seed of {info['worlds_per_stage']} worlds; {info['ms_per_step']:.1f} ms per 1 ms step for "
+                   f"a stage's worlds{' split across ' + str(info['workers']) + ' CPU processes' if info['workers'] > 1 else ''}), "
+                   f"{subset}; tet cells of "
                    f"{1e3 * fc.get('cell', float('nan')):.1f} mm, {fc.get('substeps')} VBD substeps per step. The FEM hand is "
                    "the soft finger around the same spine, with its own weight and dynamics, in free space (no object, so no "
                    "task success there): it measures how well each method's actuation, computed on the quasi-static hand, tracks "

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -27,11 +29,15 @@ def test_fem_hand_mirrors_the_spine_hand() -> None:
         replay_fem([np.zeros((3, 3, 10))], [np.zeros((3, 7))], 60.0, hand_description(QuasiStaticSpineHand()), FemReplayConfig())
     with pytest.raises(ValueError, match="fem.device"):
         FemReplayConfig(device="tpu")
+    with pytest.raises(ValueError, match="fem.workers"):
+        FemReplayConfig(device="cuda:0", workers=2)
+    with pytest.raises(ValueError, match="fem.workers"):
+        FemReplayConfig(workers=0)
 
 
 @pytest.mark.slow
 def test_tiny_fem_replay_agrees_with_the_quasi_static_hand() -> None:
-    """On the CPU (coarse mesh, no gravity): straight fingers stay at the rest tips; a flexion bends the same way as the spine model."""
+    """On the CPU (coarse mesh, no gravity): rest tips stay, a flexion bends like the spine model, and 2 workers match 1 process."""
     hand = QuasiStaticSpineHand()
     t = 3
     rest = np.zeros((t, 3, 14))
@@ -47,3 +53,7 @@ def test_tiny_fem_replay_agrees_with_the_quasi_static_hand() -> None:
     cos = np.sum(d_fem * d_qs, axis=1) / (np.linalg.norm(d_fem, axis=1) * np.linalg.norm(d_qs, axis=1))
     ratio = np.linalg.norm(d_fem, axis=1) / np.linalg.norm(d_qs, axis=1)
     assert np.all(cos > 0.95) and np.all((ratio > 0.3) & (ratio < 1.05))
+    split, info2 = replay_fem([rest, bent], [ee, ee], 60.0, hand_description(hand), dataclasses.replace(cfg, workers=2))
+    assert info2["worlds"] == 2 and len(info2["workers"]) == 2 and info2["diverged"] == []
+    for a, b in zip(tips, split):  # independent worlds: one process's fingertips to float32 rounding (0.15 µm seen)
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-6)

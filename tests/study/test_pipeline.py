@@ -192,20 +192,20 @@ def test_pipeline_command_errors(pinch: Path, tmp_path: Path, capsys: pytest.Cap
 
 @pytest.mark.slow
 def test_pipeline_fem_stage_on_cpu(pinch: Path, tmp_path: Path) -> None:
-    """With replay = fem every trajectory is replayed as one world of one model; the report gets the FEM table."""
+    """With replay = fem each seed's trajectories are replayed as the worlds of one model; the report gets the FEM table."""
     over = TINY + ["replay=fem", "fem.device=cpu", "fem.max_frames=2", "fem.settle_time=0.01", "fem.cell=0.008"]
     cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", over)
     out = tmp_path / "run"
     res = Pipeline([pinch], cfg, out).run(("retarget", "replay", "fem", "report"))
-    assert "fem" in _ran(res)
-    fem = json.loads((out / "fem" / "metrics.json").read_text())
-    assert fem["info"]["worlds"] == 4 and fem["info"]["frames"] == 2 and len(fem["rows"]) == 4
-    assert all(np.isfinite(r["tracking_rmse"]) and r["frames"] == 2 for r in fem["rows"])
+    assert {"fem/seed0", "fem/seed1"} <= _ran(res)
+    fem = [json.loads((out / "fem" / f"seed{s}" / "metrics.json").read_text()) for s in (0, 1)]
+    assert all(f["info"]["worlds"] == 2 and f["info"]["frames"] == 2 and len(f["rows"]) == 2 for f in fem)
+    assert all(np.isfinite(r["tracking_rmse"]) and r["frames"] == 2 for f in fem for r in f["rows"])
     assert "FEM tracking RMSE" in (out / "report" / "results.md").read_text()
 
 
 def test_fem_seeds_replays_only_the_first_seeds(pinch: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """fem.seeds = 1 sends only seed 0's trajectory of every method to the FEM replay; 0 is rejected."""
+    """fem.seeds = 1 replays only seed 0 of every method; raising it to 2 replays only seed 1; 0 is rejected."""
     import softact.study.fem as fem_module
 
     seen: list[int] = []
@@ -218,8 +218,14 @@ def test_fem_seeds_replays_only_the_first_seeds(pinch: Path, tmp_path: Path, mon
     cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY + ["replay=fem", "fem.seeds=1"])
     out = tmp_path / "run"
     Pipeline([pinch], cfg, out).run(("retarget", "fem"))
-    rows = json.loads((out / "fem" / "metrics.json").read_text())["rows"]
+    rows = json.loads((out / "fem" / "seed0" / "metrics.json").read_text())["rows"]
     assert seen == [2] and sorted((r["method"], r["seed"]) for r in rows) == [("kinematic", 0), ("softact", 0)]
+    assert not (out / "fem" / "seed1").exists()
+    cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY + ["replay=fem", "fem.seeds=2", "fem.workers=2"])
+    res = Pipeline([pinch], cfg, out).run(("retarget", "fem"))
+    rows = json.loads((out / "fem" / "seed1" / "metrics.json").read_text())["rows"]
+    assert seen == [2, 2] and {(r["method"], r["seed"]) for r in rows} == {("kinematic", 1), ("softact", 1)}
+    assert [r.name for r in res["records"] if r.name.startswith("fem") and r.ran] == ["fem/seed1"]
     with pytest.raises(ValueError, match="fem.seeds"):
         load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY + ["fem.seeds=0"])
 
@@ -237,7 +243,7 @@ def test_fem_diverged_worlds_are_listed_not_averaged(pinch: Path, tmp_path: Path
     cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY + ["replay=fem", "fem.seeds=1"])
     out = tmp_path / "run"
     Pipeline([pinch], cfg, out).run(("retarget", "fem"))
-    fem = json.loads((out / "fem" / "metrics.json").read_text())
+    fem = json.loads((out / "fem" / "seed0" / "metrics.json").read_text())
     assert len(fem["rows"]) == 1 and len(fem["diverged"]) == 1
     assert all(np.isfinite(r["tracking_rmse"]) for r in fem["rows"])
     assert {fem["rows"][0]["method"], fem["diverged"][0]["method"]} == {"softact", "kinematic"}
