@@ -380,6 +380,9 @@ def main() -> None:
     device = torch.device("cuda" if args.device == "auto" and torch.cuda.is_available() else ("cpu" if args.device == "auto" else args.device))
     if device.type == "cuda":
         torch.backends.cudnn.benchmark = True
+    # Every FastSampler.compile of every sampler and mode (timing and --profile) is one more dynamo
+    # entry for the same step code: keep the default limit of 8 from sending the last ones to eager.
+    torch._dynamo.config.recompile_limit = max(torch._dynamo.config.recompile_limit, 64)
     set_tf32(False)
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else f"CPU ({platform.processor() or platform.machine()}, {torch.get_num_threads()} threads)"
     dims = tuple(int(x) for x in args.down_dims.split(","))
