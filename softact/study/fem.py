@@ -36,6 +36,9 @@ from softact.errors import InputError
 
 log = logging.getLogger(__name__)
 
+FINITE_CHECK_EVERY = 20
+"""Frames between the replay's checks for non-finite worlds."""
+
 
 @dataclass(kw_only=True, frozen=True)
 class FemReplayConfig:
@@ -234,7 +237,7 @@ def _replay_share(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: f
             sim.step(1)
             steps += 1
         tips[:, t] = sim.fingertip_positions_ee()
-        if t % 20 == 0 or t == t_max - 1:
+        if t % FINITE_CHECK_EVERY == 0 or t == t_max - 1:
             bad = ~sim.finite_worlds()
             new = np.flatnonzero(bad & (diverged_at < 0))
             diverged_at[new] = t

@@ -287,6 +287,10 @@ class Pipeline:
     def _dir(self, kind: str, method: str, seed: int) -> Path:
         return self.out / kind / method / f"seed{seed}"
 
+    def fem_worlds(self) -> list[tuple[str, DemoInput]]:
+        """``(method, demo)`` of each world of a seed's FEM stage, in world order (methods sorted, demos as given)."""
+        return [(m, d) for m in sorted(self.cfg.methods) for d in self.inputs]
+
     def _files(self, method: str, seed: int) -> list[Path]:
         return [self._dir("retarget", method, seed) / f"{d.stem}.retarget.npz" for d in self.inputs]
 
@@ -504,11 +508,10 @@ class Pipeline:
                 from softact.retarget import load_result
                 from softact.study.fem import replay_fem
 
-                keys, results = [], []
-                for m in methods:
-                    for d, f in zip(self.inputs, self._files(m, seed)):
-                        keys.append((m, d))
-                        results.append(load_result(f))
+                keys = self.fem_worlds()
+                if sorted({m for m, _ in keys}) != sorted(methods):
+                    raise InputError(f"FEM replay seed {seed}: retargeted methods {sorted(methods)} are not the run's {sorted(self.cfg.methods)}")
+                results = [load_result(self._dir("retarget", m, seed) / f"{d.stem}.retarget.npz") for m, d in keys]
                 fps = {r.fps for r in results}
                 if len(fps) != 1:
                     raise InputError(f"FEM replay: the demos have different frame rates {sorted(fps)}; replay them separately")

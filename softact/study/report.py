@@ -68,7 +68,38 @@ def fem_summary(pipe: Pipeline) -> dict[str, Any]:
             "worlds_per_stage": max(i["worlds"] for i in infos), "stages": len(infos), "frames": max(i["frames"] for i in infos),
             "ms_per_step": float(np.mean([i["ms_per_step"] for i in infos])), "replay_s": sum(i["replay_s"] for i in infos),
             "workers": max(len(i.get("workers", [])) for i in infos) or 1, "config": infos[0].get("config", {})}
-    return {"info": info, "diverged": [d for p in parts for d in p.get("diverged", [])]}
+    diverged = [d for p in parts for d in p.get("diverged", [])]
+    return {"info": info, "diverged": diverged, "diverged_facts": diverged_facts(pipe, parts) if diverged else {}}
+
+
+def diverged_facts(pipe: Pipeline, parts: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """When the diverged FEM worlds failed (frame of the first non-finite check) and how hard they were driven: the
+    largest |command| of each diverged trajectory against the largest of its tasks' trajectories that did not diverge, N·m."""
+    from softact.retarget import load_result
+    from softact.study.fem import FINITE_CHECK_EVERY
+
+    worlds = [(m, d.stem) for m, d in pipe.fem_worlds()]
+    frames, bad, good, limit = [], [], {}, float("nan")
+    for part in parts:
+        info = part["info"]
+        at = {int(k): int(f) for k, f in info.get("diverged_at_frame", {}).items()}
+        seed = part["rows"][0]["seed"] if part["rows"] else part["diverged"][0]["seed"]
+        for k in info.get("diverged", []):
+            if k in at:
+                frames.append(at[k])
+        lost = {(d["method"], d["demo"]) for d in part.get("diverged", [])}
+        for m, demo in worlds:
+            r = load_result(pipe.out / "retarget" / m / f"seed{seed}" / f"{demo}.retarget.npz")
+            peak = float(np.abs(r.actuation).max())
+            limit = float(r.hand.get("torque_limit", limit))
+            if (m, demo) in lost:
+                bad.append(peak)
+            else:
+                good.setdefault(demo, []).append(peak)
+    lost_demos = {d["demo"] for p in parts for d in p.get("diverged", [])}
+    kept = [x for demo in lost_demos for x in good.get(demo, [])]
+    return {"frames": frames, "command_diverged": [min(bad), max(bad)], "command_kept_max": max(kept) if kept else None,
+            "check_every": FINITE_CHECK_EVERY, "torque_limit": limit}
 
 
 def aggregate(rows: Sequence[dict[str, Any]], keys: Sequence[str]) -> list[dict[str, Any]]:
@@ -233,7 +264,7 @@ def write_report(pipe: Pipeline, seconds: float) -> Path:
     fem_info = fem_file.get("info")
     facts = {"versions": versions(bool(rows["fem"])), "machine": machine(), "stage_seconds": stage_times(pipe),
              "run_seconds": seconds, "command": pipe.command, "fem": fem_info,
-             "fem_diverged": fem_file.get("diverged", []),
+             "fem_diverged": fem_file.get("diverged", []), "fem_diverged_facts": fem_file.get("diverged_facts", {}),
              "rmse_vs_baselines": paper_comparison(tables["replay"], "tracking_rmse") if tables["replay"] else {},
              "variance_vs_baselines": paper_comparison(tables["replay"], "tracking_var") if tables["replay"] else {},
              "fem_rmse_vs_baselines": paper_comparison(tables["fem"], "tracking_rmse") if tables["fem"] else {},
@@ -579,6 +610,19 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                 by.setdefault(d["method"], []).append(f"{d['task']} seed {d['seed']}")
             out.append(f"  {len(div)} of {info['worlds']} FEM worlds diverged (non-finite state; left out of the FEM table): "
                        + "; ".join(f"{m}: {', '.join(v)}" for m, v in sorted(by.items())) + ".")
+            df = facts.get("fem_diverged_facts") or {}
+            if df.get("frames"):
+                lo, hi = df["command_diverged"]
+                kept = df.get("command_kept_max")
+                when = (f"  They were non-finite by frame {min(df['frames'])}–{max(df['frames'])} (checked every "
+                        f"{df['check_every']} frames). Their largest |command| is {lo:.2f}–{hi:.2f} N·m "
+                        f"(the hand's limit is {df['torque_limit']:.2f} N·m per joint axis)")
+                if kept is None:
+                    out.append(when + "; no trajectory of the same task stayed finite.")
+                elif lo > kept:
+                    out.append(when + f", more than any trajectory of the same task that stayed finite (at most {kept:.2f} N·m).")
+                else:
+                    out.append(when + f"; trajectories of the same task that stayed finite reach {kept:.2f} N·m.")
     return out
 
 

@@ -231,13 +231,14 @@ def test_fem_seeds_replays_only_the_first_seeds(pinch: Path, tmp_path: Path, mon
 
 
 def test_fem_diverged_worlds_are_listed_not_averaged(pinch: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A trajectory whose FEM world diverged is listed under 'diverged' and left out of the metric rows."""
+    """A diverged FEM world is listed, left out of the rows, and summarised with its frame and its peak command."""
     import softact.study.fem as fem_module
 
     def fake_replay(actuation: list, ee_pose: list, fps: float, hand: dict, cfg: object) -> tuple[list, dict]:
         tips = [np.zeros((a.shape[0], a.shape[1], 3)) for a in actuation]
         tips[1][5:] = np.nan
-        return tips, {"device": "cpu", "worlds": len(actuation), "replay_s": 0.0, "diverged": [1]}
+        return tips, {"device": "cpu", "worlds": len(actuation), "frames": tips[0].shape[0], "replay_s": 0.0, "ms_per_step": 1.0,
+                      "diverged": [1], "diverged_at_frame": {1: 20}}
 
     monkeypatch.setattr(fem_module, "replay_fem", fake_replay)
     cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY + ["replay=fem", "fem.seeds=1"])
@@ -247,3 +248,12 @@ def test_fem_diverged_worlds_are_listed_not_averaged(pinch: Path, tmp_path: Path
     assert len(fem["rows"]) == 1 and len(fem["diverged"]) == 1
     assert all(np.isfinite(r["tracking_rmse"]) for r in fem["rows"])
     assert {fem["rows"][0]["method"], fem["diverged"][0]["method"]} == {"softact", "kinematic"}
+    from softact.retarget import load_result
+    from softact.study.report import fem_summary
+
+    pipe = Pipeline([pinch], cfg, out)
+    lost, kept = (pipe.fem_worlds()[k][0] for k in (1, 0))
+    assert fem["diverged"][0]["method"] == lost
+    facts = fem_summary(pipe)["diverged_facts"]
+    peak = {m: float(np.abs(load_result(out / "retarget" / m / "seed0" / "pinch.retarget.npz").actuation).max()) for m in (lost, kept)}
+    assert facts["frames"] == [20] and facts["command_diverged"] == [peak[lost], peak[lost]] and facts["command_kept_max"] == peak[kept]
