@@ -224,7 +224,8 @@ def stage_times(pipe: Pipeline) -> dict[str, dict[str, float]]:
     for marker in sorted(pipe.out.glob("**/DONE.json")):
         kind = marker.relative_to(pipe.out).parts[0]
         done = json.loads(marker.read_text(encoding="utf-8"))
-        entry = out.setdefault(kind, {"wall": 0.0, "cpu": 0.0, "load_x_wall": 0.0, "load_wall": 0.0})
+        entry = out.setdefault(kind, {"wall": 0.0, "cpu": 0.0, "load_x_wall": 0.0, "load_wall": 0.0, "no_children": 0})
+        entry["no_children"] += "children_cpu_seconds" not in done
         wall = float(done.get("seconds", 0.0))
         entry["wall"] += wall
         entry["cpu"] += float(done.get("cpu_seconds", 0.0))
@@ -605,16 +606,18 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                    "no retargeting method here corrects, since all of them plan on the quasi-static hand.")
         div = facts.get("fem_diverged", [])
         if div:
-            by = {}
+            by: dict[tuple[str, str], list[int]] = {}
             for d in div:
-                by.setdefault(d["method"], []).append(f"{d['task']} seed {d['seed']}")
+                by.setdefault((d["method"], d["task"]), []).append(int(d["seed"]))
             out.append(f"  {len(div)} of {info['worlds']} FEM worlds diverged (non-finite state; left out of the FEM table): "
-                       + "; ".join(f"{m}: {', '.join(v)}" for m, v in sorted(by.items())) + ".")
+                       + "; ".join(f"{m} on {t}, seed{'s' if len(v) > 1 else ''} {', '.join(map(str, sorted(v)))}"
+                                   for (m, t), v in sorted(by.items())) + ".")
             df = facts.get("fem_diverged_facts") or {}
             if df.get("frames"):
                 lo, hi = df["command_diverged"]
                 kept = df.get("command_kept_max")
-                when = (f"  They were non-finite by frame {min(df['frames'])}–{max(df['frames'])} (checked every "
+                span = f"{min(df['frames'])}" if min(df["frames"]) == max(df["frames"]) else f"{min(df['frames'])}–{max(df['frames'])}"
+                when = (f"  They were non-finite by frame {span} (checked every "
                         f"{df['check_every']} frames). Their largest |command| is {lo:.2f}–{hi:.2f} N·m "
                         f"(the hand's limit is {df['torque_limit']:.2f} N·m per joint axis)")
                 if kept is None:
@@ -650,6 +653,10 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
                        "otherwise idle machine).")
     else:
         load_target = ""
+    fem_workers = (facts.get("fem") or {}).get("workers", 1)
+    workers_text = (f" The fem stages' CPU time counts only the pipeline process, not the {fem_workers} worker processes that "
+                    "replayed their worlds: their markers predate softact's count of child processes."
+                    if fem_workers > 1 and times.get("fem", {}).get("no_children") else "")
     load_text = (f" The machine's 1-minute load average at the end of the stages, weighted by their wall time, was {load:.1f} "
                  f"on its {os.cpu_count()} cores (other jobs shared the CPU)." if load is not None else "")
     cc = cfg.contact
@@ -673,8 +680,8 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
          f"{total_cpu / 60:.1f} min CPU** (wall / CPU per stage kind: "
          + ", ".join(f"{k} {t['wall']:.0f} / {t['cpu']:.0f} s" for k, t in times.items())
          + f"); this invocation took {facts['run_seconds'] / 60:.1f} min wall (less when it resumed completed stages). "
-         "CPU time is that of the pipeline process (all its threads); wall time depends on what else the machine runs."
-         + load_text + load_target),
+         "CPU time is that of the pipeline process (all its threads) and of the worker processes it waited for; "
+         "wall time depends on what else the machine runs." + workers_text + load_text + load_target),
         "",
         (f"Settings: methods {', '.join(cfg.methods)}; {cfg.seeds} seeds for retargeting and replay; {cfg.policy_seeds} policy "
         f"seed(s) per method, each rolled out once per demo on {cfg.eval_hands} randomised hands; datasets of the "

@@ -66,9 +66,15 @@ class StageRecord:
     seconds: float
     """Wall time of the stage when it ran (this run or, if skipped, the run that completed it), s."""
     cpu_seconds: float = 0.0
-    """CPU time of this process during the stage (all its threads), s."""
+    """CPU time of this process during the stage (all its threads) and of the child processes it waited for, s."""
     resumed: bool = False
     """True when a partial run of the same specification was continued."""
+
+
+def _children_cpu() -> float:
+    """User + system CPU seconds of this process's terminated, waited-for child processes (e.g. FEM replay workers)."""
+    t = os.times()
+    return t.children_user + t.children_system
 
 
 class StageRunner:
@@ -114,12 +120,13 @@ class StageRunner:
         folder.mkdir(parents=True, exist_ok=True)
         write_json_atomic(folder / STAGE_FILE, {"stage": name, "hash": h, "spec": spec})
         log.info("stage %s: running (hash %s)", name, h)
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu()
         result = dict(fn(folder, resume) or {})
-        seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+        seconds, children = time.perf_counter() - t0, _children_cpu() - k0
+        cpu = time.process_time() - c0 + children
         load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-        write_json_atomic(marker, {"stage": name, "hash": h, "seconds": seconds, "cpu_seconds": cpu, "load_average": load,
-                                   "result": result,
+        write_json_atomic(marker, {"stage": name, "hash": h, "seconds": seconds, "cpu_seconds": cpu,
+                                   "children_cpu_seconds": children, "load_average": load, "result": result,
                                    "finished": datetime.now(timezone.utc).isoformat(timespec="seconds")})
         log.info("stage %s: done in %.1f s (%.1f s CPU)", name, seconds, cpu)
         self.records.append(StageRecord(name, folder, h, True, seconds, cpu, resumed=resume))

@@ -105,6 +105,17 @@ def test_stage_runner_markers_and_resume(tmp_path: Path) -> None:
     assert changed == {"partial_kept": False} and calls[-1] is False
 
 
+def test_stage_cpu_time_counts_child_processes(tmp_path: Path) -> None:
+    """A stage whose work runs in a child process records that child's CPU time in its marker."""
+    import subprocess
+    import sys
+
+    busy = "import time\nt = time.process_time()\nwhile time.process_time() - t < 0.4: pass"
+    StageRunner().run("child", tmp_path / "s", {"k": 1}, lambda folder, resume: subprocess.run([sys.executable, "-c", busy], check=True) and None)
+    done = json.loads((tmp_path / "s" / MARKER).read_text())
+    assert done["children_cpu_seconds"] >= 0.35 and done["cpu_seconds"] >= done["children_cpu_seconds"]
+
+
 def _ran(result: dict) -> set[str]:
     return {r.name for r in result["records"] if r.ran}
 
