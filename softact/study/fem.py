@@ -16,9 +16,10 @@ measures how well an actuation trajectory computed on the quasi-static model tra
 hand (soft body, dynamics, own weight), as the paper's open-loop replay does.
 
 On the CPU, ``workers`` > 1 splits the worlds into contiguous shares replayed by as many spawned
-processes; the worlds are independent, so the fingertips are one process's to float32 rounding
-(differences of ~0.1 µm in the tests: the solver's arithmetic is not bitwise the same in a model of
-another size).
+processes. The worlds are independent, but the solver's float32 arithmetic is not bitwise the same
+in a model of another size: ~0.1 µm after a few frames (the tests), and over the study's 3000-step
+replays per-trajectory tracking RMSEs of 24 worlds split in two differed from one process's by 0.02 mm
+(median) and at most 0.48 mm, against RMSEs of 24–57 mm.
 """
 
 from __future__ import annotations
