@@ -38,7 +38,7 @@ from softact.errors import InputError
 log = logging.getLogger(__name__)
 
 FINITE_CHECK_EVERY = 20
-"""Frames between the replay's checks for non-finite worlds."""
+"""Frames between the replay's checks for non-finite worlds (also checked after settling, frame 0, and at the last frame)."""
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -227,6 +227,11 @@ def _replay_share(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: f
     tips[:, 0] = sim.fingertip_positions_ee()
     steps = 0
     diverged_at = np.full(w, -1)
+    bad = ~sim.finite_worlds()
+    diverged_at[bad] = 0
+    tips[bad, 0] = np.nan
+    if bad.any():
+        log.warning("FEM replay: world(s) %s non-finite after settling at the first frame", np.flatnonzero(bad).tolist())
     from tqdm import tqdm
 
     for t in tqdm(range(1, t_max), desc=f"FEM replay ({w} worlds, {device})", unit="frame", disable=t_max < 10, position=position):
@@ -246,10 +251,12 @@ def _replay_share(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: f
             if len(new):
                 log.warning("FEM replay: world(s) %s non-finite by frame %d", new.tolist(), t)
     run_s = time.perf_counter() - t1
+    for k in np.flatnonzero(diverged_at >= 0):  # NaN from the check that found it on (frames between checks included)
+        tips[k, diverged_at[k]:] = np.nan
     finite = sim.finite_worlds() & np.all(np.isfinite(tips), axis=(1, 2, 3))
     diverged = [int(k) for k in np.flatnonzero(~finite)]
     info = {"device": device, "worlds": w, "frames": t_max, "steps": steps, "settle_time_s": float(settled), "diverged": diverged,
-            "diverged_at_frame": {int(k): int(diverged_at[k]) for k in diverged if diverged_at[k] >= 0},
+            "diverged_at_frame": {int(k): int(diverged_at[k]) for k in diverged if diverged_at[k] >= 0}, "checked_after_settle": True,
             "build_s": build_s, "replay_s": run_s, "ms_per_step": 1e3 * run_s / max(steps, 1),
             "config": {"cell": hcfg.finger.cell, "substeps": hcfg.solver.substeps, "gravity": list(hcfg.gravity),
                        "follow_ee": cfg.follow_ee}}

@@ -98,7 +98,9 @@ def diverged_facts(pipe: Pipeline, parts: Sequence[dict[str, Any]]) -> dict[str,
                 good.setdefault(demo, []).append(peak)
     lost_demos = {d["demo"] for p in parts for d in p.get("diverged", [])}
     kept = [x for demo in lost_demos for x in good.get(demo, [])]
+    settle = all(p["info"].get("checked_after_settle", False) for p in parts)
     return {"frames": frames, "command_diverged": [min(bad), max(bad)], "command_kept_max": max(kept) if kept else None,
+            "checked_after_settle": settle,
             "check_every": FINITE_CHECK_EVERY, "torque_limit": limit}
 
 
@@ -617,7 +619,8 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                 lo, hi = df["command_diverged"]
                 kept = df.get("command_kept_max")
                 span = f"{min(df['frames'])}" if min(df["frames"]) == max(df["frames"]) else f"{min(df['frames'])}–{max(df['frames'])}"
-                when = (f"  They were non-finite by frame {span} (checked every "
+                checks = ("after settling at the first frame (frame 0) and every " if df.get("checked_after_settle") else "every ")
+                when = (f"  They were non-finite by frame {span} (checked {checks}"
                         f"{df['check_every']} frames). Their largest |command| is {lo:.2f}–{hi:.2f} N·m "
                         f"(the hand's limit is {df['torque_limit']:.2f} N·m per joint axis)")
                 if kept is None:

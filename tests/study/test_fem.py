@@ -57,3 +57,17 @@ def test_tiny_fem_replay_agrees_with_the_quasi_static_hand() -> None:
     assert info2["worlds"] == 2 and len(info2["workers"]) == 2 and info2["diverged"] == []
     for a, b in zip(tips, split):  # independent worlds: one process's fingertips to float32 rounding (0.15 µm seen)
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_world_non_finite_after_settling_is_reported_at_frame_zero(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A world that is non-finite right after the first frame's settling is listed as diverged at frame 0, the others kept."""
+    from softact.sim.simulator import HandSim
+
+    monkeypatch.setattr(HandSim, "finite_worlds", lambda self: np.array([True, False]))
+    hand = QuasiStaticSpineHand()
+    ee = np.tile([0.0, 0.0, 0.2, 1.0, 0.0, 0.0, 0.0], (3, 1))
+    cfg = FemReplayConfig(device="cpu", cell=0.008, settle_time=0.01, gravity=False, max_frames=3)
+    tips, info = replay_fem([np.zeros((3, 3, 14))] * 2, [ee, ee], 60.0, hand_description(hand), cfg)
+    assert info["diverged"] == [1] and info["diverged_at_frame"] == {1: 0} and info["checked_after_settle"]
+    assert np.all(np.isfinite(tips[0])) and np.all(np.isnan(tips[1]))
