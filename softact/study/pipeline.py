@@ -291,8 +291,16 @@ class Pipeline:
         """``(method, demo)`` of each world of a seed's FEM stage, in world order (methods sorted, demos as given)."""
         return [(m, d) for m in sorted(self.cfg.methods) for d in self.inputs]
 
+    def fem_dir(self, seed: int) -> Path:
+        """Folder of the FEM replay stage of retargeting seed ``seed``."""
+        return self.out / "fem" / f"seed{seed}"
+
+    def retarget_file(self, method: str, seed: int, stem: str) -> Path:
+        """The retargeted trajectory of demo ``stem`` by ``method`` with retargeting seed ``seed``."""
+        return self._dir("retarget", method, seed) / f"{stem}.retarget.npz"
+
     def _files(self, method: str, seed: int) -> list[Path]:
-        return [self._dir("retarget", method, seed) / f"{d.stem}.retarget.npz" for d in self.inputs]
+        return [self.retarget_file(method, seed, d.stem) for d in self.inputs]
 
     def _grasp(self, hand: QuasiStaticSpineHand, actuation: np.ndarray, ee_pose: np.ndarray, d: DemoInput,
                mapping: np.ndarray) -> tuple[dict[str, Any], np.ndarray]:
@@ -511,7 +519,7 @@ class Pipeline:
                 keys = self.fem_worlds()
                 if sorted({m for m, _ in keys}) != sorted(methods):
                     raise InputError(f"FEM replay seed {seed}: retargeted methods {sorted(methods)} are not the run's {sorted(self.cfg.methods)}")
-                results = [load_result(self._dir("retarget", m, seed) / f"{d.stem}.retarget.npz") for m, d in keys]
+                results = [load_result(self.retarget_file(m, seed, d.stem)) for m, d in keys]
                 fps = {r.fps for r in results}
                 if len(fps) != 1:
                     raise InputError(f"FEM replay: the demos have different frame rates {sorted(fps)}; replay them separately")
@@ -529,7 +537,7 @@ class Pipeline:
                 write_json_atomic(folder / "metrics.json", {"rows": rows, "diverged": diverged, "info": info})
                 return {"device": info["device"], "worlds": info["worlds"], "replay_s": info["replay_s"], "diverged": len(diverged)}
 
-            _, h = self.runner.run(f"fem/seed{seed}", self.out / "fem" / f"seed{seed}", spec, body)
+            _, h = self.runner.run(f"fem/seed{seed}", self.fem_dir(seed), spec, body)
             hashes.append(h)
         return hashes
 

@@ -47,20 +47,21 @@ def collect(pipe: Pipeline) -> dict[str, list[dict[str, Any]]]:
     cfg, out = pipe.cfg, pipe.out
 
     def done(kind: str, m: str, s: int) -> Path | None:
-        d = out / kind / m / f"seed{s}" if m else out / kind / f"seed{s}"
+        d = out / kind / m / f"seed{s}"
         return d / "metrics.json" if (d / "DONE.json").is_file() else None
 
     replay = [p for m in cfg.methods for s in range(cfg.seeds) if (p := done("replay", m, s))]
     policy = [p for m in cfg.methods for s in range(cfg.policy_seeds) if (p := done("eval", m, s))]
-    fem = [p for s in range(cfg.seeds) if (p := done("fem", "", s))]
+    fem = [pipe.fem_dir(s) / "metrics.json" for s in range(cfg.seeds) if (pipe.fem_dir(s) / "DONE.json").is_file()]
     return {"replay": _rows(replay), "policy": _rows(policy), "fem": _rows(fem)}
 
 
 def fem_summary(pipe: Pipeline) -> dict[str, Any]:
     """The completed FEM stages (one per seed) in one: ``info`` (device, worlds and frames over all of them, the
     mean per-step cost of one stage's worlds, replay seconds summed, the first stage's settings), and ``diverged``."""
-    files = [pipe.out / "fem" / f"seed{s}" for s in range(pipe.cfg.seeds)]
-    parts = [json.loads((f / "metrics.json").read_text(encoding="utf-8")) for f in files if (f / "DONE.json").is_file()]
+    folders = {s: pipe.fem_dir(s) for s in range(pipe.cfg.seeds)}
+    by_seed = {s: json.loads((f / "metrics.json").read_text(encoding="utf-8")) for s, f in folders.items() if (f / "DONE.json").is_file()}
+    parts = list(by_seed.values())
     if not parts:
         return {}
     infos = [p["info"] for p in parts]
@@ -69,10 +70,10 @@ def fem_summary(pipe: Pipeline) -> dict[str, Any]:
             "ms_per_step": float(np.mean([i["ms_per_step"] for i in infos])), "replay_s": sum(i["replay_s"] for i in infos),
             "workers": max(len(i.get("workers", [])) for i in infos) or 1, "config": infos[0].get("config", {})}
     diverged = [d for p in parts for d in p.get("diverged", [])]
-    return {"info": info, "diverged": diverged, "diverged_facts": diverged_facts(pipe, parts) if diverged else {}}
+    return {"info": info, "diverged": diverged, "diverged_facts": diverged_facts(pipe, by_seed) if diverged else {}}
 
 
-def diverged_facts(pipe: Pipeline, parts: Sequence[dict[str, Any]]) -> dict[str, Any]:
+def diverged_facts(pipe: Pipeline, by_seed: dict[int, dict[str, Any]]) -> dict[str, Any]:
     """When the diverged FEM worlds failed (frame of the first non-finite check) and how hard they were driven: the
     largest |command| of each diverged trajectory against the largest of its tasks' trajectories that did not diverge, N·m."""
     from softact.retarget import load_result
@@ -80,25 +81,24 @@ def diverged_facts(pipe: Pipeline, parts: Sequence[dict[str, Any]]) -> dict[str,
 
     worlds = [(m, d.stem) for m, d in pipe.fem_worlds()]
     frames, bad, good, limit = [], [], {}, float("nan")
-    for part in parts:
+    for seed, part in by_seed.items():
         info = part["info"]
         at = {int(k): int(f) for k, f in info.get("diverged_at_frame", {}).items()}
-        seed = part["rows"][0]["seed"] if part["rows"] else part["diverged"][0]["seed"]
         for k in info.get("diverged", []):
             if k in at:
                 frames.append(at[k])
         lost = {(d["method"], d["demo"]) for d in part.get("diverged", [])}
         for m, demo in worlds:
-            r = load_result(pipe.out / "retarget" / m / f"seed{seed}" / f"{demo}.retarget.npz")
+            r = load_result(pipe.retarget_file(m, seed, demo))
             peak = float(np.abs(r.actuation).max())
             limit = float(r.hand.get("torque_limit", limit))
             if (m, demo) in lost:
                 bad.append(peak)
             else:
                 good.setdefault(demo, []).append(peak)
-    lost_demos = {d["demo"] for p in parts for d in p.get("diverged", [])}
+    lost_demos = {d["demo"] for p in by_seed.values() for d in p.get("diverged", [])}
     kept = [x for demo in lost_demos for x in good.get(demo, [])]
-    settle = all(p["info"].get("checked_after_settle", False) for p in parts)
+    settle = all(p["info"].get("checked_after_settle", False) for p in by_seed.values())
     return {"frames": frames, "command_diverged": [min(bad), max(bad)], "command_kept_max": max(kept) if kept else None,
             "checked_after_settle": settle,
             "check_every": FINITE_CHECK_EVERY, "torque_limit": limit}
