@@ -166,7 +166,7 @@ def replay_fem(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: floa
         raise InputError(f"fem.workers: {cfg.workers} worker processes split the worlds on the CPU only, not on {device}")
     t0 = time.perf_counter()
     if workers == 1:
-        tips, info = _replay_share(actuation, ee_pose, fps, hand, cfg, device, 0)
+        tips, info = _replay_share(actuation, ee_pose, fps, hcfg, cfg, device, 0)
     else:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
@@ -175,7 +175,7 @@ def replay_fem(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: floa
         shares = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
         log.info("FEM replay: %d worlds split across %d CPU processes: %s", len(actuation), workers, shares)
         with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = [pool.submit(_replay_share, actuation[a:b], ee_pose[a:b], fps, hand, cfg, device, i) for i, (a, b) in enumerate(shares)]
+            futures = [pool.submit(_replay_share, actuation[a:b], ee_pose[a:b], fps, hcfg, cfg, device, i) for i, (a, b) in enumerate(shares)]
             parts = [f.result() for f in futures]
         tips = [t for part, _ in parts for t in part]
         infos = [i for _, i in parts]
@@ -197,16 +197,16 @@ def replay_fem(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: floa
     return tips, info
 
 
-def _replay_share(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: float, hand: dict[str, Any],
+def _replay_share(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: float, hcfg: Any,
                   cfg: FemReplayConfig, device: str, position: int) -> tuple[list[np.ndarray], dict[str, Any]]:
-    """The replay of one process's worlds (all of them when ``workers`` is 1); inputs checked by :func:`replay_fem`.
+    """The replay of one process's worlds (all of them when ``workers`` is 1) on the hand ``hcfg``
+    (:func:`fem_hand_config`); inputs checked by :func:`replay_fem`.
 
     ``position`` is the worker's index (its progress bar's line). The same returns as :func:`replay_fem`,
     without raising when every world diverged.
     """
     from softact.sim.simulator import HandSimBuilder
 
-    hcfg = fem_hand_config(hand, cfg)
     shape = (hcfg.num_fingers, hcfg.finger.actuation_dim)
     lengths = [a.shape[0] if cfg.max_frames is None else min(a.shape[0], cfg.max_frames) for a in actuation]
     w, t_max = len(actuation), max(lengths)

@@ -291,6 +291,10 @@ class Pipeline:
         """``(method, demo)`` of each world of a seed's FEM stage, in world order (methods sorted, demos as given)."""
         return [(m, d) for m in sorted(self.cfg.methods) for d in self.inputs]
 
+    def fem_seeds(self) -> int:
+        """How many retargeting seeds the FEM replay covers (the first ``fem.seeds``, at most ``seeds``)."""
+        return self.cfg.seeds if self.cfg.fem.seeds is None else min(self.cfg.fem.seeds, self.cfg.seeds)
+
     def fem_dir(self, seed: int) -> Path:
         """Folder of the FEM replay stage of retargeting seed ``seed``."""
         return self.out / "fem" / f"seed{seed}"
@@ -505,7 +509,7 @@ class Pipeline:
         which stages run and how, not their results, so they are left out of the stages' specifications (raising
         ``fem.seeds`` later replays only the new seeds).
         """
-        n = self.cfg.seeds if self.cfg.fem.seeds is None else min(self.cfg.fem.seeds, self.cfg.seeds)
+        n = self.fem_seeds()
         fem = {k: v for k, v in config_to_dict(self.cfg.fem).items() if k not in ("seeds", "workers")}
         hashes = []
         for seed in range(n):
@@ -572,7 +576,7 @@ class Pipeline:
             jobs = [(m, s) for m in cfg.methods for s in range(cfg.seeds)]
             n_jobs = len(jobs) * (("retarget" in want) + ("replay" in want)) + \
                 cfg.policy_seeds * len(cfg.methods) * sum(k in want for k in ("dataset", "train", "eval"))
-            n_fem = (cfg.seeds if cfg.fem.seeds is None else min(cfg.fem.seeds, cfg.seeds)) if "fem" in want and cfg.replay == "fem" else 0
+            n_fem = self.fem_seeds() if "fem" in want and cfg.replay == "fem" else 0
             bar = tqdm(total=n_jobs + n_fem, desc="pipeline", unit="stage")
             retarget_hash: dict[tuple[str, int], str] = {}
             for m, s in jobs:
