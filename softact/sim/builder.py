@@ -12,8 +12,11 @@ in :mod:`softact.hands.spine`):
   ``fixed_base_height`` get mass 0 and lose the ACTIVE flag: they are moved with the EE pose.
 - Spine: ``num_capsules`` capsule links; the base link is kinematic (all 6 DoF prescribed by the
   EE pose); each other link hangs from its parent by a D6 joint with three angular axes (local x,
-  y, z) whose drive has ``target_ke`` = joint stiffness and ``target_kd`` = joint damping. D6
-  coordinates compose as Rx · Ry · Rz, the same order as the quasi-static spine model.
+  z, y in that order) whose drive has ``target_ke`` = joint stiffness (twist stiffness about z)
+  and ``target_kd`` = joint damping. D6 coordinates compose as Rx · Rz · Ry: at zero twist that
+  is Rx · Ry, the quasi-static spine model's x-then-rotated-y bend, and the decomposition's
+  singularity sits at a twist of ±90°, which the twist spring keeps away (with Rx · Ry · Rz it
+  sat at a y bend of ±90°, which diagonal commands reach).
 - Actuation: a bending torque τ on axis a enters as the drive target ``θ* = τ / k`` — the drive
   force −k(θ − τ/k) − c θ̇ equals τ − kθ − c θ̇, a torque τ on a linear spring, but solved
   implicitly by VBD (feeding τ through ``joint_f`` is explicit and made the light chain chaotic).
@@ -37,6 +40,9 @@ from softact.sim.config import FingerConfig, HandSimConfig, MaterialConfig, Obje
 from softact.sim.mesh import TetMesh, rounded_cylinder_mesh
 
 log = logging.getLogger(__name__)
+
+D6_BEND_COORDS = (0, 2)
+"""Positions of the x and y bending coordinates among a spine joint's three D6 coordinates (x, twist, y)."""
 
 
 def finger_frames(num_fingers: int, base_radius: float) -> tuple[np.ndarray, np.ndarray]:
@@ -204,10 +210,13 @@ def add_hand(builder, cfg: HandSimConfig) -> WorldLayout:  # builder: newton.Mod
             if j == 0:
                 joints.append(builder.add_joint_free(body))
             else:
+                # Axis order x, z (twist), y: the D6 coordinates compose as Rx · Rz · Ry, whose gimbal lock
+                # is at a twist of ±90° (held near 0 by the twist spring), not at a y bend of ±90° as
+                # with Rx · Ry · Rz (diagonal bends past 90° per joint went non-finite there).
                 axes = [
                     newton.ModelBuilder.JointDofConfig(axis=ax, target_ke=ke, target_kd=fc.joint_damping)
-                    for ax, ke in (((1.0, 0.0, 0.0), fc.joint_stiffness), ((0.0, 1.0, 0.0), fc.joint_stiffness),
-                                   ((0.0, 0.0, 1.0), fc.twist_stiffness))
+                    for ax, ke in (((1.0, 0.0, 0.0), fc.joint_stiffness), ((0.0, 0.0, 1.0), fc.twist_stiffness),
+                                   ((0.0, 1.0, 0.0), fc.joint_stiffness))
                 ]
                 joints.append(builder.add_joint_d6(
                     bodies[-1], body, angular_axes=axes,
@@ -217,7 +226,7 @@ def add_hand(builder, cfg: HandSimConfig) -> WorldLayout:  # builder: newton.Mod
                 ))
             bodies.append(body)
         builder.add_articulation(joints, label=f"finger{k}")
-        jt_index.append([[_coord_start(builder, jj) + a for a in (0, 1)] for jj in joints[1:]])
+        jt_index.append([[_coord_start(builder, jj) + a for a in D6_BEND_COORDS] for jj in joints[1:]])
         spine_bodies.append(bodies)
         t_base = np.eye(4)
         t_base[:3, :3] = frames[k]

@@ -77,10 +77,11 @@ class ShardedHandSim:
         for sim, part in zip(self.shards, self._split("actuation", actuation, tail)):
             sim.set_actuation(part)
 
-    def set_ee_pose(self, position: np.ndarray, quaternion: np.ndarray) -> None:
-        """Kinematic base pose, position ``(3,)``/``(W, 3)`` m and quaternion (x, y, z, w) ``(4,)``/``(W, 4)``."""
+    def set_ee_pose(self, position: np.ndarray, quaternion: np.ndarray, *, teleport: bool = False) -> None:
+        """Kinematic base pose, position ``(3,)``/``(W, 3)`` m and quaternion (x, y, z, w) ``(4,)``/``(W, 4)``;
+        ``teleport`` carries the whole hand (see :meth:`HandSim.set_ee_pose`)."""
         for sim, p, q in zip(self.shards, self._split("position", position, (3,)), self._split("quaternion", quaternion, (4,))):
-            sim.set_ee_pose(p, q)
+            sim.set_ee_pose(p, q, teleport=teleport)
 
     # -- stepping --------------------------------------------------------------------------
     def step(self, num_steps: int = 1) -> None:

@@ -86,11 +86,12 @@ class Observation:
 
 
 def relative_d6_angles(r_parent: np.ndarray, r_child: np.ndarray) -> np.ndarray:
-    """D6 coordinates (a, b, c) with ``R_parent^T R_child = Rx(a) Ry(b) Rz(c)``, ``(..., 3)``, rad."""
+    """Spine-joint angles (x bend a, y bend b, twist c) with ``R_parent^T R_child = Rx(a) Rz(c) Ry(b)``
+    (the D6 axis order, see :mod:`softact.sim.builder`), ``(..., 3)``, rad; ``|c| <= π/2``."""
     r = np.swapaxes(r_parent, -1, -2) @ r_child
-    b = np.arcsin(np.clip(r[..., 0, 2], -1.0, 1.0))
-    a = np.arctan2(-r[..., 1, 2], r[..., 2, 2])
-    c = np.arctan2(-r[..., 0, 1], r[..., 0, 0])
+    c = np.arcsin(np.clip(-r[..., 0, 1], -1.0, 1.0))
+    a = np.arctan2(r[..., 2, 1], r[..., 1, 1])
+    b = np.arctan2(r[..., 0, 2], r[..., 0, 0])
     return np.stack([a, b, c], axis=-1)
 
 
@@ -178,17 +179,29 @@ class HandSim:
         target[self._target_idx.reshape(-1)] = theta.reshape(-1)
         self.control.joint_target_q.assign(target)
 
-    def set_ee_pose(self, position: np.ndarray, quaternion: np.ndarray) -> None:
+    def set_ee_pose(self, position: np.ndarray, quaternion: np.ndarray, *, teleport: bool = False) -> None:
         """Move the kinematic hand base: position ``(3,)`` or ``(W, 3)`` m, quaternion (x, y, z, w) ``(4,)`` or ``(W, 4)``.
 
-        The fixed FEM nodes and the base capsules are placed rigidly; call it every step with small
-        increments to move the hand smoothly (the soft body follows through the solver).
+        By default only the fixed FEM nodes and the base capsules are placed (rigidly); call it every
+        step with small increments to move the hand smoothly (the soft body follows through the
+        solver). A large jump this way leaves the free nodes behind: the strain that makes is released
+        violently (a 10 cm, 90° jump gives the fingers tens of joules) and can drive the state non-finite.
+
+        Args:
+            position: EE position(s), m.
+            quaternion: EE orientation(s), unit quaternions (x, y, z, w).
+            teleport: Carry the whole hand rigidly with the base instead: every FEM node and spine
+                capsule keeps its pose and velocity relative to the EE frame (velocities rotated with
+                it), and the solver's motion history is cleared so the jump is not read as a velocity.
+                Use it to place the hand at a trajectory's first pose; objects stay where they are.
         """
         p = np.broadcast_to(np.asarray(position, dtype=float), (self.num_worlds, 3))
         q = np.broadcast_to(np.asarray(quaternion, dtype=float), (self.num_worlds, 4))
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
             raise InputError("set_ee_pose: position/quaternion contain NaN or inf")
         rot = quat_to_matrix(q)
+        if teleport:
+            self._carry_hand(p, rot)
         lay = self.layout
         fixed = p[:, None, :] + np.einsum("wab,nb->wna", rot, lay.fixed_local)
         base_r = np.einsum("wab,kbc->wkac", rot, lay.base_local[:, :3, :3])
@@ -203,6 +216,30 @@ class HandSim:
             bq[self._spine_bodies[:, :, 0].reshape(-1)] = base_q.reshape(-1, 7)
             st.body_q.assign(bq)
         self.ee_pose = np.concatenate([p, q], axis=-1)
+
+    def _carry_hand(self, p: np.ndarray, rot: np.ndarray) -> None:
+        """Move every hand node and spine body of each world rigidly from its current EE pose to ``p`` ``(W, 3)``, ``rot`` ``(W, 3, 3)``."""
+        p0, r0 = self.ee_pose[:, :3], quat_to_matrix(self.ee_pose[:, 3:])
+        rel = rot @ np.swapaxes(r0, -1, -2)  # (W, 3, 3): world-frame rotation of the jump
+        parts = self._finger_particles.reshape(self.num_worlds, -1)
+        bodies = self._spine_bodies.reshape(self.num_worlds, -1)
+        for st in (self.state_0, self.state_1):
+            if parts.size:
+                pq, pd = st.particle_q.numpy(), st.particle_qd.numpy()
+                pq[parts] = p[:, None] + np.einsum("wab,wnb->wna", rel, pq[parts] - p0[:, None])
+                pd[parts] = np.einsum("wab,wnb->wna", rel, pd[parts])
+                st.particle_q.assign(pq)
+                st.particle_qd.assign(pd)
+            bq, bd = st.body_q.numpy(), st.body_qd.numpy()
+            pos = p[:, None] + np.einsum("wab,wnb->wna", rel, bq[bodies, :3] - p0[:, None])
+            r = np.einsum("wab,wnbc->wnac", rel, quat_to_matrix(bq[bodies, 3:]))
+            bq[bodies] = np.concatenate([pos, matrix_to_quat(r)], axis=-1)
+            bd[bodies, :3] = np.einsum("wab,wnb->wna", rel, bd[bodies, :3])
+            bd[bodies, 3:] = np.einsum("wab,wnb->wna", rel, bd[bodies, 3:])
+            st.body_q.assign(bq)
+            st.body_qd.assign(bd)
+        self.solver.reset(self.state_0, flags=0)  # clear VBD's pose history (the jump is no velocity)
+        self.pipeline.reset_contact_matching()
 
     # -- stepping --------------------------------------------------------------------------
     def _simulate_dt(self) -> None:
@@ -239,6 +276,8 @@ class HandSim:
         """Restore the initial state, zero actuation and the initial EE pose."""
         self.state_0.assign(self._initial)
         self.state_1.assign(self._initial)
+        self.solver.reset(self.state_0, flags=0)  # VBD's pose history: the restored pose is no motion
+        self.pipeline.reset_contact_matching()
         self.control.joint_target_q.assign(self._target0)
         self.observables.contact_f.zero_()
         self.actuation[:] = 0.0

@@ -220,7 +220,7 @@ def _replay_share(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: f
     dt = hcfg.solver.dt
     tips = np.zeros((w, t_max, *shape[:1], 3))
     p, q = _lerp_pose(ee[:, 0], ee[:, 0], 0.0)
-    sim.set_ee_pose(p, q)
+    sim.set_ee_pose(p, q, teleport=True)  # the whole hand to the first pose (moving only its base strains it)
     sim.set_actuation(act[:, 0])
     t1 = time.perf_counter()
     settled = sim.settle(max_time=cfg.settle_time, kinetic_damping=True) if cfg.settle_time > 0 else 0.0

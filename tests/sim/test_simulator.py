@@ -10,7 +10,7 @@ pytest.importorskip("newton")
 from softact.errors import InputError  # noqa: E402
 from softact.sim.builder import quat_to_matrix  # noqa: E402
 from softact.sim.config import FingerConfig, HandSimConfig  # noqa: E402
-from softact.sim.simulator import HandSimBuilder  # noqa: E402
+from softact.sim.simulator import HandSimBuilder, relative_d6_angles  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -69,3 +69,52 @@ def test_bad_actuation_shape_and_values(sim) -> None:
         sim.set_actuation(np.full((1, 14), np.nan))
     sim.set_actuation(np.full((1, 14), 1.0))
     assert np.all(sim.actuation == sim.config.finger.torque_limit)
+
+
+def _hand_in_ee_frame(sim, world: int) -> tuple[np.ndarray, np.ndarray]:
+    """FEM node positions and velocities of one world in its EE frame, ``(P, 3)`` each."""
+    p, rot = sim.ee_pose[world, :3], quat_to_matrix(sim.ee_pose[world, 3:])
+    idx = sim._finger_particles[world].reshape(-1)
+    return (sim.state_0.particle_q.numpy()[idx] - p) @ rot, sim.state_0.particle_qd.numpy()[idx] @ rot
+
+
+def test_teleport_carries_the_whole_hand(sim) -> None:
+    """``teleport=True`` keeps every node's pose and velocity in the EE frame; moving only the base strains the hand."""
+    tau = np.zeros((1, 14))
+    tau[0, 0::2] = 0.02
+    q_new = np.array([np.sin(np.pi / 4), 0.0, 0.0, np.cos(np.pi / 4)])  # 90° about x
+    p_new = np.array([0.05, -0.03, 0.25])
+    energy = {}
+    for teleport in (False, True):
+        sim.reset()
+        sim.set_actuation(tau)
+        sim.step(30)  # bending: the nodes move
+        before = _hand_in_ee_frame(sim, 1)
+        tips = sim.fingertip_positions_ee()
+        sim.set_ee_pose(p_new, q_new, teleport=teleport)
+        if teleport:
+            after = _hand_in_ee_frame(sim, 1)
+            np.testing.assert_allclose(after[0], before[0], atol=1e-6)
+            np.testing.assert_allclose(after[1], before[1], atol=1e-5 * np.abs(before[1]).max())
+            np.testing.assert_allclose(sim.fingertip_positions_ee(), tips, atol=1e-6)
+        sim.step(1)
+        energy[teleport] = sim.kinetic_energy()
+    assert np.all(energy[True] < 1e-3 * energy[False])
+    assert np.all(np.isfinite(sim.fingertip_positions()))
+
+
+def test_relative_d6_angles_inverts_the_spine_composition(rng) -> None:
+    """relative_d6_angles recovers (a, b, c) from R_parent^T R_child = Rx(a) Rz(c) Ry(b), bends past ±90° included."""
+    def rx(t: float) -> np.ndarray:
+        return np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+
+    def ry(t: float) -> np.ndarray:
+        return np.array([[np.cos(t), 0, np.sin(t)], [0, 1, 0], [-np.sin(t), 0, np.cos(t)]])
+
+    def rz(t: float) -> np.ndarray:
+        return np.array([[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1]])
+
+    angles = np.column_stack([rng.uniform(-3.0, 3.0, 50), rng.uniform(-3.0, 3.0, 50), rng.uniform(-1.5, 1.5, 50)])
+    parent = quat_to_matrix(rng.normal(size=(50, 4)))
+    child = np.stack([p @ rx(a) @ rz(c) @ ry(b) for p, (a, b, c) in zip(parent, angles)])
+    np.testing.assert_allclose(relative_d6_angles(parent, child), angles, atol=1e-9)

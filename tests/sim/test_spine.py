@@ -46,3 +46,35 @@ def test_equilibrium_matches_quasi_static_model(spine_sim, rng) -> None:
     sim.step(700)  # 7 time constants
     qs = QuasiStaticSpineHand(SpineHandConfig(num_fingers=2))
     np.testing.assert_allclose(sim.fingertip_positions_ee()[0], qs.fingertip_positions(tau), atol=5e-5)
+
+
+def test_large_diagonal_bend_matches_quasi_static_model() -> None:
+    """Bends of 1.5 and 2.0 rad per joint on both axes (past a y bend of 90°) stay finite and match the quasi-static model."""
+    cfg = HandSimConfig(num_fingers=2, ground=False, gravity=(0.0, 0.0, 0.0),
+                        finger=FingerConfig(soft_body=False, torque_limit=0.55))
+    sim = HandSimBuilder(cfg, num_worlds=1).finalize(device="cpu")
+    tau = np.zeros((2, 14))
+    tau[:, 0::2], tau[:, 1::2] = 0.3, 0.4
+    tau[1] *= -1
+    sim.set_actuation(tau)
+    sim.step(1000)  # 10 time constants
+    assert sim.is_finite()
+    theta = sim.observe().joint_angles[0]
+    np.testing.assert_allclose(theta[0], np.tile([1.5, 2.0, 0.0], (7, 1)), atol=1e-3)
+    np.testing.assert_allclose(theta[1], np.tile([-1.5, -2.0, 0.0], (7, 1)), atol=1e-3)
+    qs = QuasiStaticSpineHand(SpineHandConfig(num_fingers=2, torque_limit=0.55))
+    np.testing.assert_allclose(sim.fingertip_positions_ee()[0], qs.fingertip_positions(tau), atol=5e-5)
+
+
+def test_soft_finger_stays_finite_under_diagonal_commands() -> None:
+    """A soft finger driven at 0.4 N·m on both bending axes of every joint stays finite (it diverged at a y bend of 90°)."""
+    cfg = HandSimConfig(num_fingers=1, ground=False, finger=FingerConfig(cell=0.008, torque_limit=0.55))
+    sim = HandSimBuilder(cfg, num_worlds=2).finalize(device="cpu")
+    tau = np.zeros((2, 1, 14))
+    tau[:, :, 0::2] = 0.4
+    tau[0, :, 1::2], tau[1, :, 1::2] = 0.4, -0.4
+    sim.set_actuation(tau)
+    sim.step(400)
+    assert sim.is_finite()
+    theta = sim.observe().joint_angles
+    assert theta[0, ..., 1].mean() > 1.0 and theta[1, ..., 1].mean() < -1.0  # both bend well past small angles
