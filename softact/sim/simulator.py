@@ -185,7 +185,8 @@ class HandSim:
         By default only the fixed FEM nodes and the base capsules are placed (rigidly); call it every
         step with small increments to move the hand smoothly (the soft body follows through the
         solver). A large jump this way leaves the free nodes behind: the strain that makes is released
-        violently (a 10 cm, 90° jump gives the fingers tens of joules) and can drive the state non-finite.
+        violently (an 8 cm, 90° jump of a bent finger's base gave it 3.9 J of kinetic energy in the next
+        1 ms step, the carried finger 8·10⁻⁵ J) and can drive the state non-finite.
 
         Args:
             position: EE position(s), m.
