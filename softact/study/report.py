@@ -604,8 +604,9 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                    "task success there): it measures how well each method's actuation, computed on the quasi-static hand, tracks "
                    "its targets on the soft hand; the last column of the FEM table is the RMS distance between the FEM "
                    "fingertips and the quasi-static hand's under the same actuation, both in free space — the model "
-                   "mismatch itself (the FEM body adds bending stiffness and weight to the spine's joint springs), which "
-                   "no retargeting method here corrects, since all of them plan on the quasi-static hand.")
+                   "mismatch itself (the soft body stiffens the spine: the finger bends about 0.8× as far as the spine "
+                   "alone under the same torque; its weight and the spine's 0.1 s lag add less, see docs/simulation.md), "
+                   "which no retargeting method here corrects, since all of them plan on the quasi-static hand.")
         div = facts.get("fem_diverged", [])
         if div:
             by: dict[tuple[str, str], list[int]] = {}
