@@ -239,7 +239,11 @@ class HandSim:
             bd[bodies, 3:] = np.einsum("wab,wnb->wna", rel, bd[bodies, 3:])
             st.body_q.assign(bq)
             st.body_qd.assign(bd)
-        self.solver.reset(self.state_0, flags=0)  # clear VBD's pose history (the jump is no velocity)
+        self._forget_motion()  # the jump is no velocity
+
+    def _forget_motion(self) -> None:
+        """Clear VBD's pose history and the collision pipeline's contact matching after an authored pose change."""
+        self.solver.reset(self.state_0, flags=0)
         self.pipeline.reset_contact_matching()
 
     # -- stepping --------------------------------------------------------------------------
@@ -277,8 +281,7 @@ class HandSim:
         """Restore the initial state, zero actuation and the initial EE pose."""
         self.state_0.assign(self._initial)
         self.state_1.assign(self._initial)
-        self.solver.reset(self.state_0, flags=0)  # VBD's pose history: the restored pose is no motion
-        self.pipeline.reset_contact_matching()
+        self._forget_motion()  # the restored pose is no motion
         self.control.joint_target_q.assign(self._target0)
         self.observables.contact_f.zero_()
         self.actuation[:] = 0.0
