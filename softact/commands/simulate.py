@@ -44,9 +44,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from softact.sim.scenes import run_scene_command
+    import numpy as np
 
-    return run_scene_command(args.scene, args.duration, args.out, args.fps, args.device, args.overrides)
+    from softact.sim.scenes import run_scene_to_folder
+
+    rec = run_scene_to_folder(args.scene, args.duration, args.out, args.fps, args.device, args.overrides)
+    print(f"simulated {rec.times[-1]:.3f} s; fingertips (m): {np.round(rec.fingertips[-1], 4).tolist()}")
+    if rec.objects.shape[1]:
+        print(f"object height (m): start {rec.objects[0, 0, 2]:.4f}, end {rec.objects[-1, 0, 2]:.4f}")
+    print(f"outputs in {args.out}")
+    return 0
 
 
 def _controller(args: argparse.Namespace) -> int:

@@ -147,9 +147,24 @@ def _merge(base: dict, extra: dict) -> dict:
     return out
 
 
-def run_scene_command(scene_name: str, duration: float | None, out: Path, fps: float, device: str | None,
-                      overrides: list[str]) -> int:
-    """Body of ``softact simulate``: resolve the scene, run it, write GIF, PNG, NPZ and config JSON."""
+def run_scene_to_folder(scene_name: str, duration: float | None, out: Path, fps: float, device: str | None,
+                        overrides: list[str]) -> SceneRecord:
+    """Body of ``softact simulate``: resolve the scene, run it, write GIF, PNG, NPZ and config JSON to ``out``.
+
+    Args:
+        scene_name: A built-in scene (``curl``, ``grasp``, ``drop``) or a YAML file of :class:`SceneConfig` values.
+        duration: Simulated time, s (None: the scene's).
+        out: Output folder (created).
+        fps: Recorded frames per simulated second.
+        device: Warp device (None: Warp's default).
+        overrides: ``KEY=VALUE`` overrides of scene fields.
+
+    Returns:
+        The recorded observations.
+
+    Raises:
+        InputError: A missing scene file, an unknown scene name, or a bad duration or frame rate.
+    """
     from softact.config import config_from_dict, config_to_dict, load_config, parse_overrides
     from softact.errors import InputError
     from softact.fileio import save_npz_atomic, write_json_atomic
@@ -185,8 +200,4 @@ def run_scene_command(scene_name: str, duration: float | None, out: Path, fps: f
     render_frame(rec, layout, scene.hand, -1, out / "final.png")
     render_animation(rec, layout, scene.hand, out / "animation.gif", fps=fps)
     log.info("wrote %s/{animation.gif,final.png,observations.npz,config.json}", out)
-    print(f"simulated {rec.times[-1]:.3f} s; fingertips (m): {np.round(rec.fingertips[-1], 4).tolist()}")
-    if rec.objects.shape[1]:
-        print(f"object height (m): start {rec.objects[0, 0, 2]:.4f}, end {rec.objects[-1, 0, 2]:.4f}")
-    print(f"outputs in {out}")
-    return 0
+    return rec
