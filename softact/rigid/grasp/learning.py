@@ -200,14 +200,18 @@ class GraspLab:
 
 def trace_metrics(tr: Trace, beta: float) -> dict[str, float]:
     """The paper's metrics of an evaluation trace (range, contact error and shakiness over the samples
-    within the model; time in force closure over all samples, so losing the object counts)."""
+    within the model; time in force closure over all samples, so losing the object counts).
+
+    Shakiness differences and smooths the whole contiguous trace and averages over the steps
+    between two samples within the model (see :func:`~softact.rigid.grasp.metrics.shakiness`).
+    """
     keep = within_model(tr.lam, beta)
     sub = tr.subset(keep)
     rom = range_of_motion(sub.theta)
     out = {f"rom_{g}": float(v) for g, v in zip(GROUPS, rom)}
     out["time_in_fc"] = time_in_force_closure(tr.in_contact, tr.closed)
     out["contact_error"] = contact_error(sub.s, sub.s_hat)
-    out["shakiness"] = shakiness(sub.theta, tr.sample_dt) if sub.theta.shape[0] >= 3 else float("nan")
+    out["shakiness"] = shakiness(tr.theta, tr.sample_dt, keep=keep)
     out["kept"] = float(keep.mean())
     out["dropped"] = float(tr.dropped.any())
     return out

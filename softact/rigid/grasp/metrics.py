@@ -1,7 +1,8 @@
 """Evaluation metrics of Sauser et al. (2012) §4.4 over a recorded perturbation trial.
 
-All take samples at a fixed period (20 ms in the paper) already filtered to those "within the
-model" (Eq. 8, see :func:`within_model`).
+All take samples at a fixed period (20 ms in the paper). Range and contact error take the samples
+already filtered to those "within the model" (Eq. 8, see :func:`within_model`); shakiness takes the
+whole trace and the filter as a mask, since its speeds must come from consecutive samples.
 """
 
 from __future__ import annotations
@@ -66,20 +67,35 @@ def contact_error(s: np.ndarray, s_hat: np.ndarray) -> float:
     return float(np.abs(s - s_hat).sum(axis=1).mean())
 
 
-def shakiness(theta: np.ndarray, dt: float, window: float = 0.4) -> float:
-    """Mean of ``|θ̇| − |θ̇_smooth|`` over samples and joints, deg/s.
+def shakiness(theta: np.ndarray, dt: float, window: float = 0.4, keep: np.ndarray | None = None) -> float:
+    """Mean of ``|θ̇| − |θ̇_smooth|`` over samples and joints, deg/s (§4.4).
 
-    ``θ̇`` is the finite-difference joint speed of consecutive samples; ``θ̇_smooth`` its centred
-    moving average over ``window`` seconds (edges use the samples available).
+    ``θ̇`` is the finite-difference joint speed of consecutive samples of the whole (contiguous)
+    trace; ``θ̇_smooth`` its centred moving average over ``window`` seconds of that trace (edges use
+    the samples available). Only the average is restricted to ``keep``: a speed sample (the step
+    from sample ``i`` to ``i + 1``) counts when both of its samples are kept. Differencing the
+    kept samples alone would turn every gap between kept runs into one step over ``dt`` and count
+    the motion made during the gap as a jerk.
 
     Args:
-        theta: ``(N, 7)`` joint angles, rad, sampled every ``dt``.
+        theta: ``(N, n)`` joint angles, rad, sampled every ``dt``.
         dt: Sample period, s.
         window: Smoothing window, s.
+        keep: ``(N,)`` booleans, the samples the average is taken over (the samples "within
+            the model", Eq. 8, in the paper's metric); ``None`` keeps all.
+
+    Returns:
+        The shakiness, deg/s; NaN when fewer than two speed samples are kept.
     """
     th = np.rad2deg(np.asarray(theta, dtype=float))
     if th.ndim != 2 or dt <= 0:
         raise InputError(f"shakiness: theta must be (N, n) and dt > 0 s, got {th.shape}, dt={dt}")
+    if keep is None:
+        k = np.ones(th.shape[0], dtype=bool)
+    else:
+        k = np.asarray(keep, dtype=bool)
+        if k.shape != (th.shape[0],):
+            raise InputError(f"shakiness: keep must be ({th.shape[0]},) booleans like theta's rows, got {k.shape}")
     if th.shape[0] < 3:
         return float("nan")
     vel = np.diff(th, axis=0) / dt
@@ -89,4 +105,7 @@ def shakiness(theta: np.ndarray, dt: float, window: float = 0.4) -> float:
     lo = np.clip(np.arange(n) - (w - 1) // 2, 0, n)
     hi = np.clip(np.arange(n) + w // 2 + 1, 0, n)
     smooth = (csum[hi] - csum[lo]) / (hi - lo)[:, None]
-    return float(np.mean(np.abs(vel) - np.abs(smooth)))
+    step_kept = k[:-1] & k[1:]
+    if step_kept.sum() < 2:
+        return float("nan")
+    return float(np.mean((np.abs(vel) - np.abs(smooth))[step_kept]))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from softact.errors import InputError
 from softact.rigid.grasp.controller import BlendedController, ControllerGains, blend_factor, digit_motor_map
 from softact.rigid.grasp.hand import DIGIT_OF_JOINT, ThreeDigitHand
 from softact.rigid.grasp.metrics import contact_error, range_of_motion, shakiness, time_in_force_closure, within_model
@@ -112,3 +113,44 @@ def test_simulator_holds_box_under_position_grasp() -> None:
     assert np.all(s > 3.0) and not obs.dropped
     # Thumb force balances the two fingers along x (quasi-static).
     assert sim.fn[0] == pytest.approx(sim.fn[1] + sim.fn[2], rel=0.15)
+
+
+def test_shakiness_of_a_filtered_trace_does_not_difference_across_gaps() -> None:
+    """A smooth 0.25 Hz ±10° motion kept in alternate 0.5 s blocks is as shaky as the whole trace, not 7× more."""
+    dt = 0.02
+    t = np.arange(0, 8, dt)
+    th = np.deg2rad(10 * np.sin(2 * np.pi * 0.25 * t))[:, None] * np.ones((1, 7))
+    keep = (np.floor(t / 0.5) % 2) == 0
+    whole = shakiness(th, dt)
+    kept = shakiness(th, dt, keep=keep)
+    gap_differenced = shakiness(th[keep], dt)  # what differencing the kept samples alone gives
+    assert 0 < whole < 0.3  # a smooth motion: only the edges of the moving average differ
+    assert gap_differenced > 5 * whole
+    assert 0 <= kept <= whole  # the kept steps are as smooth as the trace (its ends, where the average is one-sided, partly dropped)
+    # A jerk inside a dropped block does not count; one inside a kept block does.
+    jerk = th.copy()
+    jerk[np.flatnonzero(~keep)[10], :] += np.deg2rad(2.0)
+    assert shakiness(jerk, dt, keep=keep) == pytest.approx(kept, abs=1e-9)
+    jerk_kept = th.copy()
+    jerk_kept[np.flatnonzero(keep)[10], :] += np.deg2rad(2.0)
+    assert shakiness(jerk_kept, dt, keep=keep) > kept + 0.5
+    assert np.isnan(shakiness(th, dt, keep=np.zeros(t.size, bool)))
+    with pytest.raises(InputError, match="keep"):
+        shakiness(th, dt, keep=keep[:-1])
+
+
+def test_trace_metrics_shakiness_uses_the_contiguous_trace() -> None:
+    """trace_metrics' shakiness of a smooth motion with λ dropping in alternate 0.5 s blocks stays smooth-sized."""
+    from softact.rigid.grasp.episode import Trace
+    from softact.rigid.grasp.learning import trace_metrics
+
+    dt = 0.02
+    t = np.arange(0, 8, dt)
+    n = t.size
+    th = np.deg2rad(10 * np.sin(2 * np.pi * 0.25 * t))[:, None] * np.ones((1, 7))
+    lam = np.where((np.floor(t / 0.5) % 2) == 0, 1.0, 0.0)
+    tr = Trace(th, np.ones((n, 3)), np.zeros((n, 9)), th, np.ones((n, 3)), lam, np.ones((n, 3), bool), np.ones(n, bool), np.zeros(n, bool), dt)
+    m = trace_metrics(tr, 2.0)
+    assert m["kept"] == pytest.approx(0.5)
+    assert m["shakiness"] == pytest.approx(shakiness(th, dt, keep=lam > 0.5))
+    assert m["shakiness"] < 0.3 < shakiness(th[lam > 0.5], dt)
