@@ -21,7 +21,7 @@ import csv
 import json
 import logging
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -199,11 +199,20 @@ def read_calibration_csv(path: str | os.PathLike[str]) -> dict[int, tuple[np.nda
 class TaxelCalibration:
     """Fitted calibration of a set of taxels, loadable by the tactile model.
 
+    Taxels are addressed by id: with ``T`` taxels per pad (``rows·cols`` = 128), id ``T·p + j`` is
+    taxel ``j`` (row-major) of pad ``p``, so ids 0–127 are pad 0, 128–255 pad 1 and 256–383 pad 2.
+    A calibration may cover any subset of them (the paper shows taxel 71 alone); the tactile model
+    applies each row to the taxel its id names and passes the others through uncalibrated.
+
     Attributes:
-        taxels: ``(T,)`` taxel ids, ascending; row ``j`` of the arrays applies to pad taxel ``j``
-            (ids ``>= 128`` address further pads: id ``128·p + j`` is taxel ``j`` of pad ``p``).
-        a, b, c: ``(T,)`` dead-zone curve parameters (normalised units).
-        error_pct: ``(T,)`` mean error with the dead zone, % of full scale.
+        taxels: ``(K,)`` distinct, non-negative taxel ids, ascending (:meth:`from_fits` sorts).
+        a, b, c: ``(K,)`` dead-zone curve parameters (normalised units); ``a``, ``b`` > 0.
+        error_pct: ``(K,)`` mean error with the dead zone, % of full scale.
+        source: Where the calibration came from (its file), used in error messages.
+
+    Raises:
+        InputError: Arrays of different shapes, repeated, negative or unsorted ids, or a non-finite
+            or non-positive ``a``/``b`` (the ids concerned and ``source`` named).
     """
 
     taxels: np.ndarray
@@ -211,34 +220,74 @@ class TaxelCalibration:
     b: np.ndarray
     c: np.ndarray
     error_pct: np.ndarray
+    source: str = field(default="taxel calibration", compare=False)
+
+    def __post_init__(self) -> None:
+        src = self.source
+        ids = np.asarray(self.taxels)
+        if ids.ndim != 1 or ids.size == 0 or not np.issubdtype(ids.dtype, np.integer):
+            raise InputError(f"{src}: taxel ids: expected a non-empty 1-D integer array, got shape {ids.shape} of {ids.dtype}")
+        for name in ("a", "b", "c", "error_pct"):
+            arr = np.asarray(getattr(self, name))
+            if arr.shape != ids.shape:
+                raise InputError(f"{src}: {name!r}: expected shape {ids.shape} (one per taxel id), got {arr.shape}")
+        if (ids < 0).any():
+            raise InputError(f"{src}: taxel ids must be >= 0, got {ids[ids < 0].tolist()}")
+        if np.any(np.diff(ids) <= 0):
+            uniq, counts = np.unique(ids, return_counts=True)
+            if (counts > 1).any():
+                raise InputError(f"{src}: taxel ids repeated: {uniq[counts > 1].tolist()}")
+            raise InputError(f"{src}: taxel ids must be ascending (use TaxelCalibration.from_fits), got {ids.tolist()}")
+        for name in ("a", "b"):
+            arr = np.asarray(getattr(self, name), float)
+            bad = ~(np.isfinite(arr) & (arr > 0))
+            if bad.any():
+                raise InputError(f"{src}: {name!r} must be finite and > 0; taxel ids {ids[bad].tolist()} have {arr[bad].tolist()}")
+        c = np.asarray(self.c, float)
+        if not np.isfinite(c).all():
+            raise InputError(f"{src}: 'c' must be finite; taxel ids {ids[~np.isfinite(c)].tolist()} are not")
 
     @property
     def num_taxels(self) -> int:
         """Number of calibrated taxels."""
         return int(self.taxels.size)
 
-    def roundtrip(self, force: np.ndarray, taxel_index: np.ndarray) -> np.ndarray:
+    def rows_of(self, ids: np.ndarray) -> np.ndarray:
+        """Row of this calibration for each taxel id in ``ids`` (any shape), −1 where an id is not calibrated."""
+        ids = np.asarray(ids, np.int64)
+        pos = np.searchsorted(self.taxels, ids)
+        found = pos < self.taxels.size
+        found[found] = self.taxels[pos[found]] == ids[found]
+        return np.where(found, pos, -1)
+
+    def roundtrip(self, force: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """Force → voltage (dead zone, curve) → integer ADC counts → reported force, all in N.
 
         Args:
             force: ``(..., T)`` true taxel forces, N.
-            taxel_index: ``(T,)`` rows of this calibration to use for the last axis.
+            rows: Row of this calibration for each force, broadcast against ``force`` (e.g.
+                ``(T,)`` or ``(pads, T)`` from :meth:`rows_of`); −1 passes that force through
+                unchanged (an uncalibrated taxel).
         """
-        a, b, c = self.a[taxel_index], self.b[taxel_index], self.c[taxel_index]
-        v = inverse_curve(np.asarray(force) / FORCE_FULL_SCALE, a, b, c)
+        force = np.asarray(force, float)
+        rows = np.asarray(rows, np.int64)
+        have = rows >= 0
+        r = np.where(have, rows, 0)
+        a, b, c = self.a[r], self.b[r], self.c[r]
+        v = inverse_curve(force / FORCE_FULL_SCALE, a, b, c)
         counts = np.round(v * VOLTAGE_FULL_SCALE)
         vq = counts / VOLTAGE_FULL_SCALE
-        reported = np.where(counts > 0, curve(vq, a, b, c), 0.0)
-        return reported * FORCE_FULL_SCALE
+        reported = np.where(counts > 0, curve(vq, a, b, c), 0.0) * FORCE_FULL_SCALE
+        return np.where(have, reported, force)
 
     @classmethod
-    def from_fits(cls, fits: list[TaxelFit]) -> TaxelCalibration:
-        """Collect per-taxel fits (any order) into a calibration."""
+    def from_fits(cls, fits: list[TaxelFit], source: str = "taxel calibration") -> TaxelCalibration:
+        """Collect per-taxel fits (any order) into a calibration (``source`` names it in errors)."""
         fits = sorted(fits, key=lambda t: t.taxel)
         return cls(
             taxels=np.array([t.taxel for t in fits], dtype=np.int64),
-            a=np.array([t.a for t in fits]), b=np.array([t.b for t in fits]), c=np.array([t.c for t in fits]),
-            error_pct=np.array([t.error_pct for t in fits]),
+            a=np.array([t.a for t in fits], float), b=np.array([t.b for t in fits], float), c=np.array([t.c for t in fits], float),
+            error_pct=np.array([t.error_pct for t in fits], float), source=source,
         )
 
 
@@ -268,7 +317,8 @@ def load_calibration(path: str | os.PathLike[str]) -> TaxelCalibration:
     """Load a ``softact-taxel-calibration/1`` file.
 
     Raises:
-        InputError: Unreadable file, wrong format tag, or a taxel entry missing ``a``/``b``/``c``.
+        InputError: Unreadable file, wrong format tag, a taxel entry missing ``a``/``b``/``c``, or
+            inconsistent entries (repeated or negative ids, non-positive ``a``/``b``; ids named).
     """
     p = Path(path)
     try:
@@ -290,7 +340,7 @@ def load_calibration(path: str | os.PathLike[str]) -> TaxelCalibration:
                                  error_pct_nodz=float("nan"), num_points=0, num_outliers=0))
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"{p}: taxels[{i}]: expected numeric keys taxel, a, b, c ({exc})") from exc
-    return TaxelCalibration.from_fits(fits)
+    return TaxelCalibration.from_fits(fits, source=str(p))
 
 
 def synthetic_calibration_data(

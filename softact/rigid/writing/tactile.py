@@ -26,6 +26,7 @@ import numpy as np
 import scipy.linalg
 
 from softact.config import require
+from softact.errors import InputError
 from softact.rigid.writing.calibration import TaxelCalibration
 
 
@@ -174,23 +175,37 @@ class TactileProcessor:
 
     Args:
         cfg: Threshold, hold, quantisation and scale.
-        shape: Leading batch shape of the pads, e.g. ``(num_envs, 3)``.
-        calibration: Optional per-taxel voltage calibration; when given, each force is sent
-            through the sensor's voltage response (dead zone included), quantised to integer ADC
+        shape: Leading batch shape of the pads, e.g. ``(num_envs, 3)``; the last entry is the
+            number of pads (``()`` is one pad).
+        calibration: Optional per-taxel voltage calibration; each calibrated force is sent
+            through that taxel's voltage response (dead zone included), quantised to integer ADC
             counts and mapped back with the fitted curve, as the real pipeline would report it.
+            Rows apply by taxel id (id ``T·p + j`` is taxel ``j`` of pad ``p``, ``T`` =
+            ``cfg.num_taxels``); taxels without a row (a partial calibration) are conditioned as
+            without a calibration (quantised to ``force_resolution``).
+
+    Raises:
+        InputError: A calibration id that addresses no taxel of ``pads × T`` (a calibration for
+            another layout), the calibration's source and the ids named.
     """
 
     def __init__(self, cfg: TactileConfig, shape: tuple[int, ...], calibration: TaxelCalibration | None = None) -> None:
         self.cfg = cfg
         self.shape = shape
         self.calibration = calibration
-        self._calib_index = np.arange(cfg.num_taxels)
+        T = cfg.num_taxels
+        pads = shape[-1] if shape else 1
+        self._calib_rows: np.ndarray | None = None
+        """``(pads, T)`` calibration row of each taxel (−1: uncalibrated), or ``(T,)`` when ``shape`` is ``()``."""
         if calibration is not None:
-            require(calibration.num_taxels >= cfg.num_taxels, "calibration", f"has {calibration.num_taxels} taxels, a pad needs {cfg.num_taxels}")
-            pads = shape[-1] if shape else 1
-            if calibration.num_taxels >= pads * cfg.num_taxels:
-                # One calibration row per taxel of every pad (ids 128·p + j).
-                self._calib_index = np.arange(pads * cfg.num_taxels).reshape(pads, cfg.num_taxels)
+            extra = calibration.taxels[calibration.taxels >= pads * T]
+            if extra.size:
+                raise InputError(
+                    f"{calibration.source}: taxel ids {extra.tolist()} address no taxel of {pads} pad(s) x {T} taxels "
+                    f"(ids 0..{pads * T - 1}; id {T}*p + j is taxel j of pad p)"
+                )
+            rows = calibration.rows_of(np.arange(pads * T).reshape(pads, T))
+            self._calib_rows = rows if shape else rows[0]
         self._last_pos = np.zeros((*shape, 3))
         self._age = np.full(shape, cfg.hold_frames + 1, dtype=np.int64)
 
@@ -206,12 +221,13 @@ class TactileProcessor:
     def condition(self, readings: np.ndarray) -> np.ndarray:
         """Quantise, scale and saturate raw taxel forces ``(*shape, T)`` (N) as the sensor reports them."""
         f = np.clip(readings, 0.0, self.cfg.force_range)
-        if self.calibration is not None:
-            n = self.cfg.num_taxels
-            f = self.calibration.roundtrip(f, taxel_index=np.arange(n))
-        elif self.cfg.force_resolution > 0:
-            f = np.round(f / self.cfg.force_resolution) * self.cfg.force_resolution
-        return f * self.cfg.force_scale
+        q = f
+        if self.cfg.force_resolution > 0:
+            q = np.round(f / self.cfg.force_resolution) * self.cfg.force_resolution
+        if self.calibration is not None and self._calib_rows is not None:
+            rows = self._calib_rows
+            q = np.where(rows >= 0, self.calibration.roundtrip(f, rows), q)
+        return q * self.cfg.force_scale
 
     def process(self, readings: np.ndarray, taxel_pos: np.ndarray, taxel_normal: np.ndarray, mask: np.ndarray | None = None) -> TactileFrame:
         """Turn one frame of raw readings into contact position and force.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -95,3 +96,12 @@ def test_recording_errors_name_the_key(tmp_path: Path) -> None:
     np.savez(p, t=np.array([0.0, 0.1, 0.3, 0.4]), target=np.zeros((4, 1)), measured=np.zeros((4, 1)))
     with pytest.raises(InputError, match="uniformly"):
         load_recording(p)
+
+
+def test_calibration_file_with_repeated_taxel_is_rejected(tmp_path: Path) -> None:
+    """A calibration file listing a taxel twice is rejected naming the file and the id."""
+    p = tmp_path / "dup.json"
+    entry = {"taxel": 9, "a": 0.1, "b": 1.0, "c": 0.1}
+    p.write_text(json.dumps({"format": "softact-taxel-calibration/1", "taxels": [entry, {**entry, "taxel": 3}, entry]}), encoding="utf-8")
+    with pytest.raises(InputError, match=r"dup\.json: taxel ids repeated: \[9\]"):
+        load_calibration(p)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from softact.errors import ConfigError
+from softact.errors import ConfigError, InputError
 from softact.rigid.writing.calibration import TaxelCalibration
 from softact.rigid.writing.tactile import (
     TactileConfig,
@@ -137,3 +137,68 @@ def test_capsule_in_a_gap_loads_no_taxel_but_on_a_taxel_does() -> None:
         c = centre + n * (cfg.taxel_radius + r_rod - depth)
         d, _ = capsule_penetration(pos[None], (c - 0.002 * across)[None], (c + 0.002 * across)[None], r_rod, cfg.taxel_radius)
         assert (d[0] > 0).sum() == expected
+
+
+def _calibration(ids: np.ndarray, c: np.ndarray, source: str = "cal.json") -> TaxelCalibration:
+    k = ids.size
+    return TaxelCalibration(taxels=np.asarray(ids, np.int64), a=np.full(k, 0.1), b=np.full(k, 1.08), c=np.asarray(c, float),
+                            error_pct=np.zeros(k), source=source)
+
+
+def test_calibration_applies_per_pad_by_taxel_id() -> None:
+    """Each pad uses the rows of its own ids (128·p + j): a 1.25 N dead zone on pad 2 silences only pad 2."""
+    cfg = TactileConfig()
+    n = cfg.num_taxels
+    c = np.concatenate([np.full(n, 0.05), np.full(n, 0.2), np.full(n, 0.5)])  # 0.125, 0.5, 1.25 N dead zones
+    proc = TactileProcessor(cfg, (2, 3), calibration=_calibration(np.arange(3 * n), c))
+    out = proc.condition(np.full((2, 3, n), 1.0))
+    assert np.all(out[:, 0] > 0.99) and np.all(out[:, 1] > 0.99)
+    np.testing.assert_array_equal(out[:, 2], 0.0)
+    # 0.4 N: above pad 0's dead zone, inside pad 1's and pad 2's.
+    out = proc.condition(np.full((2, 3, n), 0.4))
+    assert np.all(out[:, 0] > 0.39) and np.all(out[:, 1:] == 0.0)
+
+
+def test_calibration_rows_follow_ids_not_positions() -> None:
+    """A file of ids 5..132 calibrates taxels 5..127 of pad 0 and 0..4 of pad 1; the rest pass through quantised."""
+    cfg = TactileConfig()
+    n = cfg.num_taxels
+    ids = np.arange(5, 5 + n)
+    c = np.where(ids == 71, 0.5, 0.05)  # only taxel 71 has a 1.25 N dead zone
+    proc = TactileProcessor(cfg, (1, 3), calibration=_calibration(ids, c))
+    out = proc.condition(np.full((1, 3, n), 1.0))[0]
+    assert out[0, 71] == 0.0
+    silent = np.argwhere(out == 0.0)
+    assert silent.tolist() == [[0, 71]]
+    expected_q = np.round(1.0 / cfg.force_resolution) * cfg.force_resolution
+    np.testing.assert_array_equal(out[0, :5], expected_q)   # ids 0..4: uncalibrated
+    np.testing.assert_array_equal(out[1, 5:], expected_q)   # ids 133..255: uncalibrated
+    np.testing.assert_array_equal(out[2], expected_q)
+    assert np.all(np.abs(out[1, :5] - 1.0) < 2e-3) and not np.any(out[1, :5] == expected_q)
+
+
+def test_partial_calibration_of_taxel_71_alone() -> None:
+    """A calibration of taxel 71 only (as in the paper) is accepted; the other taxels read as without calibration."""
+    cfg = TactileConfig()
+    n = cfg.num_taxels
+    proc = TactileProcessor(cfg, (1, 3), calibration=_calibration(np.array([71]), np.array([0.16])))
+    plain = TactileProcessor(cfg, (1, 3))
+    f = np.full((1, 3, n), 0.3)  # below taxel 71's 0.4 N dead zone
+    out, ref = proc.condition(f), plain.condition(f)
+    assert out[0, 0, 71] == 0.0
+    mask = np.ones((1, 3, n), bool)
+    mask[0, 0, 71] = False
+    np.testing.assert_array_equal(out[mask], ref[mask])
+
+
+def test_inconsistent_calibration_names_source_and_ids() -> None:
+    """Ids beyond the hand's pads, repeated ids and non-positive curve parameters raise InputError naming the file and ids."""
+    cfg = TactileConfig()
+    n = cfg.num_taxels
+    with pytest.raises(InputError, match=r"cal\.json: taxel ids \[384, 390\] address no taxel of 3 pad"):
+        TactileProcessor(cfg, (1, 3), calibration=_calibration(np.array([3, 384, 390]), np.zeros(3)))
+    with pytest.raises(InputError, match=r"cal\.json: taxel ids repeated: \[7\]"):
+        _calibration(np.array([3, 7, 7]), np.zeros(3))
+    with pytest.raises(InputError, match=r"cal\.json: 'b' must be finite and > 0; taxel ids \[4\]"):
+        TaxelCalibration(taxels=np.array([2, 4]), a=np.ones(2), b=np.array([1.0, 0.0]), c=np.zeros(2), error_pct=np.zeros(2), source="cal.json")
+    assert TactileProcessor(cfg, (1, 3), calibration=_calibration(np.array([3 * n - 1]), np.zeros(1))) is not None
