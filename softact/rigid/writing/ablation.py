@@ -1,7 +1,7 @@
 """The ablation of the paper's appendix D: Raw SP, Compliant SP and the full method.
 
 Each variant runs ``trials`` parallel trials of a shape (circle by default, 140 policy steps) and
-reports the pen-tip contact force over time, the fraction of steps in contact, the trajectory
+reports the pen-tip contact force over time (over the trials not yet dropped), the fraction of steps in contact, the trajectory
 error, and plots the drawn trajectories side by side (like the paper's Fig. D1).
 """
 
@@ -61,11 +61,27 @@ def run_ablation(
             r = rollout(cfg, agent, shape=shape, trials=trials, seed=seed)
             runs[name] = r
             doc["results"][shape][name] = r.metrics()
-            doc["results"][shape][name]["tip_force_over_time_n"] = r.tip_force.mean(axis=1).tolist()
+            doc["results"][shape][name]["tip_force_over_time_n"] = [None if not np.isfinite(x) else float(x) for x in alive_force_over_time(r)[0]]
             log.info("%s / %s: %s", shape, name, doc["results"][shape][name]["summary"])
         _plot(runs, shape, out, env_cfg.control_dt, env_cfg.wrist.force_target)
     write_json_atomic(out / "ablation.json", doc)
     return doc
+
+
+def alive_force_over_time(r: Rollout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean, minimum and maximum ``(T,)`` true tip force over the trials still alive at each step, N.
+
+    After a drop the environment auto-resets that scene into a new episode; its forces are not the
+    dropped trial's and are left out (``Rollout.alive``). Steps with no trial alive are NaN (None in
+    ``ablation.json``).
+    """
+    f = np.where(r.alive, r.tip_force, np.nan)
+    any_alive = r.alive.any(axis=1)
+    safe = np.where(any_alive[:, None], f, 0.0)  # rows without a live trial: no all-NaN slices
+    mean = np.where(any_alive, np.nanmean(safe, axis=1), np.nan)
+    lo = np.where(any_alive, np.nanmin(safe, axis=1), np.nan)
+    hi = np.where(any_alive, np.nanmax(safe, axis=1), np.nan)
+    return mean, lo, hi
 
 
 def _plot(runs: dict[str, Rollout], shape: str, out: Path, dt: float, f_th: float) -> None:
@@ -100,14 +116,14 @@ def _plot(runs: dict[str, Rollout], shape: str, out: Path, dt: float, f_th: floa
 
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for name, label in VARIANTS:
-        f = runs[name].tip_force
-        t = dt * np.arange(1, f.shape[0] + 1)
-        ax.plot(t, f.mean(axis=1), label=label)
-        ax.fill_between(t, f.min(axis=1), f.max(axis=1), alpha=0.15)
+        mean, lo, hi = alive_force_over_time(runs[name])
+        t = dt * np.arange(1, mean.shape[0] + 1)
+        ax.plot(t, mean, label=label)
+        ax.fill_between(t, lo, hi, alpha=0.15)
     ax.axhline(f_th, color="k", ls=":", lw=1, label=f"f_th = {f_th} N")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("pen-tip normal force (N)")
-    ax.set_title(f"{shape}: contact force (mean and range over trials)")
+    ax.set_title(f"{shape}: contact force (mean and range over the trials not yet dropped)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()

@@ -118,3 +118,20 @@ def test_ablation_writes_metrics_and_plots(tmp_path: Path) -> None:
         assert len(m["tip_force_over_time_n"]) == 3
     assert json.loads((tmp_path / "ablation.json").read_text())["steps"] == 3
     assert (tmp_path / "trajectories_line.png").stat().st_size > 0 and (tmp_path / "force_line.png").stat().st_size > 0
+
+
+def test_ablation_force_curve_ignores_dropped_trials() -> None:
+    """The force-over-time curve averages only trials still alive: a dropped trial's auto-reset episode is left out."""
+    from softact.rigid.writing.ablation import alive_force_over_time
+    from softact.rigid.writing.training import Rollout
+
+    T, E = 4, 3
+    force = np.array([[1.0, 2.0, 3.0], [1.0, 2.0, 9.0], [1.0, 8.0, 9.0], [5.0, 8.0, 9.0]])
+    alive = np.array([[1, 1, 1], [1, 1, 0], [1, 0, 0], [0, 0, 0]], bool)
+    z = np.zeros((T, E))
+    r = Rollout(tip=np.zeros((T, E, 3)), target=np.zeros((T, E, 2)), tip_force=force, tip_force_est=z, axis_err_deg=z, tip_err_est=z, reward=z, alive=alive)
+    mean, lo, hi = alive_force_over_time(r)
+    np.testing.assert_allclose(mean[:3], [2.0, 1.5, 1.0])
+    np.testing.assert_allclose(lo[:3], [1.0, 1.0, 1.0])
+    np.testing.assert_allclose(hi[:3], [3.0, 2.0, 1.0])
+    assert np.isnan(mean[3]) and np.isnan(lo[3]) and np.isnan(hi[3])
