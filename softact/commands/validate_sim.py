@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -51,6 +52,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     f.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default)")
     f.add_argument("--json", action="store_true", help="print the results as a JSON list")
     f.set_defaults(func=_finger)
+    k = sub.add_parser(
+        "stiffness",
+        help="fit the quasi-static spine's joint stiffness to the FEM finger (planning-model calibration)",
+        description="Settle one FEM finger (gravity off) under equal torques on every joint (flexion, side and both "
+        "axes, per --torques magnitude) and fit the joint stiffness of the quasi-static spine model whose "
+        "fingertips match best. Retargeting on the fitted stiffness (--set hand.joint_stiffness=K) plans for the "
+        "finger the soft body stiffens. --out writes the fitted hand as a RetargetConfig YAML fragment and the fit "
+        "as JSON beside it.",
+    )
+    k.add_argument("--config", default=None, help="HandSimConfig YAML whose finger and solver are used")
+    k.add_argument("--cell", type=float, default=None, help="finger mesh cell, m (default: the config's)")
+    k.add_argument("--mesh", default=None, help="finger mesh file (.obj/.npz) instead of the built-in rounded cylinder")
+    k.add_argument("--torques", type=float, nargs="+", default=None,
+                   help="torque magnitudes on every joint, N·m (default 0.02 0.04 0.06 0.08)")
+    k.add_argument("--out", default=None, help="write the calibrated hand here (YAML, 'hand:' of RetargetConfig)")
+    k.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default)")
+    k.add_argument("--json", action="store_true", help="print the fit as JSON")
+    k.set_defaults(func=_stiffness)
 
 
 def _cantilever(args: argparse.Namespace) -> int:
@@ -117,4 +136,49 @@ def _finger(args: argparse.Namespace) -> int:
     for r in results:
         print(f"{r['substeps']:>8d} x {r['iterations']:<10d} | {r['bend'] * 1e3:7.3f} | {r['bend_quasi_static'] * 1e3:15.3f} | "
               f"{r['bend_ratio']:.3f} | {r['sag'] * 1e3:.3f}")
+    return 0
+
+
+def _stiffness(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
+    from softact.config import load_config
+    from softact.errors import ConfigError, InputError
+    from softact.sim.calibrate import AXES, fit_joint_stiffness, write_calibrated_hand
+    from softact.sim.config import HandSimConfig
+    from softact.sim.warp_setup import init_warp
+
+    init_warp()
+    try:
+        cfg = load_config(HandSimConfig, args.config)
+        finger = cfg.finger
+        if args.cell is not None:
+            finger = dataclasses.replace(finger, cell=args.cell)
+        if args.mesh is not None:
+            finger = dataclasses.replace(finger, mesh=args.mesh)
+    except ConfigError as exc:
+        raise InputError(f"validate-sim stiffness: {exc}") from exc
+    kwargs = {} if args.torques is None else {"torques": tuple(args.torques)}
+    fit = fit_joint_stiffness(finger, cfg.solver, device=args.device, **kwargs)
+    if args.out:
+        write_calibrated_hand(args.out, fit, finger, num_fingers=cfg.num_fingers, base_radius=cfg.base_radius,
+                              source={"command": "validate-sim stiffness", "config": args.config, "cell": finger.cell,
+                                      "mesh": finger.mesh, "device": args.device})
+    if args.json:
+        print(json.dumps(fit.to_dict(), indent=2))
+        return 0
+    print(f"finger {finger.mesh or 'built-in'}, cell {finger.cell * 1e3:g} mm, joints {fit.joint_stiffness:g} N·m/rad")
+    print("torque N·m | axes | FEM bend mm | quasi-static bend mm")
+    for i, m in enumerate(fit.torques):
+        for j, axis in enumerate(AXES):
+            p = i * len(AXES) + j
+            print(f"{m:10.3f} | {axis:>4} | {fit.bend_fem[p] * 1e3:11.2f} | {fit.bend_quasi_static[p] * 1e3:20.2f}")
+    print("secant stiffness per torque (N·m/rad): " + ", ".join(f"{m:g}: {s:.4f}" for m, s in zip(fit.torques, fit.secant_stiffness)))
+    print(f"effective joint stiffness: {fit.effective_stiffness:.4f} N·m/rad; RMS fingertip error "
+          f"{fit.rms_error_physical * 1e3:.2f} mm at {fit.joint_stiffness:g} -> {fit.rms_error_fitted * 1e3:.2f} mm fitted")
+    print(f"plan with it: softact retarget DEMO --set hand.joint_stiffness={fit.effective_stiffness:.4f}"
+          + (f"  (or --config {args.out})" if args.out else ""))
+    if args.out:
+        print(f"wrote {args.out} and {Path(args.out).with_suffix('.json')}")
     return 0
