@@ -6,8 +6,11 @@ torques), finger kinematics, the plane height and nominal pen properties. Per st
 
 1. **Axis direction.** Normal forces on a cylinder are perpendicular to its axis, and the pad
    contacts, moved inward by the pen radius along their force directions, lie on the axis. The
-   direction minimises ``Σ w_n (p·f̂_i)² − w_s Σ ((p·(y_i − ȳ))²) + λ‖p − p_prev‖²`` over unit
-   ``p``: the smallest eigenvector of a 3×3 matrix (closed form, batched).
+   direction minimises ``Σ w_n (p·f̂_i)² − w_s Σ (p·(y_i − ȳ))² + λ (1 − (p·p_prev)²)`` over unit
+   ``p``, i.e. ``pᵀ A p`` with ``A = w_n Σ f̂_i f̂_iᵀ − w_s Σ (y_i − ȳ)(y_i − ȳ)ᵀ + λ (I − p_prev p_prevᵀ)``
+   (the prior penalises the squared sine of the angle to the previous estimate, a quadratic form;
+   ``λ‖p − p_prev‖² = 2λ(1 − p·p_prev)`` is linear in ``p`` and is not used): the smallest
+   eigenvector of ``A`` (closed form, batched), signed towards ``p_prev``.
 2. **Axis point.** ``a`` = mean of the axis points ``y_i``.
 3. **Forces.** Linear least squares over the three pad forces (normal and friction), the tip
    normal force and the tip friction, subject to: each pad force's normal component equals the
@@ -246,8 +249,9 @@ class ExtrinsicEstimator:
             sl = slice(3 * f, 3 * f + 3)
             r = np.zeros((E, n_unk))
             r[:, sl] = fhat[:, f]
-            # Pads without contact: force pinned to zero by three strong rows.
+            # Pads in contact: the force's normal component equals the tactile magnitude (weighted).
             add(r * (cfg.tactile_weight * w[:, f, None]), cfg.tactile_weight * mag[:, f] * w[:, f])
+            # Pads without contact: force pinned to zero by three strong rows.
             for k in range(3):
                 r0 = np.zeros((E, n_unk))
                 r0[:, 3 * f + k] = 10.0 * (1 - w[:, f])
