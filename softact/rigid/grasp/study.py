@@ -3,7 +3,9 @@ and the corrupted-finger experiment (Fig. 12), with tables, plots and the record
 
 Every (object, repetition) uses its own seed, derived from the study seed, so results are
 reproducible and a resumed study recomputes nothing it already stored: each finished unit of work
-is written to ``<out>/units/<name>.json`` atomically and skipped on the next run.
+is written to ``<out>/units/<name>.json`` atomically, with the hash of everything it depends on
+(:meth:`Study.unit_hash`), and skipped on the next run only when that hash still matches; a unit
+whose hash differs (changed config, seed, object, source model or :data:`UNIT_VERSION`) is redone.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from softact.rigid.grasp.learning import GraspLab, LearningConfig
 from softact.rigid.grasp.metrics import GROUPS
 from softact.rigid.grasp.objects import get_object
 from softact.rigid.grasp.stats import format_checks, study_checks
+from softact.study.stages import spec_hash
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +73,11 @@ def _unit_seed(seed: int, *parts: str | int) -> int:
 
 def _save_model(path: Path, model: ReliableGMR) -> None:
     save_npz_atomic(path, model.to_arrays())
+
+
+UNIT_VERSION = 2
+"""Version of what a unit computes, part of every unit's hash: bump it when a code change alters
+stored results, so a resumed study redoes them (2: shakiness on the contiguous trace)."""
 
 
 QUICK_OVERRIDES = (
@@ -130,7 +138,7 @@ class Study:
 
         self.out.mkdir(parents=True, exist_ok=True)
         write_json_atomic(self.out / "config.json", config_to_dict(self.cfg))
-        todo = [u for u in self._units() if not self._unit_path(u).exists()]
+        todo = [u for u in self._units() if not self._is_current(u)]
         bar = tqdm(total=len(todo), desc="grasp study", disable=not self.progress)
         # DRR units are independent; reuse units need the DRR models, so they run afterwards.
         for stage in ("drr", "reuse"):
@@ -155,10 +163,43 @@ class Study:
     def _unit_path(self, unit: tuple[str, ...]) -> Path:
         return self.out / "units" / ("_".join(unit) + ".json")
 
+    def unit_spec(self, unit: tuple[str, ...]) -> dict:
+        """Everything the result of ``unit`` depends on: unit version, learning config, study seed,
+        the objects, the corrupted-finger flag (DRR) and the hash of the source DRR unit (reuse)."""
+        spec = {"version": UNIT_VERSION, "unit": list(unit), "seed": self.cfg.seed, "learning": config_to_dict(self.cfg.learning)}
+        if unit[0] == "drr":
+            return spec | {"object": config_to_dict(get_object(unit[1])), "corrupt": self.cfg.corrupt}
+        a, b, rep = unit[1], unit[2], unit[3]
+        return spec | {"objects": [config_to_dict(get_object(a)), config_to_dict(get_object(b))], "source": self.unit_hash(("drr", a, rep))}
+
+    def unit_hash(self, unit: tuple[str, ...]) -> str:
+        """Hash of :meth:`unit_spec`, stored in the unit's file as ``spec_hash``."""
+        return spec_hash(self.unit_spec(unit))
+
+    def _stored_hash(self, unit: tuple[str, ...]) -> str | None:
+        path = self._unit_path(unit)
+        if not path.exists():
+            return None
+        try:
+            return json.loads(path.read_text()).get("spec_hash", "")
+        except (OSError, ValueError):
+            return ""
+
+    def _is_current(self, unit: tuple[str, ...]) -> bool:
+        """Whether ``unit`` is stored with the hash of the current config (logs why it is redone if not)."""
+        stored = self._stored_hash(unit)
+        if stored is None:
+            return False
+        if stored != self.unit_hash(unit):
+            log.warning("%s: stored under another config or code version (hash %s, now %s); redoing it",
+                        self._unit_path(unit), stored or "missing", self.unit_hash(unit))
+            return False
+        return True
+
     def run_unit(self, unit: tuple[str, ...]) -> None:
-        """Run one unit (``("drr", obj, rep)`` or ``("reuse", a, b, rep)``) and store its metrics."""
+        """Run one unit (``("drr", obj, rep)`` or ``("reuse", a, b, rep)``) and store its metrics and hash."""
         result = self._drr(unit[1], int(unit[2])) if unit[0] == "drr" else self._reuse(unit[1], unit[2], int(unit[3]))
-        write_json_atomic(self._unit_path(unit), result)
+        write_json_atomic(self._unit_path(unit), result | {"spec_hash": self.unit_hash(unit)})
 
     def _drr(self, obj_name: str, rep: int) -> dict:
         cfg = self.cfg.learning
@@ -189,12 +230,19 @@ class Study:
         return {"from": a, "to": b, "rep": rep, "Omega2A": direct, "Omega1BA": lab.evaluate(refined)}
 
     def collect(self) -> dict:
-        """Aggregate stored units into mean ± std tables (JSON-friendly)."""
-        units_dir = self.out / "units"
+        """Aggregate the stored units of the current config into mean ± std tables (JSON-friendly).
+
+        Units of other configs (a stale hash, or a unit the config no longer has) are left out.
+        """
         drr: dict[str, dict[str, dict[str, list[float]]]] = {}
         corrupt: dict[str, dict[str, list[float]]] = {}
         reuse: dict[str, dict[str, dict[str, list[float]]]] = {}
-        for path in sorted(units_dir.glob("*.json")):
+        for unit in sorted(self._units(), key=lambda u: self._unit_path(u).name):
+            if self._stored_hash(unit) is None:
+                continue
+            if not self._is_current(unit):
+                continue
+            path = self._unit_path(unit)
             u = json.loads(path.read_text())
             if "phases" in u:
                 for ph, met in u["phases"].items():
