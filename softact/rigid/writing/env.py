@@ -305,7 +305,7 @@ def _merge_frame(old: TactileFrame, new: TactileFrame, mask: np.ndarray) -> Tact
 
 def _merge_est(old: Estimate, new: Estimate, mask: np.ndarray) -> Estimate:
     pick = lambda a, b: np.where(mask.reshape(mask.shape + (1,) * (a.ndim - 1)), b, a)  # noqa: E731
-    return Estimate(*(pick(getattr(old, f), getattr(new, f)) for f in ("p_obj", "x_ext", "f_ext", "in_contact", "pad_force")))
+    return Estimate(*(pick(getattr(old, f), getattr(new, f)) for f in ("p_obj", "x_ext", "f_ext", "in_contact", "pad_force", "x_valid")))
 
 
 class WritingEnv(gym.Env):

@@ -20,7 +20,9 @@ torques), finger kinematics, the plane height and nominal pen properties. Per st
    subtracted afterwards (a tare), which absorbs the unknown pen mass.
 4. **Tip.** ``x_ext = a + ℓ p``; while ``f_ext`` exceeds ``contact_force`` the tip is on the paper,
    so ``ℓ`` is re-estimated from the plane height (the grasp offset along the pen is unknown and
-   starts at its nominal value).
+   starts at its nominal value). With no pad in contact there is no axis point: the previous
+   ``x_ext`` is held (as ``p`` is), and ``Estimate.x_valid`` is false; before any contact since a
+   reset the centroid of the three pad-sphere centres stands in for ``a``.
 """
 
 from __future__ import annotations
@@ -116,6 +118,8 @@ class Estimate:
         p_obj: ``(E, 3)`` unit pen axis (back to tip). x_ext: ``(E, 3)`` tip contact, m.
         f_ext: ``(E,)`` tip normal force, N (>= 0). in_contact: ``(E,)`` tip on the paper.
         pad_force: ``(E, 3, 3)`` estimated total force of each pad on the pen, N.
+        x_valid: ``(E,)`` true where ``x_ext`` comes from this step's pad contacts; false where no
+            pad is in contact and ``x_ext`` is the held previous estimate.
     """
 
     p_obj: np.ndarray
@@ -123,10 +127,11 @@ class Estimate:
     f_ext: np.ndarray
     in_contact: np.ndarray
     pad_force: np.ndarray
+    x_valid: np.ndarray
 
 
 class ExtrinsicEstimator:
-    """Batched estimator with per-environment memory (previous axis, tip length).
+    """Batched estimator with per-environment memory (previous axis, tip length, tip position).
 
     Args:
         cfg: Settings. hand: Hand (gains and kinematics). num_envs: Batch size.
@@ -143,14 +148,17 @@ class ExtrinsicEstimator:
         self.p_prev = np.tile([0.0, 0.0, -1.0], (num_envs, 1))
         self.length = np.full(num_envs, cfg.tip_length)
         self.bias = np.zeros(num_envs)
+        self.x_prev = np.full((num_envs, 3), np.nan)
+        """Last tip estimate from pad contacts, m (NaN until the first contact after a reset)."""
 
     def reset(self, mask: np.ndarray | None = None, p_prior: np.ndarray | None = None) -> None:
-        """Restore the prior ``p_prior`` (default ``[0, 0, −1]``) and nominal tip length where ``mask``."""
+        """Restore the prior ``p_prior`` (default ``[0, 0, −1]``) and nominal tip length, forget the held tip, where ``mask``."""
         mask = np.ones(self.E, bool) if mask is None else mask
         prior = np.array([0.0, 0.0, -1.0]) if p_prior is None else p_prior
         self.p_prev[mask] = prior
         self.length[mask] = self.cfg.tip_length
         self.bias[mask] = 0.0
+        self.x_prev[mask] = np.nan
 
     def update(
         self, frame: TactileFrame, pose: HandPose, q: np.ndarray, qd: np.ndarray, q_target: np.ndarray,
@@ -200,9 +208,14 @@ class ExtrinsicEstimator:
         m = np.ones(E, bool) if mask is None else np.asarray(mask, bool)
         self.length = np.where(m, length, self.length)
         self.p_prev = np.where(m[:, None], p, self.p_prev)
-        x_ext = a + length[:, None] * p
-        x_ext = np.where(np.isfinite(x_ext), x_ext, 0.0)
-        return Estimate(p_obj=p, x_ext=x_ext, f_ext=f_ext, in_contact=tip_on, pad_force=sol[:, :9].reshape(E, 3, 3))
+        x_new = a + length[:, None] * p
+        x_valid = np.isfinite(x_new).all(-1)
+        # No pad in contact: hold the last tip estimate (as p is held); before any contact since the
+        # reset, the pad-sphere centroid (the fingers surround the pen) stands in for the axis point.
+        fallback = np.where(np.isfinite(self.x_prev), self.x_prev, pose.pad_centre.mean(1) + length[:, None] * p)
+        x_ext = np.where(x_valid[:, None], x_new, fallback)
+        self.x_prev = np.where((m & x_valid)[:, None], x_new, self.x_prev)
+        return Estimate(p_obj=p, x_ext=x_ext, f_ext=f_ext, in_contact=tip_on, pad_force=sol[:, :9].reshape(E, 3, 3), x_valid=x_valid)
 
     def lever_points(self, frame: TactileFrame) -> np.ndarray:
         """``(E, 3, 3)`` point of application of each pad force, m: the tactile centre of pressure (or the

@@ -69,3 +69,32 @@ def test_estimator_recovers_tip_force_with_tip_friction(mu: float) -> None:
     out = est.update(frame, pose, q, np.zeros_like(q), q_target)
     np.testing.assert_allclose(out.f_ext, f_tip, atol=0.05)
     np.testing.assert_allclose(out.x_ext[:, :2], x_tip[:, :2], atol=1e-4)
+
+
+def test_tip_estimate_is_held_while_no_pad_touches() -> None:
+    """With every pad out of contact the tip estimate holds its last value (flagged invalid) instead of jumping to the world origin."""
+    rng = np.random.default_rng(1)
+    E = 4
+    hand, tac, frame, pose, q, q_target, x_tip = _balanced_scene(np.zeros((E, 2)), 0.5, rng)
+    est = ExtrinsicEstimator(EstimatorConfig(), hand, E, tac.taxel_radius, plane_height=float(x_tip[0, 2]))
+    # Before any contact: a finite guess between the fingers, not the origin.
+    lost = dataclasses.replace(frame, in_contact=np.zeros((E, 3), bool), valid=np.zeros((E, 3), bool), magnitude=np.zeros((E, 3)),
+                               force=np.zeros((E, 3, 3)), active=np.zeros_like(frame.active))
+    first = est.update(lost, pose, q, np.zeros_like(q), q_target)
+    assert not first.x_valid.any()
+    np.testing.assert_allclose(first.x_ext[:, :2], x_tip[:, :2], atol=2e-3)
+    seen = est.update(frame, pose, q, np.zeros_like(q), q_target)
+    assert seen.x_valid.all()
+    np.testing.assert_allclose(seen.x_ext[:, :2], x_tip[:, :2], atol=1e-4)
+    for _ in range(3):
+        held = est.update(lost, pose, q, np.zeros_like(q), q_target)
+        assert not held.x_valid.any()
+        np.testing.assert_array_equal(held.x_ext, seen.x_ext)
+    # One environment regains contact; only it updates. A reset forgets the held tip.
+    one = dataclasses.replace(lost, in_contact=frame.in_contact & (np.arange(E) == 0)[:, None], valid=frame.valid,
+                              magnitude=np.where(np.arange(E)[:, None] == 0, frame.magnitude, 0.0),
+                              force=np.where((np.arange(E) == 0)[:, None, None], frame.force, 0.0))
+    out = est.update(one, pose, q, np.zeros_like(q), q_target)
+    assert out.x_valid.tolist() == [True, False, False, False]
+    est.reset(np.arange(E) == 3)
+    assert np.isnan(est.x_prev[3]).all() and np.isfinite(est.x_prev[:3]).all()
