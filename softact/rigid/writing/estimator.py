@@ -105,6 +105,12 @@ class EstimatorConfig:
         for n in ("pen_radius", "pen_mass", "pen_length", "tip_length", "torque_lever"):
             require(getattr(self, n) > 0, n, f"must be > 0, got {getattr(self, n)}")
         require(0 < self.length_smoothing <= 1, "length_smoothing", f"must be in (0, 1], got {self.length_smoothing}")
+        require(np.isfinite(self.normal_weight) and self.normal_weight > 0, "normal_weight", f"must be finite and > 0, got {self.normal_weight}")
+        # Negative weights flip the sign of their term: a negative prior_weight makes the smallest
+        # eigenvector the one farthest from the previous axis, a negative tactile weight is squared away.
+        for n in ("spread_weight", "prior_weight", "tactile_weight", "tip_friction_weight", "contact_force"):
+            v = getattr(self, n)
+            require(np.isfinite(v) and v >= 0, n, f"must be finite and >= 0, got {v}")
         require(self.lever_point in ("pressure_centre", "mean"), "lever_point", f"must be 'pressure_centre' or 'mean', got {self.lever_point!r}")
         require(self.lever_depth is None or self.lever_depth >= 0, "lever_depth", f"must be >= 0 m or None, got {self.lever_depth}")
         require(self.pd_position_delay is None or self.pd_position_delay >= 0, "pd_position_delay", f"must be >= 0 s or None, got {self.pd_position_delay}")

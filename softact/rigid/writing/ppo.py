@@ -30,6 +30,7 @@ from torch import nn
 from torch.distributions import Categorical, Normal
 
 from softact.config import config_to_dict, require
+from softact.errors import ConfigError
 from softact.fileio import atomic_path, write_json_atomic
 
 log = logging.getLogger(__name__)
@@ -105,6 +106,15 @@ class PPOConfig:
                 f"must divide the batch num_envs*num_steps = {self.num_envs * self.num_steps}")
         require(0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1, "gamma", "gamma in (0, 1], gae_lambda in [0, 1]")
         require(self.learning_rate > 0 and self.clip_coef > 0, "learning_rate", "learning_rate and clip_coef must be > 0")
+        require(math.isfinite(self.ent_coef) and self.ent_coef >= 0, "ent_coef", f"must be finite and >= 0, got {self.ent_coef}")
+        require(math.isfinite(self.vf_coef) and self.vf_coef > 0, "vf_coef", f"must be finite and > 0, got {self.vf_coef}")
+        require(math.isfinite(self.max_grad_norm) and self.max_grad_norm > 0, "max_grad_norm", f"must be finite and > 0, got {self.max_grad_norm}")
+        require(self.target_kl is None or (math.isfinite(self.target_kl) and self.target_kl > 0), "target_kl", f"must be > 0 or None, got {self.target_kl}")
+        require(math.isfinite(self.init_log_std), "init_log_std", f"must be finite, got {self.init_log_std}")
+        try:
+            torch.device(self.device)
+        except (RuntimeError, TypeError, ValueError) as exc:
+            raise ConfigError(f"device: not a torch device string such as 'cpu' or 'cuda:0', got {self.device!r} ({exc})") from None
 
     @property
     def batch_size(self) -> int:

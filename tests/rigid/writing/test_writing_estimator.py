@@ -98,3 +98,13 @@ def test_tip_estimate_is_held_while_no_pad_touches() -> None:
     assert out.x_valid.tolist() == [True, False, False, False]
     est.reset(np.arange(E) == 3)
     assert np.isnan(est.x_prev[3]).all() and np.isfinite(est.x_prev[:3]).all()
+
+
+@pytest.mark.parametrize(("field", "value"), [("prior_weight", -0.05), ("normal_weight", 0.0), ("tactile_weight", -1.0),
+                                              ("tip_friction_weight", float("nan")), ("spread_weight", -1.0), ("contact_force", -0.1)])
+def test_estimator_config_rejects_bad_weights(field: str, value: float) -> None:
+    """Negative, zero (normal weight) or NaN estimator weights are rejected with the field named."""
+    from softact.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=f"^{field}: "):
+        EstimatorConfig(**{field: value})

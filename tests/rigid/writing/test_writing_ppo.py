@@ -135,3 +135,13 @@ def test_ablation_force_curve_ignores_dropped_trials() -> None:
     np.testing.assert_allclose(lo[:3], [1.0, 1.0, 1.0])
     np.testing.assert_allclose(hi[:3], [3.0, 2.0, 1.0])
     assert np.isnan(mean[3]) and np.isnan(lo[3]) and np.isnan(hi[3])
+
+
+@pytest.mark.parametrize(("field", "value"), [("ent_coef", -0.01), ("vf_coef", 0.0), ("max_grad_norm", -1.0), ("target_kl", 0.0),
+                                              ("init_log_std", float("inf")), ("device", "gpu")])
+def test_ppo_config_rejects_bad_values(field: str, value: object) -> None:
+    """Out-of-range PPO coefficients and an unparsable device are rejected with the field named."""
+    from softact.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=f"^{field}: "):
+        PPOConfig(**{field: value})
