@@ -12,6 +12,7 @@ from threadpoolctl import ThreadpoolController
 
 from softact.config import config_to_dict
 from softact.demo import Demo
+from softact.errors import ConfigError
 from softact.geometry import matrix_to_quat, quat_to_matrix
 from softact.hands.base import SoftHandModel
 from softact.hands.spine import QuasiStaticSpineHand
@@ -77,7 +78,31 @@ def tracking_hand(hand: SoftHandModel, pad_radius: float) -> SoftHandModel:
     if pad_radius <= 0 or not isinstance(hand, QuasiStaticSpineHand):
         return hand
     cfg = hand.config
+    if pad_radius > cfg.tip_offset + 1e-12:
+        raise ConfigError(f"stage2.pad_radius: must be <= the hand's tip_offset = {cfg.tip_offset} m, got {pad_radius}")
     return QuasiStaticSpineHand(dataclasses.replace(cfg, tip_offset=max(cfg.tip_offset - pad_radius, 0.0)))
+
+
+def effective_pad_radius(hand: SoftHandModel, pad_radius: float) -> float:
+    """The pad radius Stage 2 uses with ``hand``: ``pad_radius`` for a spine hand, else 0 m.
+
+    A hand without a pad model (anything but a :class:`QuasiStaticSpineHand`) is tracked and
+    refined at its fingertip point: its contact targets are the demo's contact points themselves.
+
+    Raises:
+        ConfigError: ``pad_radius`` exceeds the spine hand's ``tip_offset`` (the pad centre must lie
+            on the last capsule).
+    """
+    if not isinstance(hand, QuasiStaticSpineHand):
+        if pad_radius > 0:
+            log.warning("stage2.pad_radius: %s has no pad model; Stage 2 tracks and refines its fingertip point", type(hand).__name__)
+        return 0.0
+    tip = hand.config.tip_offset
+    if pad_radius > tip + 1e-12:
+        raise ConfigError(
+            f"stage2.pad_radius: must be <= the hand's tip_offset = {tip} m (the pad centre lies on the last capsule), got {pad_radius}"
+        )
+    return float(pad_radius)
 
 
 def retarget(
@@ -102,9 +127,7 @@ def retarget(
     """
     cfg = config or RetargetConfig()
     hand = hand or QuasiStaticSpineHand(cfg.hand)
-    pad = cfg.stage2.pad_radius if isinstance(hand, QuasiStaticSpineHand) else 0.0
-    if cfg.stage2.pad_radius > 0 and not pad:
-        log.warning("stage2.pad_radius: %s has no pad model; Stage 2 tracks its fingertip point", type(hand).__name__)
+    pad = effective_pad_radius(hand, cfg.stage2.pad_radius)
     hand = tracking_hand(hand, pad)
     # The file describes the hand whose "fingertip" is the tracked point (a spine hand's tip_offset
     # shortened by the pad radius), so a consumer that rebuilds it reproduces fingertip_actual;
@@ -120,7 +143,7 @@ def retarget(
         t1 = time.perf_counter()
         s1 = run_stage1(demo, surface, hand, cfg.stage1, method=cfg.method, rng=rng)
         t2 = time.perf_counter()
-        traj = _run_stage2(demo, surface, hand, cfg, s1)
+        traj = _run_stage2(demo, surface, hand, cfg, s1, pad)
         t3 = time.perf_counter()
     if timings is not None:
         timings.append(RetargetTimings(t1 - t0, t2 - t1, t3 - t2))
@@ -152,7 +175,10 @@ def pad_contact_targets(demo: Demo, pad_radius: float) -> np.ndarray:
     return points + pad_radius * normal
 
 
-def _run_stage2(demo: Demo, surface: HandSurface, hand: SoftHandModel, cfg: RetargetConfig, s1: Stage1Result) -> dict[str, np.ndarray]:
+def _run_stage2(
+    demo: Demo, surface: HandSurface, hand: SoftHandModel, cfg: RetargetConfig, s1: Stage1Result, pad_radius: float,
+) -> dict[str, np.ndarray]:
+    """Stage 2 on the tracking hand; ``pad_radius`` (m) is the pad actually modelled (0: none)."""
     c2 = cfg.stage2
     refine = cfg.method == "softact" and c2.refine
     push = cfg.method == "softact" and c2.force_feedforward > 0
@@ -176,7 +202,7 @@ def _run_stage2(demo: Demo, surface: HandSurface, hand: SoftHandModel, cfg: Reta
         # told to be to where the demo's contacts are, both unscaled (the object is the same size).
         targets_world = pos_ee[:, None, :] + np.einsum("tij,tnj->tni", rot_ee, reference)  # (T, N_f, 3)
         delta_w = contact_pull(
-            targets_world, tip_dist[:, surface.contact_vertex], pad_contact_targets(demo, c2.pad_radius), demo.contact_force,
+            targets_world, tip_dist[:, surface.contact_vertex], pad_contact_targets(demo, pad_radius), demo.contact_force,
             decay=c2.contact_decay, epsilon=c2.epsilon, contact_frame=demo.contact_frame,
         )  # (T, N_f, 3), world frame; zero on frames without contacts
         # World → EE frame (row vectors: δ R_ee), a rotation only.
@@ -190,8 +216,8 @@ def _run_stage2(demo: Demo, surface: HandSurface, hand: SoftHandModel, cfg: Reta
         push_w = -demo_finger_forces(demo, mapping, normal_only=c2.force_component == "normal")
         push_ee = c2.force_feedforward * np.einsum("tni,tij->tnj", push_w, rot_ee)
         # J_θ at the tracked point (the pad centre of a spine hand); other hands: their analytic spine.
-        pad = hand if isinstance(hand, QuasiStaticSpineHand) else tracking_hand(QuasiStaticSpineHand(cfg.hand), c2.pad_radius)
-        feedforward = force_feedforward(pad, tracked, push_ee, pad.config.joint_stiffness)
+        spine = hand if isinstance(hand, QuasiStaticSpineHand) else tracking_hand(QuasiStaticSpineHand(cfg.hand), c2.pad_radius)
+        feedforward = force_feedforward(spine, tracked, push_ee, spine.config.joint_stiffness)
         lo, hi = hand.actuation_limits()
         feedforward = feedforward * saturation_scale(tracked, feedforward, lo, hi)[..., None]
         actuation = np.clip(tracked + feedforward, lo, hi)

@@ -150,3 +150,64 @@ def test_normal_part_of_the_demo_forces_is_the_squeeze() -> None:
         sel = (demo.contact_frame == t) & (labels == r)
         expected = np.einsum("ki,ki->k", f[sel], n[sel]) @ n[sel]
         np.testing.assert_allclose(squeeze[t, i], expected, atol=1e-5)
+
+
+class _PlainHand:
+    """A hand exposing only the :class:`SoftHandModel` protocol (no pad model), delegating to a spine."""
+
+    def __init__(self, inner: QuasiStaticSpineHand) -> None:
+        self._inner = inner
+
+    @property
+    def num_fingers(self) -> int:
+        return self._inner.num_fingers
+
+    @property
+    def actuation_dim(self) -> int:
+        return self._inner.actuation_dim
+
+    @property
+    def base_positions(self) -> np.ndarray:
+        return self._inner.base_positions
+
+    def actuation_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._inner.actuation_limits()
+
+    def rest_actuation(self) -> np.ndarray:
+        return self._inner.rest_actuation()
+
+    def fingertip_positions(self, actuation: np.ndarray) -> np.ndarray:
+        return self._inner.fingertip_positions(actuation)
+
+    def fingertip_jacobian(self, actuation: np.ndarray) -> np.ndarray:
+        return self._inner.fingertip_jacobian(actuation)
+
+    def sample_workspace(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return self._inner.sample_workspace(n, rng)
+
+
+def test_hand_without_pad_model_is_pulled_to_the_contacts_themselves() -> None:
+    """A protocol-only hand gets pad_radius 0 in the output and refines toward c_j, exactly as a spine hand with pad_radius=0."""
+    from softact.hands.base import SoftHandModel
+
+    demo = load_demo(DEMOS / "tripod_pinch_sphere.npz")
+    cfg = RetargetConfig()
+    plain = _PlainHand(QuasiStaticSpineHand(cfg.hand))
+    assert isinstance(plain, SoftHandModel)
+    res = retarget(demo, plain, cfg)
+    no_pad = retarget(demo, None, dataclasses.replace(cfg, stage2=dataclasses.replace(cfg.stage2, pad_radius=0.0)))
+    assert res.hand["pad_radius"] == 0.0
+    assert np.abs(res.refinement).max() > 1e-3
+    np.testing.assert_allclose(res.refinement, no_pad.refinement, atol=1e-12)
+    np.testing.assert_allclose(res.fingertip_target, no_pad.fingertip_target, atol=1e-12)
+
+
+def test_pad_radius_is_checked_against_the_hand_passed() -> None:
+    """A spine hand whose tip_offset is shorter than stage2.pad_radius is rejected (not clamped)."""
+    demo = load_demo(DEMOS / "tripod_pinch_sphere.npz")
+    short = QuasiStaticSpineHand(SpineHandConfig(tip_offset=0.004))
+    with pytest.raises(ConfigError, match=r"stage2\.pad_radius.*tip_offset = 0\.004"):
+        retarget(demo, short, RetargetConfig())
+    # A pad that fits the hand passed is accepted.
+    ok = retarget(demo, short, RetargetConfig(stage2=Stage2Config(pad_radius=0.004)))
+    assert ok.hand["pad_radius"] == 0.004 and ok.hand["tip_offset"] == pytest.approx(0.0)
