@@ -58,58 +58,17 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _controller(args: argparse.Namespace) -> int:
     import json
-    import logging
 
-    import numpy as np
-
-    from softact.config import config_from_dict, config_to_dict, load_config, parse_overrides
-    from softact.errors import InputError
-    from softact.fileio import save_npz_atomic, write_json_atomic
+    from softact.config import config_from_dict, load_config, parse_overrides
     from softact.sim import controller as ctl
     from softact.sim.config import HandSimConfig
-    from softact.sim.warp_setup import init_warp
 
-    log = logging.getLogger("softact.sim_controller")
     hand_cfg = load_config(HandSimConfig, args.config) if args.config else HandSimConfig()
     over = parse_overrides(args.overrides)
     if args.samples is not None:
         over["samples"] = args.samples
     ctrl = config_from_dict(ctl.ControllerConfig, over, source="--set")
-    args.out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(args.out / "config.json", {"hand": config_to_dict(hand_cfg), "controller": config_to_dict(ctrl),
-                                                 "device": args.device})
-    if args.dataset:
-        try:
-            data = dict(np.load(args.dataset))
-        except OSError as exc:
-            raise InputError(f"{args.dataset}: cannot read dataset ({exc})") from exc
-        for key, width in (("actuation", hand_cfg.actuation_dim), ("displacement", 3)):
-            if key not in data or data[key].ndim != 2 or data[key].shape[1] != width:
-                raise InputError(f"{args.dataset}: key '{key}' must be an (n, {width}) array (N·m / m)")
-    else:
-        init_warp()
-        data = ctl.record_dataset(hand_cfg, ctrl, device=args.device)
-        save_npz_atomic(args.out / "dataset.npz", data)
-        log.info("recorded %d samples", len(data["actuation"]))
-    if not args.no_plot:
-        ctl.plot_dataset(data["displacement"], str(args.out / "dataset.png"), seed=ctrl.seed)
-    model = ctl.fit_inverse_model(data["actuation"], data["displacement"], hand_cfg.finger.torque_limit, ctrl)
-    metrics = dict(model.metrics)
-    if args.verify > 0:
-        init_warp()
-        _, test = ctl.split_indices(len(data["actuation"]), ctrl.test_fraction, ctrl.seed)
-        targets = data["displacement"][test[: args.verify]]
-        err = ctl.verify_in_sim(model, targets, hand_cfg, ctrl, device=args.device)
-        metrics.update({"inverse_sim_heldout_mm_mean": float(err.mean()), "inverse_sim_heldout_mm_p95":
-                        float(np.percentile(err, 95)), "n_verify": int(len(err))})
-    import torch
-
-    from softact.fileio import atomic_path
-
-    with atomic_path(args.out / "inverse_model.pt") as tmp:
-        torch.save({"forward": model.forward.state_dict(), "inverse": model.inverse.state_dict(),
-                    "torque_limit": model.torque_limit, "disp_scale": model.disp_scale,
-                    "hidden": ctrl.hidden, "actuation_dim": hand_cfg.actuation_dim}, tmp)
-    write_json_atomic(args.out / "metrics.json", metrics)
+    metrics = ctl.run_controller(hand_cfg, ctrl, args.out, dataset=args.dataset, verify=args.verify,
+                                 plot=not args.no_plot, device=args.device)
     print(json.dumps(metrics, indent=2))
     return 0

@@ -6,7 +6,8 @@
    y = radial, z = finger axis).
 2. :func:`fit_inverse_model` trains a forward MLP ``f: τ → d`` on the data and then an inverse
    MLP ``g: d → τ`` through the frozen forward model (distal supervised learning, Jordan &
-   Rumelhart 1992): loss ``|f(g(d)) − d|² + w |g(d) / τ_max|²``. Plain regression of τ on d
+   Rumelhart 1992): loss ``|f(g(d)) − d|² + (w / A) |g(d) / τ_max|²`` (``A`` torques, so ``w``
+   weighs the mean squared normalised torque). Plain regression of τ on d
    would average the many actuations that reach one point (14 torques → 3 coordinates); the
    distal loss picks one smooth, small-torque solution instead. ``g``'s output is squashed into
    the torque limits.
@@ -18,12 +19,21 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import os
+import zipfile
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from softact.config import require
+from softact.errors import InputError
+from softact.fileio import atomic_path, save_npz_atomic, write_json_atomic
 from softact.sim.config import HandSimConfig
+
+if TYPE_CHECKING:
+    from softact.sim.hand_model import SimSoftHand
 
 log = logging.getLogger(__name__)
 
@@ -49,7 +59,7 @@ class ControllerConfig:
     lr: float = 3.0e-3
     """Adam learning rate."""
     torque_weight: float = 1.0e-3
-    """Weight of the squared normalised torque in the inverse model's loss."""
+    """Weight of the mean (over the A torques) squared normalised torque in the inverse model's loss."""
     seed: int = 0
     """Seed of sampling, the split and initialisation."""
 
@@ -67,7 +77,8 @@ def single_finger_config(cfg: HandSimConfig) -> HandSimConfig:
     return dataclasses.replace(cfg, num_fingers=1, objects=(), ground=False)
 
 
-def _settled_tips(hand_cfg: HandSimConfig, tau: np.ndarray, ctrl: ControllerConfig, device: str | None) -> np.ndarray:
+def _settled_tips(hand_cfg: HandSimConfig, tau: np.ndarray, ctrl: ControllerConfig,
+                  device: str | None) -> tuple[np.ndarray, SimSoftHand]:
     from softact.sim.hand_model import SimSoftHand
 
     hand = SimSoftHand(hand_cfg, device=device, max_worlds=ctrl.batch_worlds, settle_time=ctrl.settle_time,
@@ -229,3 +240,86 @@ def plot_dataset(displacement: np.ndarray, path: str, max_points: int = 2000, se
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120, format="png")
     plt.close(fig)
+
+
+def load_dataset(path: str | os.PathLike[str], actuation_dim: int) -> dict[str, np.ndarray]:
+    """A recorded ``dataset.npz``: ``actuation (n, A)`` N·m and ``displacement (n, 3)`` m.
+
+    Raises:
+        InputError: An unreadable file or a missing or wrongly shaped key, naming the file and key.
+    """
+    try:
+        with np.load(path) as npz:
+            data = {k: np.asarray(npz[k]) for k in npz.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise InputError(f"{path}: cannot read dataset ({exc})") from exc
+    for key, width, unit in (("actuation", actuation_dim, "N·m"), ("displacement", 3, "m")):
+        if key not in data or data[key].ndim != 2 or data[key].shape[1] != width:
+            got = "missing" if key not in data else f"shape {data[key].shape}"
+            raise InputError(f"{path}: key '{key}' must be an (n, {width}) array ({unit}), got {got}")
+    if len(data["actuation"]) != len(data["displacement"]):
+        raise InputError(f"{path}: 'actuation' and 'displacement' must have the same number of rows, got "
+                         f"{len(data['actuation'])} and {len(data['displacement'])}")
+    return data
+
+
+def save_inverse_model(path: str | os.PathLike[str], model: InverseModel, ctrl: ControllerConfig, actuation_dim: int) -> None:
+    """Write both MLPs and their scaling as a torch file (atomically)."""
+    import torch
+
+    with atomic_path(path) as tmp:
+        torch.save({"forward": model.forward.state_dict(), "inverse": model.inverse.state_dict(),
+                    "torque_limit": model.torque_limit, "disp_scale": model.disp_scale,
+                    "hidden": ctrl.hidden, "actuation_dim": actuation_dim}, tmp)
+
+
+def run_controller(hand_cfg: HandSimConfig, ctrl: ControllerConfig, out: str | os.PathLike[str], *,
+                   dataset: str | os.PathLike[str] | None = None, verify: int = 0, plot: bool = True,
+                   device: str | None = None) -> dict[str, float]:
+    """Body of ``softact sim-controller``: record (or load) the data, fit the inverse model, write the outputs.
+
+    Writes ``config.json`` first, then ``dataset.npz`` (when recorded), ``dataset.png`` (``plot``),
+    ``inverse_model.pt`` and ``metrics.json`` to ``out``, each atomically.
+
+    Args:
+        hand_cfg: The simulated hand (its first finger is used, :func:`single_finger_config`).
+        ctrl: Data, model and training settings.
+        out: Output folder (created).
+        dataset: A recorded ``dataset.npz`` to reuse instead of recording.
+        verify: Held-out targets to re-simulate under the inverse model (0: none).
+        plot: Write the displacement-cloud PNG.
+        device: Warp device (None: Warp's default).
+
+    Returns:
+        The metrics (held-out errors in mm).
+    """
+    from softact.config import config_to_dict
+    from softact.sim.warp_setup import init_warp
+
+    if verify < 0:
+        raise InputError(f"verify: expected >= 0 held-out targets, got {verify}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "config.json", {"hand": config_to_dict(hand_cfg), "controller": config_to_dict(ctrl),
+                                            "dataset": None if dataset is None else str(dataset), "verify": verify,
+                                            "device": device})
+    if dataset is not None:
+        data = load_dataset(dataset, hand_cfg.actuation_dim)
+    else:
+        init_warp()
+        data = record_dataset(hand_cfg, ctrl, device=device)
+        save_npz_atomic(out / "dataset.npz", data)
+        log.info("recorded %d samples", len(data["actuation"]))
+    if plot:
+        plot_dataset(data["displacement"], str(out / "dataset.png"), seed=ctrl.seed)
+    model = fit_inverse_model(data["actuation"], data["displacement"], hand_cfg.finger.torque_limit, ctrl)
+    metrics = dict(model.metrics)
+    if verify > 0:
+        init_warp()
+        _, test = split_indices(len(data["actuation"]), ctrl.test_fraction, ctrl.seed)
+        err = verify_in_sim(model, data["displacement"][test[:verify]], hand_cfg, ctrl, device=device)
+        metrics.update({"inverse_sim_heldout_mm_mean": float(err.mean()),
+                        "inverse_sim_heldout_mm_p95": float(np.percentile(err, 95)), "n_verify": int(len(err))})
+    save_inverse_model(out / "inverse_model.pt", model, ctrl, hand_cfg.actuation_dim)
+    write_json_atomic(out / "metrics.json", metrics)
+    return metrics

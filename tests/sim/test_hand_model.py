@@ -44,7 +44,8 @@ def test_soft_body_reduces_bend() -> None:
     assert local[1, 1] < -1e-3 and local[2, 1] < 1.5 * local[1, 1]
     assert local[3, 0] > 5e-3 and abs(local[3, 1]) < 0.1 * local[3, 0]
     bend_qs = np.linalg.norm(qs.fingertip_positions(tau[2]) - qs.fingertip_positions(tau[0]))
-    assert 0.3 < np.linalg.norm(disp[2]) / bend_qs < 0.98
+    # 0.802 measured by validate-sim finger for this mesh (docs/simulation.md); 2.5x stiffer would be 0.6.
+    assert 0.77 < np.linalg.norm(disp[2]) / bend_qs < 0.83
     np.testing.assert_allclose(tips[0], qs.fingertip_positions(tau[0]), atol=2e-4)
 
 
