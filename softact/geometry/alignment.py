@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from softact.errors import InputError
+
 
 def fit_plane(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares plane through points.
@@ -13,10 +15,15 @@ def fit_plane(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     Returns:
         ``(centroid (3,), unit normal (3,))``; the normal's sign is arbitrary.
+
+    Raises:
+        InputError: Fewer than 3 points, or a non-finite coordinate.
     """
     p = np.asarray(points, dtype=float).reshape(-1, 3)
     if p.shape[0] < 3:
-        raise ValueError(f"fit_plane: need at least 3 points, got {p.shape[0]}")
+        raise InputError(f"fit_plane: need at least 3 points, got {p.shape[0]}")
+    if not np.all(np.isfinite(p)):
+        raise InputError("fit_plane: points contain a non-finite (NaN or inf) coordinate")
     c = p.mean(axis=0)
     _, _, vt = np.linalg.svd(p - c, full_matrices=False)
     return c, vt[-1] / np.linalg.norm(vt[-1])
@@ -52,11 +59,14 @@ def procrustes(
 
     Returns:
         ``(s, R (D, D) proper rotation, t (D,))``.
+
+    Raises:
+        InputError: Source and target of different shapes.
     """
     x = np.asarray(source, dtype=float)
     y = np.asarray(target, dtype=float)
     if x.shape != y.shape or x.ndim != 2:
-        raise ValueError(f"procrustes: source {x.shape} and target {y.shape} must be equal (N, D)")
+        raise InputError(f"procrustes: source {x.shape} and target {y.shape} must be equal (N, D)")
     w = np.ones(x.shape[0]) if weights is None else np.asarray(weights, dtype=float)
     w = w / w.sum()
     mx = w @ x

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from softact.errors import InputError
+
 
 def allocate_fingers(loads: np.ndarray, num_fingers: int) -> np.ndarray:
     """Integer allocation ``n_r`` minimising ``max_r F_r / n_r`` with ``Σ n_r = num_fingers``.
@@ -33,12 +35,15 @@ def allocate_fingers(loads: np.ndarray, num_fingers: int) -> np.ndarray:
 
     Returns:
         ``(R,)`` int allocation.
+
+    Raises:
+        InputError: Loads that are not finite and non-negative, or ``num_fingers < 1``.
     """
     f = np.asarray(loads, dtype=float)
     if f.ndim != 1 or np.any(~np.isfinite(f)) or np.any(f < 0):
-        raise ValueError(f"loads: expected a 1-D array of finite non-negative values, got {loads!r}")
+        raise InputError(f"loads: expected a 1-D array of finite non-negative values, got {loads!r}")
     if num_fingers < 1:
-        raise ValueError(f"num_fingers: must be >= 1, got {num_fingers}")
+        raise InputError(f"num_fingers: the hand must have >= 1 robot finger, got {num_fingers}")
     if not np.any(f > 0):
         f = np.ones_like(f)
     n = np.zeros(f.shape[0], dtype=np.int64)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from softact.demo import Demo
+from softact.errors import ConfigError
 from softact.geometry import SurfaceGeodesics
 from softact.geometry.nearest import nearest_vertex_per_frame
 
@@ -68,9 +69,15 @@ class HandSurface:
 
     @classmethod
     def from_demo(cls, demo: Demo, *, reference_frame: int = 0) -> HandSurface:
-        """Build the surface data of ``demo`` using frame ``reference_frame`` for geodesics."""
+        """Build the surface data of ``demo`` using frame ``reference_frame`` for geodesics.
+
+        Raises:
+            ConfigError: ``reference_frame`` (``stage1.geodesic_frame``) is not a frame of the demo.
+        """
         if not 0 <= reference_frame < demo.num_frames:
-            raise ValueError(f"stage1.geodesic_frame: {reference_frame} is outside the demo's {demo.num_frames} frames")
+            raise ConfigError(
+                f"stage1.geodesic_frame: must be a frame of the demo, in [0, {demo.num_frames - 1}], got {reference_frame}"
+            )
         ref = demo.hand_vertices[reference_frame]
         geo = SurfaceGeodesics(ref, demo.hand_faces)
         if demo.vertex_finger is not None:

@@ -54,3 +54,17 @@ def test_rotation_between_and_quaternions(rng: np.random.Generator) -> None:
     np.testing.assert_allclose(m, Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix(), atol=1e-12)
     q2 = matrix_to_quat(m)
     np.testing.assert_allclose(np.abs(np.sum(q2 * q, axis=1)), 1.0, atol=1e-10)
+
+
+def test_bad_point_sets_raise_input_error() -> None:
+    """Too few or non-finite points, or mismatched Procrustes sets, raise InputError naming the function."""
+    import pytest
+
+    from softact.errors import InputError
+
+    with pytest.raises(InputError, match="fit_plane: need at least 3 points, got 2"):
+        fit_plane(np.zeros((2, 3)))
+    with pytest.raises(InputError, match="fit_plane: .*non-finite"):
+        fit_plane(np.array([[0.0, 0, 0], [1, 0, 0], [0, np.nan, 0]]))
+    with pytest.raises(InputError, match="procrustes"):
+        procrustes(np.zeros((4, 3)), np.zeros((5, 3)))

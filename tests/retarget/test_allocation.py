@@ -7,6 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
+from softact.errors import InputError
 from softact.retarget.allocation import allocate_fingers, max_share
 from softact.retarget.stage1 import assign_fingers
 
@@ -36,8 +37,10 @@ def test_allocation_rules() -> None:
     np.testing.assert_array_equal(allocate_fingers(np.array([1.0, 5.0, 3.0, 0.0, 2.0]), 2), [0, 1, 1, 0, 0])
     np.testing.assert_array_equal(allocate_fingers(np.zeros(5), 3), [1, 1, 1, 0, 0])
     np.testing.assert_array_equal(allocate_fingers(np.array([4.0, 1.0, 1.0, 0.0, 0.0]), 5), [3, 1, 1, 0, 0])
-    with pytest.raises(ValueError, match="loads"):
+    with pytest.raises(InputError, match="loads"):
         allocate_fingers(np.array([1.0, -1.0, 0, 0, 0]), 3)
+    with pytest.raises(InputError, match="num_fingers.*got 0"):
+        allocate_fingers(np.ones(5), 0)
 
 
 @pytest.mark.parametrize("seed", range(6))

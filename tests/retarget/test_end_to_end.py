@@ -90,3 +90,12 @@ def test_small_hand_demo_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixtur
     lo, hi = -0.05, 0.05
     assert res.actuation.min() >= lo - 1e-12 and res.actuation.max() <= hi + 1e-12
     assert "RMSE" in capsys.readouterr().out
+
+
+def test_cli_rejects_a_geodesic_frame_outside_the_demo(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """stage1.geodesic_frame past the demo's last frame exits 2 with a message naming the field, no traceback."""
+    demo_path = save_demo(tiny_demo(), tmp_path / "tiny.npz")
+    assert main(["retarget", str(demo_path), "--set", "stage1.geodesic_frame=99"]) == 2
+    err = capsys.readouterr().err
+    assert "stage1.geodesic_frame" in err and "[0, 11]" in err and "got 99" in err
+    assert not (tmp_path / "tiny.retarget.npz").exists()
