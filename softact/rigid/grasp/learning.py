@@ -15,6 +15,7 @@ from typing import Literal
 import numpy as np
 
 from softact.config import require
+from softact.errors import InputError
 from softact.rigid.grasp.controller import ControllerGains
 from softact.rigid.grasp.episode import (
     CorrectionTeacher, ModelPolicy, NoTeacher, PerturbTeacher, ReplayPolicy, TeleopPolicy, Trace, run_episode,
@@ -28,6 +29,9 @@ from softact.rigid.grasp.scene import nominal_pose, object_start
 from softact.rigid.grasp.sim import PenaltyGraspSim, SimConfig
 
 log = logging.getLogger(__name__)
+
+MIN_FIT_SAMPLES = 20
+"""Fewest valid samples (all fingertips touching, object held) a model is fitted on."""
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -126,6 +130,9 @@ class GraspLab:
         self.theta_squeeze, self.theta_touch = nominal_pose(self.hand, obj, config.squeeze)
         self.x0 = object_start(obj)
         self._hold = int(round(config.predict_dt / config.sim.control_dt))
+        self.fallbacks: list[dict] = []
+        """Refinement fits that had too few valid samples and kept the previous model instead
+        (``{"phase", "valid", "samples"}`` each), for the study's unit results."""
 
     def _run(self, policy, teacher, duration: float, theta0: np.ndarray | None = None, corrupt: tuple[int, float, float] | None = None, pre_grasp: bool = True) -> Trace:
         c = self.cfg
@@ -139,9 +146,16 @@ class GraspLab:
         return int(round(duration / self.sim.control_dt))
 
     def fit(self, trace: Trace) -> ReliableGMR:
-        """Fit a model on the valid samples of a trace (all fingertips touching, object held)."""
+        """Fit a model on the valid samples of a trace (all fingertips touching, object held).
+
+        Raises:
+            InputError: Fewer than :data:`MIN_FIT_SAMPLES` valid samples (the counts are in the message).
+        """
         keep = trace.in_contact.all(axis=1) & ~trace.dropped
-        data = trace.data()[keep] if keep.sum() >= 20 else trace.data()
+        if keep.sum() < MIN_FIT_SAMPLES:
+            raise InputError(f"GraspLab.fit ({self.obj.name}): only {int(keep.sum())} of {keep.size} samples have every fingertip "
+                             f"in contact and the object held (dropped in {int(trace.dropped.sum())}); need >= {MIN_FIT_SAMPLES}")
+        data = trace.data()[keep]
         c = self.cfg
         return ReliableGMR(k_range=(1, c.k_max), s_min=c.s_min, s_max=c.s_max, beta=c.beta, random_state=int(self.rng.integers(2**31))).fit(data)
 
@@ -164,12 +178,26 @@ class GraspLab:
         pol = ReplayPolicy(corrected.theta, corrected.s, every, np.deg2rad(c.replay_sigma_deg))
         return self._run(pol, NoTeacher(), corrected.theta.shape[0] * c.sample_dt)
 
+    def _fit_or_keep(self, trace: Trace, model: ReliableGMR, phase: str) -> ReliableGMR:
+        """Fit on ``trace``; with too few valid samples warn, record it in :attr:`fallbacks` and keep ``model``."""
+        try:
+            return self.fit(trace)
+        except InputError as exc:
+            valid = int((trace.in_contact.all(axis=1) & ~trace.dropped).sum())
+            log.warning("%s; keeping the previous model as the %s model", exc, phase)
+            self.fallbacks.append({"phase": phase, "valid": valid, "samples": int(trace.theta.shape[0])})
+            return model
+
     def refine(self, model: ReliableGMR) -> tuple[ReliableGMR, ReliableGMR]:
-        """One correction–replay–learning round: returns ``(Ω̃ from correction data, Ω from replay)``."""
+        """One correction–replay–learning round: returns ``(Ω̃ from correction data, Ω from replay)``.
+
+        A phase with too few valid samples to fit (the object was lost) keeps ``model`` for that
+        phase and is recorded in :attr:`fallbacks`; the teacher of the paper would redo it.
+        """
         corrected = self.correct(model)
-        tilde = self.fit(corrected)
+        tilde = self._fit_or_keep(corrected, model, "correction")
         replay = self.self_demonstrate(corrected)
-        return tilde, self.fit(replay)
+        return tilde, self._fit_or_keep(replay, model, "replay")
 
     def develop(self, rounds: int = 2) -> dict[str, ReliableGMR]:
         """Demonstration–Refinement–Refinement: Ω0 → Ω̃1 → Ω1 → Ω̃2 → Ω2 (``rounds`` refinements).

@@ -75,9 +75,10 @@ def _save_model(path: Path, model: ReliableGMR) -> None:
     save_npz_atomic(path, model.to_arrays())
 
 
-UNIT_VERSION = 2
+UNIT_VERSION = 3
 """Version of what a unit computes, part of every unit's hash: bump it when a code change alters
-stored results, so a resumed study redoes them (2: shakiness on the contiguous trace)."""
+stored results, so a resumed study redoes them (2: shakiness on the contiguous trace; 3: no fit
+on invalid samples, ``fallbacks`` recorded)."""
 
 
 QUICK_OVERRIDES = (
@@ -208,7 +209,7 @@ class Study:
         mdir = self.out / "models" / obj_name / f"rep{rep}"
         for name, m in models.items():
             _save_model(mdir / f"{name.replace('~', '_tilde')}.npz", m)
-        out: dict = {"object": obj_name, "rep": rep, "K": {n: m.n_components_ for n, m in models.items()}, "phases": {}}
+        out: dict = {"object": obj_name, "rep": rep, "K": {n: m.n_components_ for n, m in models.items()}, "fallbacks": list(lab.fallbacks), "phases": {}}
         for name in PHASES:
             out["phases"][name] = lab.evaluate(models[name])
         if self.cfg.corrupt:
@@ -227,7 +228,7 @@ class Study:
         direct = lab.evaluate(model_a)
         _, refined = lab.refine(model_a)
         _save_model(self.out / "models" / b / f"rep{rep}" / f"Omega1_from_{a}.npz", refined)
-        return {"from": a, "to": b, "rep": rep, "Omega2A": direct, "Omega1BA": lab.evaluate(refined)}
+        return {"from": a, "to": b, "rep": rep, "fallbacks": list(lab.fallbacks), "Omega2A": direct, "Omega1BA": lab.evaluate(refined)}
 
     def collect(self) -> dict:
         """Aggregate the stored units of the current config into mean ± std tables (JSON-friendly).
@@ -237,6 +238,7 @@ class Study:
         drr: dict[str, dict[str, dict[str, list[float]]]] = {}
         corrupt: dict[str, dict[str, list[float]]] = {}
         reuse: dict[str, dict[str, dict[str, list[float]]]] = {}
+        fallbacks: list[dict] = []
         for unit in sorted(self._units(), key=lambda u: self._unit_path(u).name):
             if self._stored_hash(unit) is None:
                 continue
@@ -244,6 +246,7 @@ class Study:
                 continue
             path = self._unit_path(unit)
             u = json.loads(path.read_text())
+            fallbacks += [{"unit": path.stem} | fb for fb in u.get("fallbacks", [])]
             if "phases" in u:
                 for ph, met in u["phases"].items():
                     for k in METRICS:
@@ -263,7 +266,7 @@ class Study:
             b = pair.split("->")[1]
             if b in drr:
                 reuse[pair]["Omega1B"] = drr[b]["Omega1"]
-        return {"drr": drr, "reuse": reuse, "corrupt": corrupt}
+        return {"drr": drr, "reuse": reuse, "corrupt": corrupt, "fallbacks": fallbacks}
 
 
 def _ms(vals: list[float]) -> tuple[float, float]:
@@ -314,6 +317,12 @@ def format_tables(results: dict) -> str:
         for kind in sorted(corrupt):
             lines.append(f"| {kind} | {_fmt(corrupt[kind]['time_in_fc'], 'time_in_fc')} | {_fmt(corrupt[kind]['shakiness'], 'shakiness')} |")
         lines.append("")
+    fallbacks = results.get("fallbacks", [])
+    if fallbacks:
+        lines += [f"Refinement fits with too few valid samples (object lost), which kept the previous model: {len(fallbacks)} — "
+                  + ", ".join(f"{fb['unit']} {fb['phase']} ({fb['valid']}/{fb['samples']} valid)" for fb in fallbacks), ""]
+    else:
+        lines += ["Every refinement fit had enough valid samples (no fallback to the previous model).", ""]
     checks = format_checks(study_checks(results))
     if checks:
         lines.append(checks)

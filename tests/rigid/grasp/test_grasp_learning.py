@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+import logging
+
 import numpy as np
+import pytest
+
+from softact.errors import InputError
+from softact.rigid.grasp.episode import Trace
 
 from softact.rigid.grasp.learning import GraspLab, LearningConfig
 from softact.rigid.grasp.objects import get_object
@@ -34,3 +41,28 @@ def test_refine_and_reuse_produce_models_in_data_layout() -> None:
     other = GraspLab(get_object("big_can"), LearningConfig(**SHORT), seed=1)
     metrics = other.evaluate(full)
     assert 0.0 <= metrics["time_in_fc"] <= 100.0 and np.isfinite(metrics["contact_error"])
+
+
+def _lost(trace: Trace, valid: int) -> Trace:
+    """A copy of ``trace`` whose fingertips touch in only the first ``valid`` samples."""
+    contact = trace.in_contact.copy()
+    contact[valid:] = False
+    return dataclasses.replace(trace, in_contact=contact)
+
+
+def test_fit_refuses_too_few_valid_samples_and_refine_keeps_the_previous_model(monkeypatch, caplog) -> None:
+    """fit raises InputError with the counts below 20 valid samples; refine then keeps the input model for that phase and records it."""
+    lab = GraspLab(get_object("box"), LearningConfig(**SHORT), seed=0)
+    demo = lab.demonstrate()
+    n = demo.theta.shape[0]
+    with pytest.raises(InputError, match=f"only 19 of {n} samples"):
+        lab.fit(_lost(demo, 19))
+    assert lab.fit(_lost(demo, 20)).means_.shape[1] == 19
+    m0 = lab.fit(demo)
+    correct = lab.correct
+    monkeypatch.setattr(lab, "correct", lambda model: _lost(correct(model), 5))
+    with caplog.at_level(logging.WARNING, logger="softact.rigid.grasp.learning"):
+        tilde, full = lab.refine(m0)
+    assert tilde is m0 and full is not m0
+    assert lab.fallbacks == [{"phase": "correction", "valid": 5, "samples": lab.correct(m0).theta.shape[0]}]
+    assert "keeping the previous model" in caplog.text

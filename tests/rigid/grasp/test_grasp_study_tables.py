@@ -30,7 +30,8 @@ def test_collect_tables_plots_and_docs(tmp_path: Path) -> None:
                 "corrupt": {f"{k}_{f}": _metrics(base) for k in ("augmented", "plain") for f in range(3)}}
         write_json_atomic(out / "units" / f"drr_box_{rep}.json", unit)
         write_json_atomic(out / "units" / f"drr_small_can_{rep}.json", unit | {"object": "small_can"})
-        write_json_atomic(out / "units" / f"reuse_small_can_box_{rep}.json", {"from": "small_can", "to": "box", "rep": rep, "Omega2A": _metrics(base), "Omega1BA": _metrics(base + 1)})
+        write_json_atomic(out / "units" / f"reuse_small_can_box_{rep}.json", {"from": "small_can", "to": "box", "rep": rep, "Omega2A": _metrics(base), "Omega1BA": _metrics(base + 1),
+                                                                          "fallbacks": [{"phase": "replay", "valid": 7, "samples": 300}] if rep else []})
     _write(out / "units" / "drr_ruler_0.json", {"object": "ruler", "rep": 0, "K": {}, "phases": {}})  # not in this config
     _write(out / "config.json", {"learning": {"demo_duration": 1.0, "correction_duration": 2.0, "eval_duration": 3.0}})
     res = study.collect()
@@ -39,6 +40,8 @@ def test_collect_tables_plots_and_docs(tmp_path: Path) -> None:
     assert res["reuse"]["small_can->box"]["Omega1B"]["rom_index"] == [3.0, 5.0]  # Ω1 of box from scratch
     text = format_tables(res)
     assert "| box | 1.0 ± 0.0" not in text and "| box | 2.0 ± 1.4" in text  # mean 2, sample std √2
+    assert res["fallbacks"] == [{"unit": "reuse_small_can_box_1", "phase": "replay", "valid": 7, "samples": 300}]
+    assert "reuse_small_can_box_1 replay (7/300 valid)" in text
     assert "Table 2" in text and "small_can->box" in text and "augmented" in text
     paths = plot_results(res, out)
     assert {p.name for p in paths} == {"refinement.png", "reuse.png", "corrupted_finger.png"}
