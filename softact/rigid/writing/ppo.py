@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import pickle
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -312,13 +313,7 @@ def train(
         write_json_atomic(out / "config.json", {"ppo": config_to_dict(cfg), **(extra_config or {})})
         ck = out / "checkpoint.pt"
         if resume and ck.exists():
-            state = torch.load(ck, map_location=dev, weights_only=False)
-            agent.load_state_dict(state["agent"])
-            opt.load_state_dict(state["optimizer"])
-            start_update, global_step, history = state["update"] + 1, state["global_step"], state["history"]
-            torch.set_rng_state(state["torch_rng"])
-            np.random.set_state(state["numpy_rng"])
-            log.info("resumed from %s at update %d (%d steps)", ck, state["update"], global_step)
+            start_update, global_step, history = _resume_from(ck, agent, opt, dev, obs_dim, act_dim, cfg)
 
     E, S = cfg.num_envs, cfg.num_steps
     obs_buf = torch.zeros((S, E, obs_dim), device=dev)
@@ -451,6 +446,61 @@ def train(
     return TrainResult(agent=agent, global_step=global_step, history=history)
 
 
+def _load_agent_state(agent: Agent, sd: Any, path: Path, obs_dim: int, act_dim: int, cfg: PPOConfig) -> None:
+    """Load network weights ``sd`` into ``agent``, raising InputError naming ``path`` on any mismatch.
+
+    A shared-trunk agent's state lists its trunk under both ``pi_trunk`` and ``v_trunk``; loading a
+    separate-trunk checkpoint into it would pass PyTorch's key check and silently keep only the
+    value trunk, so differing trunks are reported as a mismatch.
+    """
+    from softact.errors import InputError
+
+    what = f"networks do not match obs_dim={obs_dim}, act_dim={act_dim}, hidden={cfg.hidden}, shared_trunk={cfg.shared_trunk} of this run"
+    try:
+        agent.load_state_dict(sd)
+    except (RuntimeError, TypeError, AttributeError) as exc:
+        raise InputError(f"{path}: key 'agent': {what} ({exc})") from exc
+    if cfg.shared_trunk:
+        differ = [k for k in sd if k.startswith("pi_trunk.") and not torch.equal(sd[k], sd.get("v_trunk." + k[len("pi_trunk."):], sd[k]))]
+        if differ:
+            raise InputError(f"{path}: key 'agent': {what} (the checkpoint has separate policy and value trunks)")
+
+
+def _resume_from(ck: Path, agent: Agent, opt: torch.optim.Optimizer, dev: torch.device, obs_dim: int, act_dim: int,
+                 cfg: PPOConfig) -> tuple[int, int, list[dict[str, float]]]:
+    """Restore networks, optimiser and RNG states from ``ck``; return ``(next update, global step, history)``.
+
+    Raises:
+        InputError: Unreadable checkpoint, a missing key, networks of another shape than
+            ``obs_dim``/``act_dim``/``hidden``/``shared_trunk``, or an optimiser state that does not fit
+            them (the checkpoint path and the key named).
+    """
+    from softact.errors import InputError
+
+    try:
+        state = torch.load(ck, map_location=dev, weights_only=False)
+    except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as exc:
+        raise InputError(f"{ck}: cannot read PPO checkpoint to resume ({exc})") from exc
+    if not isinstance(state, dict):
+        raise InputError(f"{ck}: not a PPO checkpoint (got {type(state).__name__})")
+    need = ("agent", "optimizer", "update", "global_step", "history", "torch_rng", "numpy_rng")
+    missing = [k for k in need if k not in state]
+    if missing:
+        raise InputError(f"{ck}: PPO checkpoint lacks keys {missing}")
+    _load_agent_state(agent, state["agent"], ck, obs_dim, act_dim, cfg)
+    try:
+        opt.load_state_dict(state["optimizer"])
+    except (RuntimeError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"{ck}: key 'optimizer': Adam state does not match this run's networks ({exc})") from exc
+    try:
+        torch.set_rng_state(state["torch_rng"])
+        np.random.set_state(state["numpy_rng"])
+    except (RuntimeError, TypeError, ValueError) as exc:
+        raise InputError(f"{ck}: keys 'torch_rng'/'numpy_rng': not RNG states ({exc})") from exc
+    log.info("resumed from %s at update %d (%d steps)", ck, state["update"], state["global_step"])
+    return int(state["update"]) + 1, int(state["global_step"]), list(state["history"])
+
+
 def load_agent(path: str | os.PathLike[str], obs_dim: int, act_dim: int, cfg: PPOConfig, *, discrete: bool = False) -> Agent:
     """Load the agent from a ``checkpoint.pt`` written by :func:`train`.
 
@@ -462,11 +512,10 @@ def load_agent(path: str | os.PathLike[str], obs_dim: int, act_dim: int, cfg: PP
     p = Path(path)
     try:
         state = torch.load(p, map_location=cfg.device, weights_only=False)
-    except (OSError, RuntimeError) as exc:
+    except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as exc:
         raise InputError(f"{p}: cannot read PPO checkpoint ({exc})") from exc
     agent = Agent(obs_dim, act_dim, discrete=discrete, hidden=cfg.hidden, shared_trunk=cfg.shared_trunk, init_log_std=cfg.init_log_std)
-    try:
-        agent.load_state_dict(state["agent"])
-    except (KeyError, RuntimeError) as exc:
-        raise InputError(f"{p}: key 'agent': networks do not match obs_dim={obs_dim}, act_dim={act_dim}, hidden={cfg.hidden} ({exc})") from exc
+    if not isinstance(state, dict) or "agent" not in state:
+        raise InputError(f"{p}: key 'agent': missing from the PPO checkpoint")
+    _load_agent_state(agent, state["agent"], p, obs_dim, act_dim, cfg)
     return agent.to(cfg.device)

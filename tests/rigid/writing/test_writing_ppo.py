@@ -145,3 +145,31 @@ def test_ppo_config_rejects_bad_values(field: str, value: object) -> None:
 
     with pytest.raises(ConfigError, match=f"^{field}: "):
         PPOConfig(**{field: value})
+
+
+def test_resume_from_a_mismatched_checkpoint_is_an_input_error(tmp_path: Path) -> None:
+    """Resuming from a checkpoint of other networks, or an unreadable one, raises InputError naming the checkpoint and the key."""
+    import dataclasses
+
+    import torch
+
+    from softact.errors import InputError
+    from softact.rigid.writing.env import ACT_DIM, OBS_DIM
+    from softact.rigid.writing.ppo import Agent, _save_checkpoint
+
+    run = tmp_path / "run"
+    run.mkdir()
+    torch.manual_seed(0)
+    other = Agent(OBS_DIM, ACT_DIM, hidden=16)
+    _save_checkpoint(run / "checkpoint.pt", other, torch.optim.Adam(other.parameters(), lr=1e-3), 1, 16, [])
+    cfg = _tiny(32)
+    with pytest.raises(InputError, match=r"checkpoint\.pt: key 'agent': networks do not match .*hidden=32"):
+        train_writing(cfg, run, resume=True, progress=False)
+    (run / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(InputError, match=r"checkpoint\.pt: cannot read PPO checkpoint"):
+        train_writing(cfg, run, resume=True, progress=False)
+    shared = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, shared_trunk=True))
+    same = Agent(OBS_DIM, ACT_DIM, hidden=32)
+    _save_checkpoint(run / "checkpoint.pt", same, torch.optim.Adam(same.parameters(), lr=1e-3), 1, 16, [])
+    with pytest.raises(InputError, match=r"key 'agent'.*shared_trunk=True"):
+        train_writing(shared, run, resume=True, progress=False)
