@@ -8,8 +8,9 @@ model mismatch a real or FEM hand presents), and measure
 - ``tracking_var``: variance over frames of the per-frame mean fingertip error, m²;
 - ``reference_rmse``: RMS of ‖replayed fingertip − mapped human fingertip‖ (the demonstrated path), m.
 
-Results are reported as mean ± std over seeds. Replay on the Newton FEM hand (``replay="sim"``) is
-the paper's setting and needs a GPU for full demos; the quasi-static replay runs anywhere.
+Results are reported as mean ± std over seeds. This module replays on the quasi-static spine hand
+(runs anywhere); the paper's setting, replay on the Newton FEM hand, is the study pipeline's
+``replay = "fem"`` (``softact pipeline … --replay fem``, :mod:`softact.study.fem`).
 """
 
 from __future__ import annotations

@@ -21,6 +21,7 @@ import numpy as np
 from sklearn.neural_network import MLPRegressor
 from sklearn.preprocessing import StandardScaler
 
+from softact.errors import InputError
 from softact.hands.base import SoftHandModel
 
 
@@ -83,7 +84,15 @@ class KeypointRegressor:
         tips = hand.fingertip_positions(np.repeat(tau[:, None, :], nf, axis=1))  # (n, N_f, 3)
         self._hand_frames = self._frames(hand)
         self._hand_base = hand.base_positions
-        x = self._to_finger_frame(self._hand_frames, self._hand_base, tips)[:, 0]  # identical across fingers up to rotation
+        local = self._to_finger_frame(self._hand_frames, self._hand_base, tips)  # (n, N_f, 3)
+        # One regressor serves every finger: the fingers must be identical up to their base rotation.
+        spread = float(np.abs(local - local[:, :1]).max())
+        if spread > 1e-6 or not (np.array_equal(lo, np.broadcast_to(lo[0], lo.shape))
+                                 and np.array_equal(hi, np.broadcast_to(hi[0], hi.shape))):
+            raise InputError(f"learned baseline: one keypoint regressor serves every finger, so the hand's fingers must be "
+                             f"identical up to rotation; the same actuation gives fingertips {1e3 * spread:.3f} mm apart "
+                             "in the finger frames, or the fingers' torque limits differ")
+        x = local[:, 0]
         n_val = max(1, self.samples // 10)
         self.x_scaler_ = StandardScaler().fit(x[n_val:])
         self.model_ = MLPRegressor(

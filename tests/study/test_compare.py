@@ -36,6 +36,24 @@ def test_regressor_inverts_the_hand_on_its_training_distribution() -> None:
     assert np.abs(rest).max() < 0.3 * hi.max()
 
 
+class _LongerSecondFinger(QuasiStaticSpineHand):
+    """A spine hand whose second finger's tips sit 5 % farther from its base (not a rotated copy)."""
+
+    def fingertip_positions(self, actuation: np.ndarray) -> np.ndarray:
+        tips = super().fingertip_positions(actuation)
+        base = self.base_positions
+        tips[..., 1, :] = base[1] + 1.05 * (tips[..., 1, :] - base[1])
+        return tips
+
+
+def test_regressor_refuses_fingers_that_differ() -> None:
+    """One regressor serves all fingers, so fitting it on a hand with a non-identical finger raises InputError."""
+    from softact.errors import InputError
+
+    with pytest.raises(InputError, match="identical up to rotation"):
+        KeypointRegressor(samples=200, max_iter=5, random_state=0).fit(_LongerSecondFinger())
+
+
 def test_method_configs() -> None:
     """Every method maps onto the intended retarget settings."""
     base = RetargetConfig()
