@@ -9,8 +9,11 @@ the curve, zero-voltage ones included. ``error_pct`` is the mean absolute residu
 the full-scale force (2.5 N).
 
 CSV input (``softact writing calibrate DATA.csv``): a header row naming the columns ``taxel``
-(integer id), ``voltage`` (raw counts, 0–18000) and ``force`` (N, 0–2.5); other columns are
-ignored; repeated presses of a taxel are separate rows.
+(integer id), ``voltage`` (raw counts, 0–18000) and ``force`` (N, >= 0; the paper presses 0–2.5 N);
+other columns are ignored; repeated presses of a taxel are separate rows. 2.5 N is the calibration
+protocol's range and the normalisation, not a limit of the force sensor (the ATI Mini45 reads
+well beyond it) nor of the fitted curve, so forces above it are kept with a logged warning naming
+the rows; negative forces and voltages outside 0–18000 (the ADC's range) are errors.
 
 The calibration file is JSON, format ``softact-taxel-calibration/1``.
 """
@@ -148,9 +151,13 @@ def fit_taxel(
 def read_calibration_csv(path: str | os.PathLike[str]) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """Read ``taxel,voltage,force`` rows into ``{taxel: (voltage counts (n,), force N (n,))}``.
 
+    Forces above the 2.5 N calibrated range are kept and logged as a warning (file, first row,
+    count and largest value); the fit's normalised force then exceeds 1.
+
     Raises:
-        InputError: Missing file or column, a non-numeric or out-of-range value (file, column and
-            row named), or a taxel with fewer than 4 readings.
+        InputError: Missing file or column, a non-numeric or out-of-range value (a negative force,
+            a voltage outside 0–18000 counts; file, column and row named), or a taxel with fewer
+            than 4 readings.
     """
     p = Path(path)
     try:
@@ -158,6 +165,7 @@ def read_calibration_csv(path: str | os.PathLike[str]) -> dict[int, tuple[np.nda
     except OSError as exc:
         raise InputError(f"{p}: cannot open calibration CSV ({exc.strerror})") from exc
     data: dict[int, tuple[list[float], list[float]]] = {}
+    above: list[tuple[int, float]] = []
     with handle:
         reader = csv.DictReader(handle)
         cols = [c.strip() for c in (reader.fieldnames or [])]
@@ -181,11 +189,18 @@ def read_calibration_csv(path: str | os.PathLike[str]) -> dict[int, tuple[np.nda
                 raise InputError(f"{p}: row {row_no}, column 'voltage': expected raw counts in [0, 18000], got {vals['voltage']}")
             if vals["force"] < 0.0:
                 raise InputError(f"{p}: row {row_no}, column 'force': expected a force >= 0 N, got {vals['force']}")
+            if vals["force"] > FORCE_FULL_SCALE:
+                above.append((row_no, vals["force"]))
             vs, fs = data.setdefault(int(vals["taxel"]), ([], []))
             vs.append(vals["voltage"])
             fs.append(vals["force"])
     if not data:
         raise InputError(f"{p}: no data rows under the header taxel,voltage,force")
+    if above:
+        row0, f0 = above[0]
+        log.warning("%s: column 'force': %d row(s) above the %.1f N calibrated range (first: row %d, %.4g N; largest %.4g N); "
+                    "kept, the fit extrapolates the normalisation F/%.1f N beyond 1",
+                    p, len(above), FORCE_FULL_SCALE, row0, f0, max(f for _, f in above), FORCE_FULL_SCALE)
     out: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     for tid, (vs, fs) in sorted(data.items()):
         v = np.asarray(vs)

@@ -105,3 +105,18 @@ def test_calibration_file_with_repeated_taxel_is_rejected(tmp_path: Path) -> Non
     p.write_text(json.dumps({"format": "softact-taxel-calibration/1", "taxels": [entry, {**entry, "taxel": 3}, entry]}), encoding="utf-8")
     with pytest.raises(InputError, match=r"dup\.json: taxel ids repeated: \[9\]"):
         load_calibration(p)
+
+
+def test_csv_force_above_the_calibrated_range_warns(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """Forces above 2.5 N (the calibration range, not a sensor limit) are kept with a warning naming file, row and unit."""
+    rows = ["4,100,0.5", "4,2000,1.0", "4,9000,2.7", "4,9500,2.9", "4,3000,1.5"]
+    path = _write_csv(tmp_path / "hi.csv", rows)
+    with caplog.at_level("WARNING", logger="softact.rigid.writing.calibration"):
+        data = read_calibration_csv(path)
+    assert data[4][1].max() == pytest.approx(2.9)
+    msgs = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(msgs) == 1 and "hi.csv" in msgs[0] and "2 row(s) above the 2.5 N" in msgs[0] and "row 4, 2.7 N" in msgs[0]
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="softact.rigid.writing.calibration"):
+        read_calibration_csv(_write_csv(tmp_path / "ok.csv", ["4,100,0.5", "4,2000,1.0", "4,9000,2.5", "4,3000,1.5"]))
+    assert not caplog.records
