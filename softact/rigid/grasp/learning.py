@@ -93,17 +93,17 @@ class LearningConfig:
     """Standard deviation of the corrupted fingertip's taxel noise, sensor units."""
 
     def __post_init__(self) -> None:
-        for name in ("sample_dt", "demo_duration", "correction_duration", "eval_duration", "squeeze", "replay_sigma_deg", "beta"):
+        for name in ("sample_dt", "predict_dt", "demo_duration", "correction_duration", "eval_duration", "squeeze", "replay_sigma_deg", "beta"):
             require(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
-        for name in ("teleop_jitter_deg", "correction_force", "press_force", "touch_gain", "perturb_force", "perturb_torque", "fc_friction", "corrupt_std"):
-            require(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
+        for name in ("teleop_jitter_deg", "correction_force", "press_force", "touch_gain", "perturb_force", "perturb_torque", "fc_friction",
+                     "corrupt_mean", "corrupt_std", "pre_grasp_duration", "lambda_sigma_floor_deg"):
+            v = getattr(self, name)
+            require(np.isfinite(v) and v >= 0, name, f"must be finite and >= 0, got {v}")
         require(self.s_max > self.s_min >= 0, "s_max", f"need s_max > s_min >= 0, got s_min={self.s_min}, s_max={self.s_max}")
         require(self.k_max >= 1, "k_max", f"must be >= 1, got {self.k_max}")
         for name in ("sample_dt", "predict_dt"):
             r = getattr(self, name) / self.sim.control_dt
             require(abs(r - round(r)) < 1e-9 and r >= 1, name, f"must be a multiple of sim.control_dt={self.sim.control_dt} s")
-        ratio = self.sample_dt / self.sim.control_dt
-        require(abs(ratio - round(ratio)) < 1e-9 and ratio >= 1, "sample_dt", f"must be a multiple of sim.control_dt={self.sim.control_dt} s")
 
 
 class GraspLab:

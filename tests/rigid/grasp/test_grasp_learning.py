@@ -8,7 +8,7 @@ import logging
 import numpy as np
 import pytest
 
-from softact.errors import InputError
+from softact.errors import ConfigError, InputError
 from softact.rigid.grasp.episode import Trace
 
 from softact.rigid.grasp.learning import GraspLab, LearningConfig
@@ -66,3 +66,14 @@ def test_fit_refuses_too_few_valid_samples_and_refine_keeps_the_previous_model(m
     assert tilde is m0 and full is not m0
     assert lab.fallbacks == [{"phase": "correction", "valid": 5, "samples": lab.correct(m0).theta.shape[0]}]
     assert "keeping the previous model" in caplog.text
+
+
+@pytest.mark.parametrize(("field", "value"), [
+    ("pre_grasp_duration", -0.5), ("lambda_sigma_floor_deg", -1.0), ("lambda_sigma_floor_deg", float("nan")),
+    ("corrupt_mean", -0.1), ("corrupt_std", float("inf")), ("predict_dt", 0.0), ("predict_dt", 0.015), ("sample_dt", -0.02),
+])
+def test_learning_config_rejects_bad_values_naming_the_field(field: str, value: float) -> None:
+    """Negative, non-finite or off-grid LearningConfig values raise ConfigError naming the field."""
+    with pytest.raises(ConfigError, match=f"^{field}:"):
+        LearningConfig(**{field: value})
+    LearningConfig(**{field: {"predict_dt": 0.02, "sample_dt": 0.02}.get(field, 0.0)})  # a valid value of the same field passes
