@@ -111,6 +111,22 @@ def _fit_once(v: np.ndarray, f: np.ndarray, dead_zone: bool) -> np.ndarray:
     return best
 
 
+def robust_inliers(r: np.ndarray, keep: np.ndarray, outlier_sigma: float, min_scale: float = 0.01) -> np.ndarray:
+    """Points whose residual lies within ``outlier_sigma`` robust standard deviations of the median.
+
+    Centre and scale come from the currently kept points: ``m = median(r[keep])`` and
+    ``s = max(1.4826·median(|r[keep] − m|), min_scale)``; a point is kept where ``|r − m| <= outlier_sigma·s``
+    (the cut is centred where the MAD is, so a fit whose residuals share an offset keeps them).
+
+    Args:
+        r: ``(n,)`` residuals (normalised force). keep: ``(n,)`` bool, points used for centre and scale.
+        outlier_sigma: Cut in robust standard deviations. min_scale: Floor of ``s`` (normalised force).
+    """
+    med = float(np.median(r[keep]))
+    scale = max(1.4826 * float(np.median(np.abs(r[keep] - med))), min_scale)
+    return np.abs(r - med) <= outlier_sigma * scale
+
+
 def fit_taxel(
     voltage: np.ndarray, force: np.ndarray, *, taxel: int = 0, outlier_sigma: float = 3.5, max_rounds: int = 3
 ) -> TaxelFit:
@@ -120,8 +136,9 @@ def fit_taxel(
         voltage: ``(n,)`` raw voltage, counts (0–18000).
         force: ``(n,)`` applied normal force, N.
         taxel: Id reported in the result.
-        outlier_sigma: Points whose residual exceeds this many robust standard deviations
-            (1.4826·MAD, at least 1 % of full scale) are dropped and the fit repeated.
+        outlier_sigma: Points whose residual is farther than this many robust standard deviations
+            (1.4826·MAD, at least 1 % of full scale) from the median residual are dropped and the
+            fit repeated (:func:`robust_inliers`).
         max_rounds: Rounds of rejection.
     """
     v = np.asarray(voltage, float) / VOLTAGE_FULL_SCALE
@@ -130,9 +147,7 @@ def fit_taxel(
     params = _fit_once(v, f, True)
     for _ in range(max_rounds):
         r = residuals(params, v, f, True)
-        mad = np.median(np.abs(r[keep] - np.median(r[keep])))
-        scale = max(1.4826 * mad, 0.01)
-        new_keep = np.abs(r) <= outlier_sigma * scale
+        new_keep = robust_inliers(r, keep, outlier_sigma)
         if np.array_equal(new_keep, keep) or new_keep.sum() < 4:
             break
         keep = new_keep

@@ -120,3 +120,16 @@ def test_csv_force_above_the_calibrated_range_warns(tmp_path: Path, caplog: pyte
     with caplog.at_level("WARNING", logger="softact.rigid.writing.calibration"):
         read_calibration_csv(_write_csv(tmp_path / "ok.csv", ["4,100,0.5", "4,2000,1.0", "4,9000,2.5", "4,3000,1.5"]))
     assert not caplog.records
+
+
+def test_outlier_cut_is_centred_on_the_median_residual() -> None:
+    """Residuals sharing a 0.05 offset keep all but the two far points: the cut is |r − median|, like the MAD scale."""
+    from softact.rigid.writing.calibration import robust_inliers
+
+    rng = np.random.default_rng(0)
+    r = 0.05 + 0.003 * rng.standard_normal(40)
+    r[[3, 17]] = [0.2, -0.12]
+    keep = robust_inliers(r, np.ones(40, bool), 3.5)
+    assert (~keep).nonzero()[0].tolist() == [3, 17]
+    # Same spread about zero: the same points go.
+    np.testing.assert_array_equal(robust_inliers(r - np.median(r), np.ones(40, bool), 3.5), keep)
