@@ -19,8 +19,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from softact.config import config_to_dict
-from softact.fileio import atomic_path, write_json_atomic, write_text_atomic
+from softact.fileio import write_json_atomic, write_text_atomic
+from softact.study.diagnostics import TORQUE_SCALES, finger_stiffness, table_sensitivity, torque_limit_sensitivity
 from softact.study.methods import METHODS
+from softact.study.report_figures import FIGURES, plot_figures
 
 if TYPE_CHECKING:
     from softact.study.pipeline import Pipeline
@@ -31,9 +33,6 @@ PAPER_RMSE_REDUCTION = 0.55
 """SoftAct's claim: up to 55 % lower fingertip tracking RMSE than kinematic and learned baselines."""
 PAPER_VARIANCE_REDUCTION = 0.69
 """SoftAct's claim: up to 69 % lower tracking variance."""
-
-FIGURES = ("results_tracking_rmse.png", "results_tracking_var.png", "results_contact.png", "results_fem_rmse.png")
-
 
 def _rows(paths: Sequence[Path]) -> list[dict[str, Any]]:
     out: list[dict[str, Any]] = []
@@ -135,61 +134,6 @@ def _delta(e: dict[str, Any], base: dict[str, Any] | None, key: str) -> str:
 
 def _lookup(summary: Sequence[dict[str, Any]]) -> dict[tuple[str, str], dict[str, Any]]:
     return {(e["task"], e["method"]): e for e in summary}
-
-
-def _bars(path: Path, summary: Sequence[dict[str, Any]], key: str, scale: float, ylabel: str, title: str, ax: Any = None) -> None:
-    import matplotlib.pyplot as plt
-
-    tasks = list(dict.fromkeys(e["task"] for e in summary))
-    methods = list(dict.fromkeys(e["method"] for e in summary))
-    look = _lookup(summary)
-    own = ax is None
-    if own:
-        fig, ax = plt.subplots(figsize=(max(6.0, 1.8 * len(tasks)), 3.4))
-    width = 0.8 / max(len(methods), 1)
-    for k, m in enumerate(methods):
-        vals = [look.get((t, m)) for t in tasks]
-        ax.bar(np.arange(len(tasks)) + k * width, [scale * v[key]["mean"] if v else np.nan for v in vals], width,
-               yerr=[scale * v[key]["std"] if v else 0.0 for v in vals], capsize=2, label=m)
-    ax.set_xticks(np.arange(len(tasks)) + 0.4 - width / 2)
-    ax.set_xticklabels([t.replace("_", " ") for t in tasks], fontsize=8)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=9)
-    ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=7)
-    if own:
-        fig.tight_layout()
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=80)
-        plt.close(fig)
-
-
-def plot_figures(folder: Path, tables: dict[str, list[dict[str, Any]]]) -> list[str]:
-    """Write the report's PNGs into ``folder``; return their file names."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = []
-    if tables["replay"]:
-        _bars(folder / FIGURES[0], tables["replay"], "tracking_rmse", 1e3, "tracking RMSE (mm)",
-              "open-loop replay on randomised quasi-static hands (mean ± std over seeds)")
-        _bars(folder / FIGURES[1], tables["replay"], "tracking_var", 1e6, "tracking variance (mm²)",
-              "variance over frames of the mean fingertip error")
-        fig, axes = plt.subplots(1, 2, figsize=(12, 3.4))
-        _bars(folder / FIGURES[2], tables["replay"], "force_rmse", 1.0, "contact-force error (N)", "replay: force error vs demo", ax=axes[0])
-        _bars(folder / FIGURES[2], tables["replay"], "geometric_hold_fraction", 1.0, "fraction of load frames",
-              "replay: pads could hold with unbounded squeeze", ax=axes[1])
-        fig.tight_layout()
-        with atomic_path(folder / FIGURES[2]) as tmp:
-            fig.savefig(tmp, dpi=80)
-        plt.close(fig)
-        names += list(FIGURES[:3])
-    if tables["fem"]:
-        _bars(folder / FIGURES[3], tables["fem"], "tracking_rmse", 1e3, "tracking RMSE (mm)", "open-loop replay in the FEM simulator")
-        names.append(FIGURES[3])
-    return names
 
 
 def versions(fem: bool) -> dict[str, str]:
@@ -326,80 +270,6 @@ def _table_fem(fem: Sequence[dict[str, Any]]) -> list[str]:
         kin = look.get((e["task"], "kinematic"))
         lines.append(f"| {e['task']} | {e['method']} | {_fmt(e, 'tracking_rmse', 1e3)} | {_delta(e, kin, 'tracking_rmse')} | "
                      f"{_fmt(e, 'tracking_var', 1e6)} | {_delta(e, kin, 'tracking_var')} | {_fmt(e, 'quasi_static_rmse', 1e3)} |")
-    return lines
-
-
-def finger_stiffness(pipe: Pipeline) -> tuple[float, float]:
-    """Range of the two soft Cartesian stiffnesses of a spine finger's pad, straight and curled by 90°, N/m (from J K⁻¹ Jᵀ)."""
-    from softact.hands.spine import QuasiStaticSpineHand
-    from softact.study.contact import pad_hand
-
-    hand = QuasiStaticSpineHand(pipe.cfg.retarget.hand)
-    centre = pad_hand(hand, pipe.cfg.contact.tip_radius)
-    curled = hand.rest_actuation()
-    # A 90° curl spread evenly over the joints (independent of the torque limit, which may allow far more).
-    curled[:, 0::2] = hand.config.joint_stiffness * (np.pi / 2) / (hand.config.num_capsules - 1)
-    k = hand.config.joint_stiffness
-    stiff = []
-    for act in (hand.rest_actuation(), curled):
-        _, jac = centre.fingertip_positions_and_jacobian(act)
-        eig = np.sort(np.linalg.eigvalsh(k * jac[0] @ jac[0].T))[-2:]  # the two soft directions
-        stiff += [1 / eig[0], 1 / eig[1]]
-    return float(min(stiff)), float(max(stiff))
-
-
-TORQUE_SCALES = (0.1, 1.0, 2.0)
-"""Multiples of the hand's torque limit in the report's grip-force sensitivity check."""
-SENSITIVITY_METHODS = ("softact", "softact_force", "kinematic")
-"""Methods of that check (those of the run among them)."""
-
-
-def torque_limit_sensitivity(pipe: Pipeline) -> list[dict[str, Any]]:
-    """Open-loop success on the nominal hand (seed 0) when the torque limit is scaled (a diagnostic, not the study).
-
-    Every demo is retargeted with each method of :data:`SENSITIVITY_METHODS` in the run on the
-    hand of the run's config with ``torque_limit`` × each of :data:`TORQUE_SCALES`, and judged by
-    the same contact model. It shows how much of the missing task success is the hand's actuation
-    limit rather than the contact geometry.
-
-    Returns:
-        Rows ``{scale, torque_limit, method, task, success, hold_fraction, geometric_hold_fraction, normal_force_median}``.
-    """
-    import dataclasses
-
-    from softact.hands.spine import QuasiStaticSpineHand
-    from softact.study.contact import fingertip_contacts
-    from softact.study.hold import evaluate_grasp
-    from softact.study.methods import run_method
-
-    base = pipe.retarget_config(0)
-    rows = []
-    for scale in TORQUE_SCALES:
-        hand_cfg = dataclasses.replace(base.hand, torque_limit=base.hand.torque_limit * scale)
-        rcfg = dataclasses.replace(base, hand=hand_cfg)
-        hand = QuasiStaticSpineHand(hand_cfg)
-        for m in (m for m in SENSITIVITY_METHODS if m in pipe.cfg.methods):
-            for d in pipe.inputs:
-                res = run_method(m, d.demo, hand, rcfg)
-                g = evaluate_grasp(fingertip_contacts(hand, res.actuation, res.ee_pose, d.scene, pipe.cfg.contact), d.scene, pipe.cfg.contact)
-                rows.append({"scale": scale, "torque_limit": hand_cfg.torque_limit, "method": m, "task": d.demo.task,
-                             "success": bool(g["success"]), "hold_fraction": g["hold_fraction"],
-                             "geometric_hold_fraction": g["geometric_hold_fraction"], "normal_force_median": g["normal_force_median"]})
-    return rows
-
-
-def _table_sensitivity(rows: Sequence[dict[str, Any]]) -> list[str]:
-    lines = ["| torque limit (N·m) | method | " + " | ".join(dict.fromkeys(r["task"] for r in rows)) + " |"]
-    tasks = list(dict.fromkeys(r["task"] for r in rows))
-    lines.append("|---|---|" + "---|" * len(tasks))
-    for scale in dict.fromkeys(r["scale"] for r in rows):
-        for m in dict.fromkeys(r["method"] for r in rows):
-            sel = {r["task"]: r for r in rows if r["scale"] == scale and r["method"] == m}
-            if not sel:
-                continue
-            cells = [f"{'**success**' if sel[t]['success'] else 'fail'}: held {sel[t]['hold_fraction']:.2f}, geometric "
-                     f"{sel[t]['geometric_hold_fraction']:.2f}, {sel[t]['normal_force_median']:.2f} N" for t in tasks]
-            lines.append(f"| {next(iter(sel.values()))['torque_limit']:g} | {m} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -819,7 +689,7 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
                   (f"Not part of the study: every demo retargeted once (seed 0) on the nominal hand with its torque limit "
                    f"({hc.torque_limit:g} N·m per bending axis) scaled by {', '.join(f'{x:g}' for x in TORQUE_SCALES)}, open-loop, "
                    "judged by the same contact model (per task: success, frames held, geometric hold, median summed pad force)."), ""]
-        lines += _table_sensitivity(facts["torque_sensitivity"])
+        lines += table_sensitivity(facts["torque_sensitivity"])
     lines += ["", "## Where our numbers differ from the paper", ""]
     lines += _paper_bullets(tables, facts, rows, pipe)
     lines.append("")
