@@ -135,9 +135,11 @@ def test_estimator_error_bounded_on_a_static_grasp(static_env: WritingVecEnv) ->
         ang = np.degrees(np.arccos(np.clip((rec.estimate.p_obj * rec.axis_true).sum(-1), -1, 1)))
         errs.append((ang, np.linalg.norm(rec.estimate.x_ext - rec.tip_true, axis=-1), np.abs(rec.estimate.f_ext - rec.tip_force_true)))
     ang, pos, force = (np.array([e[i] for e in errs[-5:]]) for i in range(3))
-    assert ang.max() < 3.0
-    assert pos.max() < 0.002
-    assert force.max() < 0.5
+    # Measured on this seed (last 5 steps, both scenes): axis 0.14°, tip 0.23 mm, tip force 0.019 N
+    # (seeds 0-5: at most 0.14°, 0.27 mm, 0.019 N); bounds are about 3x those.
+    assert ang.max() < 0.5
+    assert pos.max() < 0.00075
+    assert force.max() < 0.06
     assert (rec.tip_force_true > 0.05).all()  # the wrist has brought the tip onto the paper
 
 
