@@ -2,7 +2,9 @@
 
 Every config class is a ``@dataclass(kw_only=True, frozen=True)`` whose fields carry SI units in
 their docstrings and whose ``__post_init__`` validates values, raising :class:`ConfigError` with
-the field named. YAML files in ``configs/`` hold only values (read with ``yaml.safe_load``).
+the field named relative to its own class (``heat_decay``, not ``stage1.heat_decay``):
+:func:`config_from_dict` puts the source (file name) and the field's dotted path from the
+top-level config in front (``configs/retarget.yaml: stage1.heat_decay: must be > 0 ...``). YAML files in ``configs/`` hold only values (read with ``yaml.safe_load``).
 
 Example:
     >>> from softact.retarget import RetargetConfig
@@ -26,65 +28,84 @@ from softact.errors import ConfigError
 C = TypeVar("C")
 
 
-def config_from_dict(cls: type[C], data: Mapping[str, Any] | None, *, source: str = "config") -> C:
+def config_from_dict(
+    cls: type[C], data: Mapping[str, Any] | None, *, source: str = "config", prefix: str = ""
+) -> C:
     """Build config ``cls`` from a (possibly nested) mapping.
+
+    Every error names ``source`` and the field's dotted path from the top-level config
+    (``"configs/x.yaml: retarget.stage1.heat_decay: must be > 0 ..."``): ``__post_init__`` messages,
+    which name the field relative to their own class, get ``prefix`` put in front.
 
     Args:
         cls: A dataclass type; nested dataclass fields are filled from nested mappings.
         data: Field values; missing fields keep their defaults.
         source: Where the values came from, for error messages (a file name or "overrides").
+        prefix: Dotted path of this config inside the top-level one (``"retarget.stage1."``; empty
+            at the top level).
 
     Raises:
         ConfigError: Unknown field, or a value of the wrong type, or a failed validation.
     """
+    where = prefix.rstrip(".") or cls.__name__
     if data is None:
         data = {}
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{source}: expected a mapping of fields for {cls.__name__}, got {type(data).__name__}")
+        raise ConfigError(f"{source}: {where}: expected a mapping of fields for {cls.__name__}, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        raise ConfigError(f"{source}: unknown field(s) {unknown} for {cls.__name__}; known: {sorted(fields)}")
+        raise ConfigError(
+            f"{source}: {where}: unknown field(s) {[prefix + u for u in unknown]} for {cls.__name__}; known: {sorted(fields)}"
+        )
     kwargs: dict[str, Any] = {}
     for name, value in data.items():
-        kwargs[name] = _coerce(hints[name], value, f"{source}: {cls.__name__}.{name}")
+        kwargs[name] = _coerce(hints[name], value, source, f"{prefix}{name}")
     try:
         return cls(**kwargs)
-    except ConfigError:
-        raise
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{source}: {cls.__name__}: {exc}") from exc
+    except TypeError as exc:
+        raise ConfigError(f"{source}: {where}: {exc}") from exc
+    except ValueError as exc:
+        message = str(exc)
+        # A message that already carries the path (a class that names its own nesting) keeps it once.
+        if prefix and not message.startswith(prefix):
+            message = prefix + message
+        raise ConfigError(f"{source}: {message}") from exc
 
 
-def _coerce(tp: Any, value: Any, where: str) -> Any:
+def _coerce(tp: Any, value: Any, source: str, path: str) -> Any:
+    """``value`` converted to type ``tp``; errors name ``source`` and the dotted field ``path``."""
+    where = f"{source}: {path}"
     origin = typing.get_origin(tp)
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         if dataclasses.is_dataclass(value):
             return value
-        return config_from_dict(tp, value, source=where.split(":")[0])
+        return config_from_dict(tp, value, source=source, prefix=f"{path}.")
     if origin in (typing.Union, types.UnionType):
         args = typing.get_args(tp)
         if value is None and type(None) in args:
             return None
-        errors = []
+        errors: list[ConfigError] = []
         for arg in args:
             if arg is type(None):
                 continue
             try:
-                return _coerce(arg, value, where)
+                return _coerce(arg, value, source, path)
             except ConfigError as exc:
-                errors.append(str(exc))
+                errors.append(exc)
+        if len(errors) == 1:  # ``X | None``: X's own error says what is wrong
+            raise errors[0]
         raise ConfigError(f"{where}: {value!r} matches none of {tp}")
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{where}: expected a list, got {value!r}")
         args = typing.get_args(tp)
         if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(args[0], v, where) for v in value)
+            return tuple(_coerce(args[0], v, source, path) for v in value)
         if args and len(args) != len(value):
             raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}")
-        return tuple(_coerce(a, v, where) for a, v in zip(args, value)) if args else tuple(value)
+        return tuple(_coerce(a, v, source, path) for a, v in zip(args, value)) if args else tuple(value)
     if origin is typing.Literal:
         if value not in typing.get_args(tp):
             raise ConfigError(f"{where}: expected one of {typing.get_args(tp)}, got {value!r}")

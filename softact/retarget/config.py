@@ -39,16 +39,16 @@ class Stage1Config:
     """Maximum Procrustes ↔ Hungarian refinement rounds."""
 
     def __post_init__(self) -> None:
-        require(self.heat_decay > 0, "stage1.heat_decay", f"must be > 0 1/m, got {self.heat_decay}")
-        require(0 < self.heat_cutoff < 1, "stage1.heat_cutoff", f"must be in (0, 1), got {self.heat_cutoff}")
-        require(self.allocation in ("force", "uniform"), "stage1.allocation", f"must be 'force' or 'uniform', got {self.allocation!r}")
-        require(self.geodesic_frame >= 0, "stage1.geodesic_frame", f"must be >= 0, got {self.geodesic_frame}")
-        require(self.workspace_samples >= 10, "stage1.workspace_samples", f"must be >= 10, got {self.workspace_samples}")
-        require(self.overlap_radius > 0, "stage1.overlap_radius", f"must be > 0 m, got {self.overlap_radius}")
-        require(0 < self.overlap_min_fraction <= 1, "stage1.overlap_min_fraction", f"must be in (0, 1], got {self.overlap_min_fraction}")
-        require(self.mismatch_penalty >= 0, "stage1.mismatch_penalty", f"must be >= 0 m, got {self.mismatch_penalty}")
-        require(self.alignment_angles >= 1, "stage1.alignment_angles", f"must be >= 1, got {self.alignment_angles}")
-        require(self.alignment_iterations >= 1, "stage1.alignment_iterations", f"must be >= 1, got {self.alignment_iterations}")
+        require(self.heat_decay > 0, "heat_decay", f"must be > 0 1/m, got {self.heat_decay}")
+        require(0 < self.heat_cutoff < 1, "heat_cutoff", f"must be in (0, 1), got {self.heat_cutoff}")
+        require(self.allocation in ("force", "uniform"), "allocation", f"must be 'force' or 'uniform', got {self.allocation!r}")
+        require(self.geodesic_frame >= 0, "geodesic_frame", f"must be >= 0, got {self.geodesic_frame}")
+        require(self.workspace_samples >= 10, "workspace_samples", f"must be >= 10, got {self.workspace_samples}")
+        require(self.overlap_radius > 0, "overlap_radius", f"must be > 0 m, got {self.overlap_radius}")
+        require(0 < self.overlap_min_fraction <= 1, "overlap_min_fraction", f"must be in (0, 1], got {self.overlap_min_fraction}")
+        require(self.mismatch_penalty >= 0, "mismatch_penalty", f"must be >= 0 m, got {self.mismatch_penalty}")
+        require(self.alignment_angles >= 1, "alignment_angles", f"must be >= 1, got {self.alignment_angles}")
+        require(self.alignment_iterations >= 1, "alignment_iterations", f"must be >= 1, got {self.alignment_iterations}")
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -93,19 +93,19 @@ class Stage2Config:
     """Pull of redundant torque toward the rest actuation per update, in the null space of J."""
 
     def __post_init__(self) -> None:
-        require(self.contact_decay > 0, "stage2.contact_decay", f"must be > 0 1/m, got {self.contact_decay}")
-        require(self.delta_max >= 0, "stage2.delta_max", f"must be >= 0 m, got {self.delta_max}")
-        require(self.epsilon > 0, "stage2.epsilon", f"must be > 0 N, got {self.epsilon}")
-        require(self.force_feedforward >= 0, "stage2.force_feedforward", f"must be >= 0, got {self.force_feedforward}")
-        require(self.force_component in ("full", "normal"), "stage2.force_component", f"must be 'full' or 'normal', got {self.force_component!r}")
-        require(self.pad_radius >= 0, "stage2.pad_radius", f"must be >= 0 m, got {self.pad_radius}")
-        require(self.tracking_iterations >= 1, "stage2.tracking_iterations", f"must be >= 1, got {self.tracking_iterations}")
-        require(0 < self.tracking_gain <= 1, "stage2.tracking_gain", f"must be in (0, 1], got {self.tracking_gain}")
-        require(self.damping > 0, "stage2.damping", f"must be > 0, got {self.damping}")
-        require(self.max_step > 0, "stage2.max_step", f"must be > 0 m, got {self.max_step}")
-        require(self.tolerance >= 0, "stage2.tolerance", f"must be >= 0 m, got {self.tolerance}")
-        require(self.max_backtracks >= 0, "stage2.max_backtracks", f"must be >= 0, got {self.max_backtracks}")
-        require(0 <= self.null_space_gain <= 1, "stage2.null_space_gain", f"must be in [0, 1], got {self.null_space_gain}")
+        require(self.contact_decay > 0, "contact_decay", f"must be > 0 1/m, got {self.contact_decay}")
+        require(self.delta_max >= 0, "delta_max", f"must be >= 0 m, got {self.delta_max}")
+        require(self.epsilon > 0, "epsilon", f"must be > 0 N, got {self.epsilon}")
+        require(self.force_feedforward >= 0, "force_feedforward", f"must be >= 0, got {self.force_feedforward}")
+        require(self.force_component in ("full", "normal"), "force_component", f"must be 'full' or 'normal', got {self.force_component!r}")
+        require(self.pad_radius >= 0, "pad_radius", f"must be >= 0 m, got {self.pad_radius}")
+        require(self.tracking_iterations >= 1, "tracking_iterations", f"must be >= 1, got {self.tracking_iterations}")
+        require(0 < self.tracking_gain <= 1, "tracking_gain", f"must be in (0, 1], got {self.tracking_gain}")
+        require(self.damping > 0, "damping", f"must be > 0, got {self.damping}")
+        require(self.max_step > 0, "max_step", f"must be > 0 m, got {self.max_step}")
+        require(self.tolerance >= 0, "tolerance", f"must be >= 0 m, got {self.tolerance}")
+        require(self.max_backtracks >= 0, "max_backtracks", f"must be >= 0, got {self.max_backtracks}")
+        require(0 <= self.null_space_gain <= 1, "null_space_gain", f"must be in [0, 1], got {self.null_space_gain}")
 
 
 @dataclass(kw_only=True, frozen=True)
