@@ -110,8 +110,8 @@ class Controller(Protocol):
 
     name: str
 
-    def reset(self, episodes: Sequence[Episode], seed: int) -> None:
-        """Start new rollouts of ``episodes`` (one per batch row)."""
+    def reset(self, episodes: Sequence[Episode], seeds: Sequence[int]) -> None:
+        """Start new rollouts of ``episodes`` (one per batch row), row ``i`` seeded with ``seeds[i]``."""
         ...
 
     def act(self, t: int, obs: np.ndarray) -> np.ndarray:
@@ -125,18 +125,24 @@ class PolicyController:
     def __init__(self, policy: Any) -> None:
         self.policy = policy
         self.name = "policy"
-        self.generator: Any = None
+        self.generators: list[Any] = []
 
-    def reset(self, episodes: Sequence[Episode], seed: int) -> None:
-        """Clear the policy queues and seed the sampling noise."""
+    def reset(self, episodes: Sequence[Episode], seeds: Sequence[int]) -> None:
+        """Clear the policy queues; one diffusion-noise generator per batch row, seeded with its rollout's seed.
+
+        Each row draws its initial and DDPM step noise from its own generator, so a rollout's
+        actions do not depend on which other rollouts share its batch (nor on the batch size).
+        """
         import torch
 
+        if len(seeds) != len(episodes):
+            raise InputError(f"reset: {len(seeds)} seeds for {len(episodes)} rollouts")
         self.policy.reset()
-        self.generator = torch.Generator(device=self.policy.device).manual_seed(seed)
+        self.generators = [torch.Generator(device=self.policy.device).manual_seed(int(s)) for s in seeds]
 
     def act(self, t: int, obs: np.ndarray) -> np.ndarray:
         """One queued (or freshly predicted) action per batch row."""
-        a = self.policy.select_action(obs, generator=self.generator).cpu().numpy().astype(np.float64)
+        a = self.policy.select_action(obs, generator=self.generators).cpu().numpy().astype(np.float64)
         return a.reshape(a.shape[0], *self.policy.action_shape)
 
 
@@ -155,8 +161,8 @@ class ReplayController:
         self._cache: dict[int, np.ndarray] = {}
         self.trajs: list[np.ndarray] = []
 
-    def reset(self, episodes: Sequence[Episode], seed: int) -> None:
-        """Look up (or compute) each episode's trajectory."""
+    def reset(self, episodes: Sequence[Episode], seeds: Sequence[int]) -> None:
+        """Look up (or compute) each episode's trajectory (open loop: the seeds are not used)."""
         for ep in episodes:
             if id(ep) not in self._cache:
                 self._cache[id(ep)] = self.trajectory_of(ep)
@@ -275,7 +281,7 @@ def rollout(controller: Controller, plant: HandPlant, episodes: Sequence[Episode
     b = len(episodes)
     nf, a = act_state.shape[1:]
     acts, tips = np.zeros((b, tmax, nf, a)), np.zeros((b, tmax, nf, 3))
-    controller.reset(episodes, int(seeds[0]))
+    controller.reset(episodes, [int(s) for s in seeds])
     has_obj = all(ep.object_pose is not None for ep in episodes)
     for t in range(tmax):
         idx = [min(t, ep.num_frames - 1) for ep in episodes]

@@ -30,7 +30,7 @@ from torch import nn
 
 from softact.errors import InputError
 from softact.policy.gemm_unet import GemmUnet
-from softact.policy.sampling import UnrolledSampler
+from softact.policy.sampling import Generators, UnrolledSampler, randn_rows
 from softact.policy.unet import ConditionalResidualBlock1D, ConditionalUnet1D
 
 
@@ -144,7 +144,7 @@ class FastSampler(nn.Module):
 
     @torch.no_grad()
     def sample(self, cond: torch.Tensor, x: torch.Tensor, *, step_noise: torch.Tensor | None = None,
-               generator: torch.Generator | None = None) -> torch.Tensor:
+               generator: Generators = None) -> torch.Tensor:
         """Denoise the initial noise ``x (B, H, D)`` conditioned on ``cond (B, C)``.
 
         Args:
@@ -152,7 +152,8 @@ class FastSampler(nn.Module):
             x: Initial Gaussian noise.
             step_noise: ``(S, B, H, D)`` DDPM step noise (ignored by DDIM); drawn from ``generator``
                 in one call when None.
-            generator: Source of ``step_noise``.
+            generator: Source of ``step_noise``: one generator, or one per batch row (row ``i`` then
+                draws its ``(S, H, D)`` step noise from generator ``i``).
 
         Returns:
             The denoised sequence ``(B, H, D)``, float32.
@@ -163,7 +164,7 @@ class FastSampler(nn.Module):
             raise InputError(f"cond: expected shape ({x.shape[0]}, {self.global_cond_dim}), got {tuple(cond.shape)}")
         steps = self.sampler.steps
         if self.sampler.kind == "ddpm" and step_noise is None:
-            step_noise = torch.randn((len(steps), *x.shape), generator=generator, device=x.device, dtype=torch.float32)
+            step_noise = randn_rows((len(steps), *x.shape), generator, device=x.device, dtype=torch.float32, dim=1)
         if step_noise is not None and step_noise.shape != (len(steps), *x.shape):
             raise InputError(f"step_noise: expected shape ({len(steps)}, {', '.join(map(str, x.shape))}), got {tuple(step_noise.shape)}")
         g = self.film(cond)

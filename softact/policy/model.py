@@ -14,7 +14,7 @@ from torch import nn
 from softact.errors import InputError
 from softact.policy.config import DiffusionPolicyConfig
 from softact.policy.fast_sampler import CudaGraphSampler, FastSampler
-from softact.policy.sampling import UnrolledSampler
+from softact.policy.sampling import Generators, UnrolledSampler, randn_rows
 from softact.policy.unet import ConditionalUnet1D
 
 
@@ -141,11 +141,19 @@ class DiffusionModel(nn.Module):
         return F.mse_loss(pred, target)
 
     @torch.no_grad()
-    def conditional_sample(self, obs: torch.Tensor, *, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Denoise a Gaussian action sequence conditioned on ``obs`` ``(B, To, Do)`` → ``(B, H, Da)`` (normalised)."""
+    def conditional_sample(self, obs: torch.Tensor, *, generator: Generators = None) -> torch.Tensor:
+        """Denoise a Gaussian action sequence conditioned on ``obs`` ``(B, To, Do)`` → ``(B, H, Da)`` (normalised).
+
+        Args:
+            obs: Normalised observation window.
+            generator: Source of the initial and the DDPM step noise: one generator for the batch, or
+                a sequence of ``B`` generators, one per row (row ``i`` then draws all its noise from
+                generator ``i`` and its sample does not depend on the other rows or the batch size;
+                in a captured CUDA graph only the initial noise follows the generators).
+        """
         cond = self.global_cond(obs)
         b = obs.shape[0]
-        x = torch.randn((b, self.config.horizon, self.action_dim), device=obs.device, dtype=obs.dtype, generator=generator)
+        x = randn_rows((b, self.config.horizon, self.action_dim), generator, device=obs.device, dtype=obs.dtype)
         if self._fast:
             fast = self._fast[0]
             if self._cuda_graph and obs.device.type == "cuda":
@@ -153,7 +161,9 @@ class DiffusionModel(nn.Module):
                     self._graphs[b] = CudaGraphSampler(fast, b, self.config.horizon)
                 return self._graphs[b](cond, x).clone()
             return fast.sample(cond, x, generator=generator)
+        step_gen = list(generator) if generator is not None and not isinstance(generator, torch.Generator) else generator
         for t in self.sampler.timesteps:
             out = self.unet(x, t.to(obs.device), cond)
-            x = self.sampler.step(out, t, x, generator=generator).prev_sample
+            # diffusers draws the step noise row by row from a list of generators (like randn_rows).
+            x = self.sampler.step(out, t, x, generator=step_gen).prev_sample
         return x

@@ -33,6 +33,7 @@ from softact.policy.config import DiffusionPolicyConfig
 from softact.policy.data import POSE_FEATURE_DIM
 from softact.policy.model import DiffusionModel
 from softact.policy.normalize import MinMaxNormalizer
+from softact.policy.sampling import Generators
 
 log = logging.getLogger(__name__)
 
@@ -113,20 +114,23 @@ class DiffusionPolicy(nn.Module):
         self._action_queue.clear()
 
     @torch.no_grad()
-    def predict_action_sequence(self, obs: torch.Tensor, *, generator: torch.Generator | None = None) -> torch.Tensor:
-        """The full predicted horizon ``(B, H, Da)`` (N·m) for an observation window ``(B, To, Do)``."""
+    def predict_action_sequence(self, obs: torch.Tensor, *, generator: Generators = None) -> torch.Tensor:
+        """The full predicted horizon ``(B, H, Da)`` (N·m) for an observation window ``(B, To, Do)``.
+
+        ``generator``: one for the batch, or one per row (see :meth:`DiffusionModel.conditional_sample`).
+        """
         obs_n = self.normalizer.normalize_obs(obs.to(self.device, torch.float32))
         return self.normalizer.unnormalize_action(self.model.conditional_sample(obs_n, generator=generator))
 
     @torch.no_grad()
-    def predict_action_chunk(self, obs: torch.Tensor, *, generator: torch.Generator | None = None) -> torch.Tensor:
+    def predict_action_chunk(self, obs: torch.Tensor, *, generator: Generators = None) -> torch.Tensor:
         """Actions to execute ``(B, Ta, Da)`` (N·m): horizon steps ``To−1 .. To−1+Ta−1``."""
         seq = self.predict_action_sequence(obs, generator=generator)
         start = self.config.n_obs_steps - 1
         return seq[:, start : start + self.config.n_action_steps]
 
     @torch.no_grad()
-    def select_action(self, obs: torch.Tensor | np.ndarray, *, generator: torch.Generator | None = None) -> torch.Tensor:
+    def select_action(self, obs: torch.Tensor | np.ndarray, *, generator: Generators = None) -> torch.Tensor:
         """One action ``(B, Da)`` for the current observation ``(B, Do)`` (receding horizon).
 
         The last ``To`` observations are queued (the first one repeated at an episode start);

@@ -14,6 +14,7 @@ Supported: ``prediction_type`` epsilon or sample, DDPM ``variance_type="fixed_sm
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -21,6 +22,30 @@ from diffusers import DDIMScheduler, DDPMScheduler
 from torch import nn
 
 from softact.errors import InputError
+
+Generators = torch.Generator | Sequence[torch.Generator] | None
+"""One generator for a whole batch, one per batch row (each row's noise independent of the batch), or None."""
+
+
+def randn_rows(shape: Sequence[int], generator: Generators, *, device: torch.device | str | None = None,
+               dtype: torch.dtype | None = None, dim: int = 0) -> torch.Tensor:
+    """Standard Gaussian noise of ``shape``; with a sequence of generators, slice ``i`` along ``dim`` comes from generator ``i``.
+
+    With per-row generators, a row's noise depends only on its own generator (not on the batch size
+    or on the other rows), so a batched rollout draws exactly what it would draw alone.
+
+    Raises:
+        InputError: The number of generators differs from ``shape[dim]``.
+    """
+    shape = tuple(int(x) for x in shape)
+    if generator is None or isinstance(generator, torch.Generator):
+        return torch.randn(shape, generator=generator, device=device, dtype=dtype)
+    gens = list(generator)
+    if len(gens) != shape[dim]:
+        raise InputError(f"generator: {len(gens)} per-row generators for {shape[dim]} rows (shape {shape}, dim {dim})")
+    row = list(shape)
+    row[dim] = 1
+    return torch.cat([torch.randn(row, generator=g, device=device, dtype=dtype) for g in gens], dim=dim)
 
 
 @dataclass
@@ -77,7 +102,7 @@ class UnrolledSampler:
         """Diffusion steps visited, in order."""
         return [s.t for s in self.steps]
 
-    def sample(self, unet: nn.Module, cond: torch.Tensor, x: torch.Tensor, *, generator: torch.Generator | None = None,
+    def sample(self, unet: nn.Module, cond: torch.Tensor, x: torch.Tensor, *, generator: Generators = None,
                timestep_tensors: list[torch.Tensor] | None = None) -> torch.Tensor:
         """Denoise ``x`` (initial Gaussian noise ``(B, H, D)``) conditioned on ``cond`` ``(B, C)``.
 
@@ -85,7 +110,8 @@ class UnrolledSampler:
             unet: The denoiser ``unet(x, t, cond)``.
             cond: Global condition.
             x: Initial noise (drawn by the caller, so the loop has no hidden allocation of it).
-            generator: Source of the DDPM step noise (drawn in the same order as diffusers).
+            generator: Source of the DDPM step noise (drawn in the same order as diffusers); one per
+                batch row for rows independent of the batch.
             timestep_tensors: Preallocated ``()`` int tensors on the device, one per step (for graphs).
         """
         for i, s in enumerate(self.steps):
@@ -93,7 +119,7 @@ class UnrolledSampler:
             out = unet(x, t, cond)
             noise = None
             if self.kind == "ddpm" and s.std is not None:
-                noise = torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
+                noise = randn_rows(x.shape, generator, device=x.device, dtype=x.dtype)
             x = self.update(i, x, out, noise)
         return x
 

@@ -71,6 +71,27 @@ def test_policy_rollouts_replan_every_ta_frames() -> None:
     assert s["rollouts"] == 3 and s["rmse_reference_var"] >= 0 and 0 <= s["success_rate"] <= 1
 
 
+@pytest.mark.parametrize("fast", [False, True])
+def test_policy_rollout_does_not_depend_on_its_batch(fast: bool) -> None:
+    """A rollout's executed actions are the same alone (seed 1) as in row 2 of a 2-rollout batch (seeds 0, 1)."""
+    import torch
+
+    torch.manual_seed(0)
+    policy, _ = build_policy(tiny_run(), episodes(2), {})
+    if fast:
+        policy.set_sampler("ddpm", fast=True)
+    eps = episodes(2, seed=3, frames=10)
+    plant = QuasiStaticPlant(small_hand())
+    alone, _ = evaluate(PolicyController(policy), plant, eps[1:], policy.obs_layout, EvalConfig(episodes=1, seed=1))
+    batch, _ = evaluate(PolicyController(policy), plant, eps, policy.obs_layout, EvalConfig(episodes=2, seed=0))
+    assert alone[0].seed == batch[1].seed == 1 and alone[0].episode is batch[1].episode
+    np.testing.assert_allclose(batch[1].actuation, alone[0].actuation, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(batch[1].fingertips, alone[0].fingertips, rtol=0, atol=1e-7)  # float32 rounding of batched convolutions
+    # Other seeds give other actions (the comparison above is not trivially true).
+    other, _ = evaluate(PolicyController(policy), plant, eps[1:], policy.obs_layout, EvalConfig(episodes=1, seed=0))
+    assert np.abs(other[0].actuation - alone[0].actuation).max() > 1e-4
+
+
 def test_hold_phase_from_demo_contacts(tmp_path: Path) -> None:
     """The hold phase spans the demo's first to last contact frame; without a demo, the whole episode."""
     demo = tiny_demo(frames=12)
