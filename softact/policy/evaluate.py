@@ -173,6 +173,24 @@ class ReplayController:
         return np.stack([tr[min(t, len(tr) - 1)] for tr in self.trajs])
 
 
+def physical_hand(ep: Episode, hand: SoftHandModel) -> SoftHandModel:
+    """The hand a retargeting run starts from, given the hand an episode file describes.
+
+    A ``softact-retarget/1`` file describes the *tracking* hand (a spine hand's ``tip_offset``
+    shortened by the pad radius it records under ``hand.pad_radius``, so that rebuilding it
+    reproduces ``fingertip_actual``); retargeting again needs the physical hand, whose tip lies the
+    pad radius farther out. Any other hand, or a file without a pad, is returned unchanged.
+    """
+    import dataclasses
+
+    from softact.hands.spine import QuasiStaticSpineHand
+
+    pad = float((ep.hand or {}).get("pad_radius", 0.0) or 0.0)
+    if pad <= 0 or not isinstance(hand, QuasiStaticSpineHand):
+        return hand
+    return QuasiStaticSpineHand(dataclasses.replace(hand.config, tip_offset=hand.config.tip_offset + pad))
+
+
 def kinematic_trajectory(ep: Episode, hand: SoftHandModel) -> np.ndarray:
     """Actuation of the kinematic retargeting baseline for the episode's source demo, ``(T, N_f, A)``.
 
@@ -188,7 +206,7 @@ def kinematic_trajectory(ep: Episode, hand: SoftHandModel) -> np.ndarray:
     cfg_dict = dict(ep.retarget_config or {})
     cfg_dict["method"] = "kinematic"
     cfg = config_from_dict(RetargetConfig, cfg_dict, source=f"{ep.name}: key 'config'")
-    result = retarget(load_demo(ep.demo), hand, cfg, demo_path=ep.demo)
+    result = retarget(load_demo(ep.demo), physical_hand(ep, hand), cfg, demo_path=ep.demo)
     if result.actuation.shape != ep.actuation.shape:
         raise InputError(f"{ep.name}: kinematic baseline gave {result.actuation.shape}, the episode has {ep.actuation.shape}")
     return result.actuation
