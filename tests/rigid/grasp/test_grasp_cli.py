@@ -6,12 +6,15 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from softact.cli import main
+from softact.rigid.grasp.learning import GraspLab, LearningConfig
+from softact.rigid.grasp.objects import get_object
 
 
 def test_grasp_eval_omega0_writes_metrics_and_config(tmp_path: Path) -> None:
-    """A demonstration-only model evaluated for 1 s writes metrics.json (finite, in range) and config.json."""
+    """A demonstration-only model evaluated for 1 s holds the box, matches the library run of its seed and writes config.json."""
     out = tmp_path / "ev"
     rc = main(["grasp", "eval", "--object", "box", "--phase", "Omega0", "--out", str(out),
                "learning.simulator=numpy", "learning.demo_duration=1.0", "learning.eval_duration=1.0", "learning.pre_grasp_duration=0.5"])
@@ -21,6 +24,13 @@ def test_grasp_eval_omega0_writes_metrics_and_config(tmp_path: Path) -> None:
     assert np.isfinite(metrics["rom_index"]) and metrics["rom_index"] >= 0
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["study"]["learning"]["eval_duration"] == 1.0 and cfg["object"] == "box"
+    # The position-grasped Ω0 keeps the box through the perturbations, and the CLI runs the library's loop with --seed.
+    assert metrics["dropped"] == 0.0 and metrics["time_in_fc"] > 90.0
+    lab = GraspLab(get_object("box"), LearningConfig(simulator="numpy", demo_duration=1.0, eval_duration=1.0, pre_grasp_duration=0.5), seed=0)
+    assert metrics == pytest.approx(lab.evaluate(lab.fit(lab.demonstrate())))
+    assert main(["grasp", "eval", "--object", "box", "--phase", "Omega0", "--seed", "1", "--out", str(tmp_path / "ev1"),
+                 "learning.simulator=numpy", "learning.demo_duration=1.0", "learning.eval_duration=1.0", "learning.pre_grasp_duration=0.5"]) == 0
+    assert json.loads((tmp_path / "ev1" / "metrics.json").read_text())["contact_error"] != metrics["contact_error"]
 
 
 def test_grasp_eval_bad_inputs(tmp_path: Path, capsys) -> None:

@@ -77,3 +77,25 @@ def test_learning_config_rejects_bad_values_naming_the_field(field: str, value: 
     with pytest.raises(ConfigError, match=f"^{field}:"):
         LearningConfig(**{field: value})
     LearningConfig(**{field: {"predict_dt": 0.02, "sample_dt": 0.02}.get(field, 0.0)})  # a valid value of the same field passes
+
+
+def test_correction_model_learns_the_polluted_pressures_and_replay_model_the_clean_ones() -> None:
+    """Ω̃ is fitted on the correction phase (teacher's touch adds pressure), Ω on its replay: Ω̃ predicts higher s on every fingertip."""
+    lab = GraspLab(get_object("small_can"), LearningConfig(**SHORT), seed=0)
+    m0 = lab.fit(lab.demonstrate())
+    traces: dict[str, Trace] = {}
+    correct, replay = lab.correct, lab.self_demonstrate
+    lab.correct = lambda model: traces.setdefault("correction", correct(model))  # type: ignore[method-assign]
+    lab.self_demonstrate = lambda tr: traces.setdefault("replay", replay(tr))  # type: ignore[method-assign]
+    tilde, full = lab.refine(m0)
+
+    def valid_mean(tr: Trace) -> np.ndarray:
+        return tr.data()[tr.in_contact.all(axis=1) & ~tr.dropped].mean(axis=0)
+
+    # A fitted mixture's overall mean is the mean of its training data (EM): each model saw its own phase.
+    np.testing.assert_allclose(tilde.weights_ @ tilde.means_, valid_mean(traces["correction"]), atol=1e-6)
+    np.testing.assert_allclose(full.weights_ @ full.means_, valid_mean(traces["replay"]), atol=1e-6)
+    s_tilde, s_full = (tilde.weights_ @ tilde.means_)[7:10], (full.weights_ @ full.means_)[7:10]
+    assert np.all(s_tilde > s_full + 1.0)  # the teacher's touch is in Ω̃ and not in Ω
+    # The replay reproduces the corrected poses (the controller tracks them without the teacher).
+    assert np.rad2deg(np.abs(traces["replay"].theta - traces["correction"].theta).mean()) < 3.0

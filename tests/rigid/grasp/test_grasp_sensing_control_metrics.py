@@ -61,6 +61,34 @@ def test_controller_limits() -> None:
     np.testing.assert_allclose(u1, per_digit[DIGIT_OF_JOINT])
 
 
+def test_controller_second_step_antiwindup_and_blend() -> None:
+    """Second-step filtered derivatives, the integral clip (and its immediate unwinding) and a 0 < λ < 1 blend match hand values."""
+    g = ControllerGains()
+    dt = 0.01
+    a = dt / (dt + g.derivative_filter)  # first-order low-pass weight, 1/6 here
+    j = np.arange(7.0)
+    ctl = BlendedController(g, digit_motor_map(DIGIT_OF_JOINT, 3), dt)
+    ctl(np.deg2rad(j), np.zeros(3), np.zeros(7), np.zeros(3), 0.0)  # e_θ = j degrees
+    u = ctl(np.deg2rad(3 * j), np.zeros(3), np.deg2rad(j), np.zeros(3), 0.0)  # e_θ = 2j degrees
+    np.testing.assert_allclose(u, g.kp_theta * 2 * j + g.kd_theta * a * (j / dt) + g.ki_theta * (j + 2 * j) * dt)
+    # Anti-windup: a constant 100° error winds the integral up to integral_limit and no further.
+    ctl.reset()
+    big = np.full(7, np.deg2rad(100.0))
+    for _ in range(int(2 * g.integral_limit / (100.0 * dt))):
+        u = ctl(big, np.zeros(3), np.zeros(7), np.zeros(3), 0.0)
+    np.testing.assert_allclose(u, g.kp_theta * 100.0 + g.ki_theta * g.integral_limit)
+    u = ctl(-big, np.zeros(3), np.zeros(7), np.zeros(3), 0.0)  # reversed error unwinds from the bound at once
+    np.testing.assert_allclose(u, g.kp_theta * -100.0 + g.kd_theta * a * (-200.0 / dt) + g.ki_theta * (g.integral_limit - 100.0 * dt))
+    # Blend at λ = 0.3 on a second step with both pose and pressure errors changing.
+    ctl.reset()
+    s_hat = np.array([10.0, 5.0, 2.0])
+    ctl(np.deg2rad(j), s_hat, np.zeros(7), np.array([8.0, 5.0, 0.0]), 0.3)  # e_s = (2, 0, 2)
+    u = ctl(np.deg2rad(j), s_hat, np.zeros(7), np.array([9.0, 4.0, 0.0]), 0.3)  # e_s = (1, 1, 2)
+    pid = g.kp_theta * j + g.ki_theta * 2 * j * dt  # e_θ unchanged: no derivative
+    force = g.kc_s * s_hat + g.kp_s * np.array([1.0, 1.0, 2.0]) + g.kd_s * a * np.array([-1.0, 1.0, 0.0]) / dt
+    np.testing.assert_allclose(u, 0.7 * pid + 0.3 * force[DIGIT_OF_JOINT])
+
+
 def test_metrics_on_synthetic_signals() -> None:
     """Range, force-closure time, contact error and shakiness on signals with known values."""
     t = np.arange(0, 2, 0.02)
