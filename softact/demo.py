@@ -62,7 +62,10 @@ class Demo:
     task: str | None = None
     """Free-text task name (e.g. ``"power_grasp_cylinder"``)."""
     extras: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
-    """Further keys found in the file (kept, not interpreted; e.g. ``object_mass``)."""
+    """Further keys found in the file. Two are interpreted by the retargeter and checked by
+    :func:`validate_arrays`: ``contact_normal`` ``(K, 3)`` float, the object's outward normal at each
+    contact (non-zero; need not be unit), and ``contact_vertex`` ``(K,)`` int, the hand vertex of
+    each contact (in ``[0, V)``). The rest are kept, not interpreted (e.g. ``object_mass``)."""
 
     @property
     def num_frames(self) -> int:
@@ -187,6 +190,14 @@ def validate_arrays(arrays: dict[str, np.ndarray], source: str = "<demo>") -> De
     ck.index_range("contact_frame", cframe, 0, n["T"], "frame indices")
     cpoint = ck.get("contact_point", ("K", 3), "float", sizes=n)
     cforce = ck.get("contact_force", ("K", 3), "float", sizes=n)
+    if "contact_normal" in arrays:
+        cnormal = ck.get("contact_normal", ("K", 3), "float", sizes=n)
+        zero = np.flatnonzero(np.linalg.norm(cnormal, axis=1) < 1e-12)
+        if zero.size:
+            ck.fail("contact_normal", f"contact {int(zero[0])}: zero-length normal, expected the object's outward normal [K,3]")
+    if "contact_vertex" in arrays:
+        cvertex = ck.get("contact_vertex", ("K",), "int", sizes=n)
+        ck.index_range("contact_vertex", cvertex, 0, n["V"], "hand vertex indices")
     vfinger = None
     if "vertex_finger" in arrays:
         vfinger = ck.get("vertex_finger", ("V",), "int", sizes=n)

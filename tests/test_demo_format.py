@@ -70,6 +70,22 @@ def _quat(a: dict) -> None:
     a["wrist_pose"][2, 3:] = [2.0, 0, 0, 0]
 
 
+def _normal_shape(a: dict) -> None:
+    a["contact_normal"] = np.ones((a["contact_point"].shape[0], 2))
+
+
+def _normal_zero(a: dict) -> None:
+    a["contact_normal"] = np.zeros_like(a["contact_point"])
+
+
+def _vertex_range(a: dict) -> None:
+    a["contact_vertex"] = np.full(a["contact_frame"].shape, a["hand_vertices"].shape[1])
+
+
+def _vertex_dtype(a: dict) -> None:
+    a["contact_vertex"] = np.zeros(a["contact_frame"].shape, dtype=float)
+
+
 @pytest.mark.parametrize(
     ("mutate", "pattern"),
     [
@@ -81,6 +97,10 @@ def _quat(a: dict) -> None:
         (_tag, r"key 'format': expected 'softact-demo/1'"),
         (_dtype, r"key 'hand_faces': expected integer array"),
         (_quat, r"key 'wrist_pose': frame 2: quaternion"),
+        (_normal_shape, r"key 'contact_normal': expected shape \[K,3\]"),
+        (_normal_zero, r"key 'contact_normal': contact 0: zero-length normal"),
+        (_vertex_range, r"key 'contact_vertex': index \d+ out of range: expected hand vertex indices"),
+        (_vertex_dtype, r"key 'contact_vertex': expected integer array \[K\]"),
     ],
 )
 def test_bad_input_errors(tmp_path: Path, demo_arrays: dict, mutate, pattern: str) -> None:

@@ -73,7 +73,9 @@ class Stage2Config:
     actuation. The sum is clipped to the actuation limits."""
     force_component: Literal["full", "normal"] = "normal"
     """Which part of the demonstrated contact forces is fed forward: ``full`` (normal + friction) or
-    ``normal`` (each contact's component along the object normal: the squeeze)."""
+    ``normal`` (each contact's component along the object normal, the demo's ``contact_normal``: the
+    squeeze). A demo without ``contact_normal`` has no normals: ``normal`` then feeds forward the full
+    forces and logs a warning."""
     pad_radius: float = 0.008
     """Radius of the fingertip pad, m: contact forces act through the pad centre, this far behind the
     fingertip point along the last capsule (at most the hand's ``tip_offset``)."""

@@ -13,26 +13,67 @@ contact-force error (:mod:`softact.study.forces`).
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 from scipy.spatial import cKDTree
 
 from softact.demo import Demo
 from softact.errors import InputError
 
+log = logging.getLogger(__name__)
+
+
+def contact_normals(demo: Demo) -> np.ndarray | None:
+    """The demo's ``contact_normal`` extra as unit vectors ``(K, 3)``, or None when it has none.
+
+    Raises:
+        InputError: The extra is not ``(K, 3)`` (one normal per contact) or holds a non-finite or
+            zero-length normal.
+    """
+    if "contact_normal" not in demo.extras:
+        return None
+    n = np.asarray(demo.extras["contact_normal"], dtype=np.float64)
+    k = np.shape(demo.contact_point)[0]
+    if n.shape != (k, 3):
+        raise InputError(f"demo: key 'contact_normal': expected shape [K,3] with K={k} (one normal per contact), got {list(n.shape)}")
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    if not np.all(np.isfinite(norm)) or np.any(norm < 1e-12):
+        raise InputError("demo: key 'contact_normal': expected finite non-zero normals")
+    return n / norm
+
+
+def contact_vertex_ids(demo: Demo) -> np.ndarray | None:
+    """The demo's ``contact_vertex`` extra ``(K,)`` (hand vertex of each contact), or None when it has none.
+
+    Raises:
+        InputError: The extra is not ``(K,)`` integers in ``[0, V)``.
+    """
+    if "contact_vertex" not in demo.extras:
+        return None
+    raw = np.asarray(demo.extras["contact_vertex"])
+    k, v = demo.contact_frame.shape[0], demo.num_vertices
+    if raw.dtype.kind not in "iu" or raw.shape != (k,):
+        raise InputError(f"demo: key 'contact_vertex': expected integer array [K] with K={k}, got {raw.dtype} {list(raw.shape)}")
+    vid = raw.astype(np.int64)
+    if vid.size and (vid.min() < 0 or vid.max() >= v):
+        bad = int(vid[(vid < 0) | (vid >= v)][0])
+        raise InputError(f"demo: key 'contact_vertex': index {bad} out of range: expected hand vertex indices in [0, {v - 1}]")
+    return vid
+
 
 def contact_fingers(demo: Demo) -> np.ndarray:
     """Human finger label (0..4, −1 palm) of every demo contact ``(K,)``.
 
     Raises:
-        InputError: The demo has no per-vertex finger labels.
+        InputError: The demo has no per-vertex finger labels, or a malformed ``contact_vertex`` extra.
     """
     if demo.vertex_finger is None:
         raise InputError("demo: key 'vertex_finger' is needed to attribute contact forces to fingers")
     labels = np.asarray(demo.vertex_finger, dtype=np.int64)
-    if "contact_vertex" in demo.extras:
-        vid = np.asarray(demo.extras["contact_vertex"], dtype=np.int64)
-        if vid.shape == demo.contact_frame.shape and (vid.size == 0 or (vid.min() >= 0 and vid.max() < labels.size)):
-            return labels[vid]
+    vid = contact_vertex_ids(demo)
+    if vid is not None:
+        return labels[vid]
     out = np.full(demo.contact_frame.shape, -1, dtype=np.int64)
     for t in np.unique(demo.contact_frame):
         sel = demo.contact_frame == t
@@ -48,7 +89,8 @@ def demo_finger_forces(demo: Demo, mapping: np.ndarray, *, normal_only: bool = F
         demo: The demonstration (needs ``vertex_finger``).
         mapping: ``(N_f,)`` human finger π(i) tracked by robot finger i.
         normal_only: Keep only each contact's component along the object normal (``(f·n) n``, the
-            squeeze; ``n`` from the ``contact_normal`` extra, else the unit force itself).
+            squeeze; ``n`` from the ``contact_normal`` extra). A demo without normals keeps the full
+            force (the normal is unknown), with a warning.
 
     Returns:
         Force *on the hand* (the object pushes the finger), split evenly among robot fingers
@@ -60,10 +102,10 @@ def demo_finger_forces(demo: Demo, mapping: np.ndarray, *, normal_only: bool = F
     ok = fingers >= 0
     force = np.asarray(demo.contact_force, dtype=np.float64)
     if normal_only and force.shape[0]:
-        n = demo.extras.get("contact_normal")
-        if n is not None and np.shape(n) == force.shape:
-            n = np.asarray(n, dtype=np.float64)
-            n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+        n = contact_normals(demo)
+        if n is None:
+            log.warning("stage2.force_component='normal': the demo has no 'contact_normal'; feeding forward the full contact forces")
+        else:
             force = np.einsum("ki,ki->k", force, n)[:, None] * n
     np.add.at(per_human, (demo.contact_frame[ok], fingers[ok]), force[ok])
     share = np.array([np.count_nonzero(mapping == r) for r in mapping], dtype=np.float64)

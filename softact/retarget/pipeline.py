@@ -19,7 +19,7 @@ from softact.hands.spine import QuasiStaticSpineHand
 from softact.retarget.config import RetargetConfig
 from softact.retarget.result import RetargetResult
 from softact.retarget.stage1 import Stage1Result, run_stage1
-from softact.retarget.finger_forces import demo_finger_forces
+from softact.retarget.finger_forces import contact_normals, demo_finger_forces
 from softact.retarget.stage2 import JacobianTracker, clamp_norm, contact_pull, force_feedforward, saturation_scale
 from softact.retarget.surface import HandSurface
 
@@ -163,15 +163,17 @@ def pad_contact_targets(demo: Demo, pad_radius: float) -> np.ndarray:
 
     ``n_j`` is the object's outward normal at the contact (the demo's ``contact_normal`` extra), or
     else the direction of the contact force on the hand (inside the friction cone about it).
+
+    Raises:
+        InputError: A ``contact_normal`` extra that is not one non-zero normal per contact.
     """
     points = np.asarray(demo.contact_point, dtype=np.float64)
     if pad_radius <= 0 or points.shape[0] == 0:
         return points
-    normal = demo.extras.get("contact_normal")
-    if normal is None or np.shape(normal) != points.shape:
+    normal = contact_normals(demo)
+    if normal is None:
         normal = np.asarray(demo.contact_force, dtype=np.float64)
-    normal = np.asarray(normal, dtype=np.float64)
-    normal = normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+        normal = normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
     return points + pad_radius * normal
 
 

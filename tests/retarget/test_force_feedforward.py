@@ -211,3 +211,28 @@ def test_pad_radius_is_checked_against_the_hand_passed() -> None:
     # A pad that fits the hand passed is accepted.
     ok = retarget(demo, short, RetargetConfig(stage2=Stage2Config(pad_radius=0.004)))
     assert ok.hand["pad_radius"] == 0.004 and ok.hand["tip_offset"] == pytest.approx(0.0)
+
+
+def test_malformed_contact_extras_raise_instead_of_falling_back() -> None:
+    """A contact_normal of the wrong shape or an out-of-range contact_vertex in an in-memory demo raises InputError naming the key."""
+    from softact.errors import InputError
+
+    demo = load_demo(DEMOS / "tripod_pinch_sphere.npz")
+    k = demo.contact_frame.shape[0]
+    bad_normal = dataclasses.replace(demo, extras={**demo.extras, "contact_normal": np.ones((k, 2))})
+    with pytest.raises(InputError, match=r"key 'contact_normal': expected shape \[K,3\]"):
+        retarget(bad_normal, None, RetargetConfig())
+    bad_vertex = dataclasses.replace(demo, extras={**demo.extras, "contact_vertex": np.full(k, demo.num_vertices)})
+    with pytest.raises(InputError, match=r"key 'contact_vertex': index \d+ out of range"):
+        demo_finger_forces(bad_vertex, np.array([0, 1, 2]))
+
+
+def test_normal_component_without_normals_warns_and_keeps_the_full_force(caplog: pytest.LogCaptureFixture) -> None:
+    """force_component='normal' on a demo without contact_normal logs a warning and feeds forward the full force."""
+    demo = load_demo(DEMOS / "tripod_pinch_sphere.npz")
+    bare = dataclasses.replace(demo, extras={k: v for k, v in demo.extras.items() if k != "contact_normal"})
+    mapping = np.array([0, 1, 2])
+    with caplog.at_level("WARNING", logger="softact.retarget.finger_forces"):
+        squeeze = demo_finger_forces(bare, mapping, normal_only=True)
+    assert any("contact_normal" in r.getMessage() for r in caplog.records)
+    np.testing.assert_allclose(squeeze, demo_finger_forces(bare, mapping), atol=0)
