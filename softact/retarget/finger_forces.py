@@ -2,7 +2,8 @@
 
 **Demo force of robot finger i** at frame ``t``: the sum of the demonstration's contact forces at
 frame ``t`` (forces on the hand, world frame, N) whose hand vertex belongs to the human finger
-``π(i)`` that robot finger ``i`` tracks (the vertex's label from ``vertex_finger``; the contact's
+``π(i)`` that robot finger ``i`` tracks (the vertex's label from ``vertex_finger``, or in the
+retargeter the nearest-bone fallback labels of a demo without them; the contact's
 vertex from the ``contact_vertex`` extra or else the nearest hand vertex), divided by the number of
 robot fingers that share ``π(i)``. Contacts on the palm, or on human fingers no robot finger
 tracks, are not attributed.
@@ -62,15 +63,27 @@ def contact_vertex_ids(demo: Demo) -> np.ndarray | None:
     return vid
 
 
-def contact_fingers(demo: Demo) -> np.ndarray:
+def contact_fingers(demo: Demo, vertex_finger: np.ndarray | None = None) -> np.ndarray:
     """Human finger label (0..4, −1 palm) of every demo contact ``(K,)``.
 
+    Args:
+        demo: The demonstration.
+        vertex_finger: ``(V,)`` finger label per hand vertex; default the demo's ``vertex_finger``.
+            The retargeter passes :attr:`HandSurface.vertex_finger
+            <softact.retarget.surface.HandSurface.vertex_finger>`, which falls back to the
+            nearest-bone labels for a demo without them.
+
     Raises:
-        InputError: The demo has no per-vertex finger labels, or a malformed ``contact_vertex`` extra.
+        InputError: No labels (neither given nor in the demo), labels not of shape ``(V,)``, or a
+            malformed ``contact_vertex`` extra.
     """
-    if demo.vertex_finger is None:
+    if vertex_finger is None:
+        vertex_finger = demo.vertex_finger
+    if vertex_finger is None:
         raise InputError("demo: key 'vertex_finger' is needed to attribute contact forces to fingers")
-    labels = np.asarray(demo.vertex_finger, dtype=np.int64)
+    labels = np.asarray(vertex_finger, dtype=np.int64)
+    if labels.shape != (demo.num_vertices,):
+        raise InputError(f"vertex_finger: expected shape [V] with V={demo.num_vertices}, got {list(labels.shape)}")
     vid = contact_vertex_ids(demo)
     if vid is not None:
         return labels[vid]
@@ -82,22 +95,25 @@ def contact_fingers(demo: Demo) -> np.ndarray:
     return out
 
 
-def demo_finger_forces(demo: Demo, mapping: np.ndarray, *, normal_only: bool = False) -> np.ndarray:
+def demo_finger_forces(
+    demo: Demo, mapping: np.ndarray, *, normal_only: bool = False, vertex_finger: np.ndarray | None = None,
+) -> np.ndarray:
     """Demonstrated contact force on each robot finger's human finger, ``(T, N_f, 3)`` N, world frame.
 
     Args:
-        demo: The demonstration (needs ``vertex_finger``).
+        demo: The demonstration (needs ``vertex_finger`` unless the labels are passed).
         mapping: ``(N_f,)`` human finger π(i) tracked by robot finger i.
         normal_only: Keep only each contact's component along the object normal (``(f·n) n``, the
             squeeze; ``n`` from the ``contact_normal`` extra). A demo without normals keeps the full
             force (the normal is unknown), with a warning.
+        vertex_finger: ``(V,)`` labels per hand vertex (:func:`contact_fingers`); default the demo's.
 
     Returns:
         Force *on the hand* (the object pushes the finger), split evenly among robot fingers
         sharing a human finger (module docstring).
     """
     mapping = np.asarray(mapping, dtype=np.int64)
-    fingers = contact_fingers(demo)
+    fingers = contact_fingers(demo, vertex_finger)
     per_human = np.zeros((demo.num_frames, 5, 3))
     ok = fingers >= 0
     force = np.asarray(demo.contact_force, dtype=np.float64)

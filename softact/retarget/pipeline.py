@@ -215,7 +215,7 @@ def _run_stage2(
     feedforward = np.zeros_like(tracked)
     if push and demo.contact_frame.size:
         # Force each robot finger applies to the object (the demo stores forces on the hand), EE frame.
-        push_w = -demo_finger_forces(demo, mapping, normal_only=c2.force_component == "normal")
+        push_w = -demo_finger_forces(demo, mapping, normal_only=c2.force_component == "normal", vertex_finger=surface.vertex_finger)
         push_ee = c2.force_feedforward * np.einsum("tni,tij->tnj", push_w, rot_ee)
         # J_θ at the tracked point (the pad centre of a spine hand); other hands: their analytic spine.
         spine = hand if isinstance(hand, QuasiStaticSpineHand) else tracking_hand(QuasiStaticSpineHand(cfg.hand), c2.pad_radius)

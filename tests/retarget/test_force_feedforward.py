@@ -236,3 +236,23 @@ def test_normal_component_without_normals_warns_and_keeps_the_full_force(caplog:
         squeeze = demo_finger_forces(bare, mapping, normal_only=True)
     assert any("contact_normal" in r.getMessage() for r in caplog.records)
     np.testing.assert_allclose(squeeze, demo_finger_forces(bare, mapping), atol=0)
+
+
+def test_feedforward_without_vertex_labels_uses_the_bone_fallback() -> None:
+    """A demo without vertex_finger still gets the force feed-forward, attributed by the nearest-bone labels Stage 1 uses."""
+    from softact.retarget.surface import HandSurface
+
+    demo = load_demo(DEMOS / "bulb_twist.npz")
+    unlabelled = dataclasses.replace(demo, vertex_finger=None)
+    base = RetargetConfig()
+    cfg = dataclasses.replace(base, stage2=dataclasses.replace(base.stage2, force_feedforward=0.5))
+    res = retarget(unlabelled, None, cfg)
+    off = retarget(unlabelled, None, base)
+    assert np.abs(res.force_feedforward).max() > 1e-3
+    labels = HandSurface.from_demo(unlabelled).vertex_finger
+    push = -demo_finger_forces(unlabelled, res.finger_mapping, normal_only=True, vertex_finger=labels)
+    push = 0.5 * np.einsum("tni,tij->tnj", push, quat_to_matrix(res.ee_pose[:, 3:]))
+    hand = QuasiStaticSpineHand()
+    full = force_feedforward(tracking_hand(hand, 0.008), off.actuation, push, hand.config.joint_stiffness)
+    alpha = saturation_scale(off.actuation, full, *hand.actuation_limits())
+    np.testing.assert_allclose(res.force_feedforward, alpha[..., None] * full, atol=1e-12)
