@@ -38,9 +38,20 @@ def test_softact_vs_kinematic() -> None:
     first_contact = int(demo.contact_frame.min())
     assert np.abs(soft.refinement[:first_contact]).max() == 0.0
     assert np.linalg.norm(soft.refinement, axis=-1).max() <= 0.015 + 1e-12
-    # Reference (unrefined) targets are identical between methods when the mapping agrees.
-    if np.array_equal(soft.finger_mapping, kin.finger_mapping):
-        np.testing.assert_allclose(soft.fingertip_reference, kin.fingertip_reference)
+    # Each method's reference is its own alignment applied to the human fingertips of its own
+    # mapping (plus the base spacing of robot fingers sharing a human finger); kinematic has no
+    # refinement, so its target is that reference.
+    from softact.hands import QuasiStaticSpineHand
+    from softact.retarget.pipeline import shared_finger_offsets
+    from softact.retarget.stage1 import fingertip_envelopes
+
+    env = fingertip_envelopes(demo)
+    hand = QuasiStaticSpineHand(RetargetConfig().hand)
+    for res in (soft, kin):
+        mapped = res.alignment_scale * env[:, res.finger_mapping] @ res.alignment_rotation.T + res.alignment_translation
+        np.testing.assert_allclose(res.fingertip_reference, mapped + shared_finger_offsets(hand, res.finger_mapping), atol=1e-12)
+    np.testing.assert_array_equal(kin.fingertip_target, kin.fingertip_reference)
+    assert len(set(kin.finger_mapping.tolist())) == 3  # kinematic: distinct human fingers
 
 
 def test_deterministic(tmp_path: Path) -> None:
