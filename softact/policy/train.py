@@ -248,8 +248,13 @@ def train(
     policy.to(device).train()
     params = list(policy.model.parameters())
     optimizer = torch.optim.AdamW(params, lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
-    steps_per_epoch = len(epoch_batches(len(ds), tc.batch_size, info.world_size, tc.seed, 0))
+    first_epoch = epoch_batches(len(ds), tc.batch_size, info.world_size, tc.seed, 0)
+    steps_per_epoch = len(first_epoch)
     schedule_steps = tc.schedule_steps or tc.epochs * steps_per_epoch
+    # What a resumed run must find unchanged besides the config (stored with every checkpoint).
+    facts = {"num_train_windows": len(ds), "num_val_windows": len(val_ds) if val_ds else 0, "steps_per_epoch": steps_per_epoch,
+             "samples_per_epoch": int(sum(len(b) for b in first_epoch)), "schedule_steps": schedule_steps,
+             "data_hash": data_hash(ds, val_ds, [*metadata["train_episodes"], "|", *metadata["val_episodes"]])}
     scheduler = get_cosine_schedule_with_warmup(optimizer, num_warmup_steps=tc.warmup_steps, num_training_steps=schedule_steps)
     ema = EMAModel(params, decay=tc.ema_decay, use_ema_warmup=True, power=tc.ema_power, inv_gamma=1.0, foreach=True)
     noise_gen = torch.Generator(device=device).manual_seed(tc.seed + 1)
@@ -257,7 +262,7 @@ def train(
     epoch, batch_in_epoch = 0, 0
     pending: list[float] = []  # losses of a partly done epoch (a run stopped by max_steps)
     if resume:
-        epoch, batch_in_epoch, pending = _load_state(out, config, policy, optimizer, scheduler, ema, noise_gen, result, device)
+        epoch, batch_in_epoch, pending = _load_state(out, config, facts, policy, optimizer, scheduler, ema, noise_gen, result, device)
     ddp_model: torch.nn.Module = policy
     if info.world_size > 1:
         from torch.nn.parallel import DistributedDataParallel
@@ -270,7 +275,7 @@ def train(
         write_json_atomic(out / "train_config.json", {
             "config": config_to_dict(config), "data_files": [str(f) for f in data_files], "num_episodes": len(episodes),
             "num_train_windows": len(ds), "num_val_windows": len(val_ds) if val_ds else 0, "steps_per_epoch": steps_per_epoch,
-            "schedule_steps": schedule_steps, "world_size": info.world_size, "device": str(device), **metadata,
+            "schedule_steps": schedule_steps, "data_hash": facts["data_hash"], "world_size": info.world_size, "device": str(device), **metadata,
             "versions": _versions(),
         })
     # With a step budget the run ends after ceil(max_steps / steps_per_epoch) epochs, not tc.epochs.
@@ -327,14 +332,14 @@ def train(
         bar.update(1)
         bar.set_postfix(loss=f"{result.train_loss[-1]:.4f}", lr=f"{scheduler.get_last_lr()[0]:.2e}")
         if epoch % tc.checkpoint_every_epochs == 0 and epoch < tc.epochs and info.is_main:
-            _save_state(out, config, policy, optimizer, scheduler, ema, noise_gen, result, epoch, 0)
+            _save_state(out, config, facts, policy, optimizer, scheduler, ema, noise_gen, result, epoch, 0)
             policy.save_pretrained(out, state_dict=_ema_state_dict(policy, ema, params))  # latest usable policy
         if tc.max_steps is not None and result.steps >= tc.max_steps:
             break
     bar.close()
     wall = time.perf_counter() - t0
     if info.is_main:
-        _save_state(out, config, policy, optimizer, scheduler, ema, noise_gen, result, epoch, batch_in_epoch,
+        _save_state(out, config, facts, policy, optimizer, scheduler, ema, noise_gen, result, epoch, batch_in_epoch,
                     partial=pending)
         ema_weights = _ema_state_dict(policy, ema, params)
         policy.save_pretrained(out, state_dict=ema_weights)
@@ -382,11 +387,35 @@ def _versions() -> dict[str, str]:
             "python": platform.python_version()}
 
 
-def _save_state(out: Path, config: DiffusionTrainConfig, policy: DiffusionPolicy, optimizer: torch.optim.Optimizer,
-                scheduler: Any, ema: Any, noise_gen: torch.Generator, result: TrainResult, epoch: int, batch_in_epoch: int,
-                partial: Sequence[float] = ()) -> None:
+RESUME_MAY_CHANGE = frozenset({"epochs", "max_steps", "checkpoint_every_epochs", "val_every_epochs", "device"})
+"""``train`` fields a resumed run may change: how long it runs (``epochs`` only while the LR schedule
+length stays the same, i.e. with ``schedule_steps`` set), how often it checkpoints and validates, and
+where it runs (another device continues the same run, though not bit for bit). Every other field of
+``policy``, ``train`` and ``augment`` must equal the checkpoint's."""
+
+
+def data_hash(ds: WindowDataset, val_ds: WindowDataset | None, names: Sequence[str] = ()) -> str:
+    """SHA-256 of the training and validation windows (observations, actions, window indices) and the episode names."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for d in (ds, val_ds):
+        if d is None:
+            h.update(b"none")
+            continue
+        for arr in (d.obs, d.action, d.index):
+            a = np.ascontiguousarray(arr)
+            h.update(f"{a.dtype.str}{a.shape}".encode())
+            h.update(a.tobytes())
+    h.update("\n".join(names).encode())
+    return h.hexdigest()
+
+
+def _save_state(out: Path, config: DiffusionTrainConfig, facts: dict[str, Any], policy: DiffusionPolicy,
+                optimizer: torch.optim.Optimizer, scheduler: Any, ema: Any, noise_gen: torch.Generator, result: TrainResult,
+                epoch: int, batch_in_epoch: int, partial: Sequence[float] = ()) -> None:
     state = {
-        "config": config_to_dict(config), "epoch": epoch, "batch_in_epoch": batch_in_epoch, "steps": result.steps,
+        "config": config_to_dict(config), "facts": dict(facts), "epoch": epoch, "batch_in_epoch": batch_in_epoch, "steps": result.steps,
         "model": {k: v.detach().cpu() for k, v in policy.model.state_dict().items()},
         "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "ema": ema.state_dict(),
         "noise_gen": noise_gen.get_state(), "train_loss": result.train_loss, "val_loss": result.val_loss,
@@ -398,18 +427,59 @@ def _save_state(out: Path, config: DiffusionTrainConfig, policy: DiffusionPolicy
     log.info("checkpoint written at epoch %d (step %d) to %s", epoch, result.steps, out / "checkpoint")
 
 
-def _load_state(out: Path, config: DiffusionTrainConfig, policy: DiffusionPolicy, optimizer: torch.optim.Optimizer,
-                scheduler: Any, ema: Any, noise_gen: torch.Generator, result: TrainResult, device: torch.device) -> tuple[int, int, list[float]]:
+def check_resume(path: Path, saved: DiffusionTrainConfig, config: DiffusionTrainConfig, saved_facts: dict[str, Any] | None,
+                 facts: dict[str, Any]) -> None:
+    """Refuse a resume whose config or data differ from the checkpoint's.
+
+    Args:
+        path: The checkpoint's state file (named in errors).
+        saved: The checkpoint's run config.
+        config: The run config now.
+        saved_facts: The checkpoint's data facts (windows, steps per epoch, schedule length, data
+            hash); None for a checkpoint written before they were stored (then not checked).
+        facts: The same facts of the data now.
+
+    Raises:
+        InputError: Naming the first field that differs and both values.
+    """
+    from dataclasses import fields
+
+    for group in ("policy", "train", "augment"):
+        a, b = getattr(saved, group), getattr(config, group)
+        for f in fields(a):
+            if group == "train" and f.name in RESUME_MAY_CHANGE:
+                continue
+            old, new = getattr(a, f.name), getattr(b, f.name)
+            if old != new:
+                raise InputError(f"--resume: {path}: {group}.{f.name} = {new!r} differs from the checkpoint's {old!r} "
+                                 "(resume with the saved config, train_config.json)")
+    if saved_facts is None:
+        log.warning("--resume: %s predates the stored data facts; the data cannot be checked against it", path)
+        return
+    for key in ("num_train_windows", "num_val_windows", "steps_per_epoch", "samples_per_epoch", "schedule_steps", "data_hash"):
+        if key in saved_facts and saved_facts[key] != facts[key]:
+            hint = {"data_hash": "the training or validation data differ: other files, episodes, augmentation or split",
+                    "schedule_steps": "the LR schedule would change length, epochs × steps per epoch; to train longer, "
+                                      f"set train.schedule_steps: {saved_facts[key]}",
+                    }.get(key, "other data, or another DDP world size")
+            raise InputError(f"--resume: {path}: {key} = {facts[key]!r} differs from the checkpoint's {saved_facts[key]!r} ({hint})")
+
+
+def _load_state(out: Path, config: DiffusionTrainConfig, facts: dict[str, Any], policy: DiffusionPolicy,
+                optimizer: torch.optim.Optimizer, scheduler: Any, ema: Any, noise_gen: torch.Generator, result: TrainResult,
+                device: torch.device) -> tuple[int, int, list[float]]:
     path = out / "checkpoint" / STATE_FILE
     if not path.is_file():
         raise InputError(f"--resume: no checkpoint at {path}")
     state = torch.load(path, map_location="cpu", weights_only=True)
     saved = config_from_dict(DiffusionTrainConfig, state["config"], source=str(path))
-    if saved.policy != config.policy:
-        raise InputError(f"--resume: {path}: the policy config differs from the checkpoint's; resume with the saved config (train_config.json)")
-    for name in ("batch_size", "lr", "betas", "warmup_steps", "seed", "schedule_steps", "epochs"):
-        if getattr(saved.train, name) != getattr(config.train, name):
-            raise InputError(f"--resume: {path}: train.{name} = {getattr(config.train, name)!r} differs from the checkpoint's {getattr(saved.train, name)!r}")
+    check_resume(path, saved, config, state.get("facts"), facts)
+    # The normaliser the checkpoint was trained with (not one refitted to the data now).
+    saved_norm = MinMaxNormalizer.load(out / "checkpoint" / "raw")
+    try:
+        policy.normalizer.load_state_dict(saved_norm.state_dict())
+    except RuntimeError as exc:
+        raise InputError(f"--resume: {out / 'checkpoint' / 'raw'}: normaliser does not fit the policy ({exc})") from exc
     policy.model.load_state_dict(state["model"])
     optimizer.load_state_dict(state["optimizer"])
     scheduler.load_state_dict(state["scheduler"])

@@ -60,6 +60,47 @@ def test_resume_rejects_other_config(tmp_path: Path) -> None:
         train(tiny_run(), episodes(2), tmp_path / "empty", resume=True, progress=False)
 
 
+def test_resume_rejects_other_data_and_training_settings(tmp_path: Path) -> None:
+    """Resuming on other episodes, with another EMA decay, augmentation or LR-schedule length is refused naming both values."""
+    import dataclasses
+
+    from softact.policy.config import AugmentConfig
+
+    run = tmp_path / "r"
+    train(tiny_run(max_steps=2), episodes(2), run, progress=False)
+    with pytest.raises(InputError, match="data_hash = '[0-9a-f]{64}' differs from the checkpoint's '[0-9a-f]{64}'"):
+        train(tiny_run(), episodes(2, seed=1), run, resume=True, progress=False)
+    with pytest.raises(InputError, match="num_train_windows = .* differs"):
+        train(tiny_run(), episodes(2, frames=30), run, resume=True, progress=False)
+    with pytest.raises(InputError, match="train.ema_decay = 0.99 differs from the checkpoint's 0.999"):
+        train(tiny_run(ema_decay=0.99), episodes(2), run, resume=True, progress=False)
+    for field, value in (("ema_power", 0.5), ("weight_decay", 0.0), ("grad_clip_norm", None), ("val_fraction", 0.5)):
+        with pytest.raises(InputError, match=f"train.{field} = {value!r} differs"):
+            train(tiny_run(**{field: value}), episodes(2), run, resume=True, progress=False)
+    with pytest.raises(InputError, match="augment.copies = 1 differs from the checkpoint's 0"):
+        train(dataclasses.replace(tiny_run(), augment=AugmentConfig(copies=1)), episodes(2), run, resume=True, progress=False)
+    with pytest.raises(InputError, match="schedule_steps = .* set train.schedule_steps"):
+        train(tiny_run(epochs=6), episodes(2), run, resume=True, progress=False)
+
+
+def test_resume_may_extend_training_and_uses_the_checkpoint_normaliser(tmp_path: Path) -> None:
+    """With a fixed schedule_steps, more epochs resume; the normaliser comes from the checkpoint, not a refit."""
+    from softact.policy.normalize import MinMaxNormalizer
+
+    run = tmp_path / "r"
+    first = train(tiny_run(schedule_steps=20, max_steps=3, val_every_epochs=100), episodes(2), run, progress=False)
+    raw = run / "checkpoint" / "raw"
+    norm = MinMaxNormalizer.load(raw)
+    shifted = MinMaxNormalizer(norm.obs_min - 1.0, norm.obs_max + 1.0, norm.action_min - 0.5, norm.action_max + 0.5)
+    shifted.save(raw)
+    more = train(tiny_run(schedule_steps=20, epochs=6, val_every_epochs=100, checkpoint_every_epochs=100), episodes(2), run,
+                 resume=True, progress=False)
+    assert more.epochs == 6 and more.steps > first.steps
+    back = DiffusionPolicy.from_pretrained(run).normalizer.stats()
+    for k, v in shifted.stats().items():
+        assert torch.equal(back[k], v), k
+
+
 def test_missing_cuda_is_an_error() -> None:
     """Explicitly asking for CUDA without it is an InputError; auto falls back to CPU."""
     if torch.cuda.is_available():
