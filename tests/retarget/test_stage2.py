@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from softact.hands import QuasiStaticSpineHand
 from softact.retarget.config import Stage2Config
@@ -52,16 +53,62 @@ def test_tracker_reaches_reachable_targets(rng: np.random.Generator) -> None:
     assert np.all(tau >= lo) and np.all(tau <= hi)
 
 
-def test_tracker_saturates_at_limits() -> None:
-    """An unreachable target drives the torques to the limits and no further."""
+def _track_updates(hand: QuasiStaticSpineHand, target: np.ndarray, updates: int) -> tuple[np.ndarray, np.ndarray]:
+    """One tracker update per frame toward a fixed target: final actuation and the error after each update ``(U, N_f)``."""
+    tracker = JacobianTracker(hand, Stage2Config(tracking_iterations=1))
+    errors = []
+    for _ in range(updates):
+        tau, tip = tracker.step(target)
+        errors.append(np.linalg.norm(tip - target, axis=1))
+    return tau, np.array(errors)
+
+
+def _sampled_best(hand: QuasiStaticSpineHand, target: np.ndarray, rng: np.random.Generator, extra: np.ndarray) -> np.ndarray:
+    """Brute force: the smallest fingertip error per finger over 20000 uniform feasible actuations (plus ``extra``)."""
+    lo, hi = hand.actuation_limits()
+    acts = np.concatenate([rng.uniform(lo, hi, size=(20000, *lo.shape)), extra[None]])
+    return np.linalg.norm(hand.fingertip_positions(acts) - target, axis=-1).min(axis=0)
+
+
+def test_tracker_saturates_at_limits(rng: np.random.Generator) -> None:
+    """A target reachable only with every torque at its upper limit: the error never grows, the torques saturate, and the result matches the brute-force best."""
     hand = QuasiStaticSpineHand()
     lo, hi = hand.actuation_limits()
-    tracker = JacobianTracker(hand, Stage2Config())
-    target = hand.base_positions * np.array([0.0, 0.0, 0.0]) + np.array([0.0, 0.0, 0.0])
-    for _ in range(20):
-        tau, _ = tracker.step(target)
-    assert np.all(tau >= lo - 1e-15) and np.all(tau <= hi + 1e-15)
-    assert np.isclose(np.abs(tau).max(), hi.max())
+    target = hand.fingertip_positions(hi)  # full inward curl
+    tau, errors = _track_updates(hand, target, 200)
+    assert np.all(np.diff(errors, axis=0) <= 1e-12)  # non-increasing per update
+    assert errors[0].min() > 0.03 and errors[-1].max() < 5e-4
+    assert np.all(tau >= lo) and np.all(tau <= hi)
+    assert np.all(np.isclose(tau, hi, rtol=0, atol=1e-12).sum(axis=1) >= hand.actuation_dim // 2)
+    best = _sampled_best(hand, target, rng, hi)
+    np.testing.assert_array_less(errors[-1], best + 5e-4)
+
+
+def test_tracker_error_never_grows_on_an_unreachable_target(rng: np.random.Generator) -> None:
+    """A target 12 cm outside the hand: the error is non-increasing per update and the torques saturate within the limits."""
+    hand = QuasiStaticSpineHand()
+    lo, hi = hand.actuation_limits()
+    radial = hand.base_positions / np.linalg.norm(hand.base_positions, axis=1, keepdims=True)
+    target = hand.base_positions + 0.12 * radial + np.array([0.0, 0.0, 0.03])
+    tau, errors = _track_updates(hand, target, 100)
+    assert np.all(np.diff(errors, axis=0) <= 1e-12)
+    assert errors[-1].max() < errors[0].min() - 0.02
+    assert np.all(tau >= lo) and np.all(tau <= hi)
+    assert np.all(np.isclose(np.abs(tau), hi, rtol=0, atol=1e-12).any(axis=1))
+
+
+@pytest.mark.xfail(strict=True, reason="known limitation: on unreachable targets the DLS tracker stalls where clipped steps "
+                   "stop descending (projected gradient ≠ 0), 13 mm (this target) to 25 mm (the EE origin) short of the "
+                   "sampled best; see the helper report")
+def test_tracker_reaches_the_sampled_best_on_an_unreachable_target(rng: np.random.Generator) -> None:
+    """On an unreachable target the tracker ends within 2 mm of the brute-force best over sampled feasible actuations."""
+    hand = QuasiStaticSpineHand()
+    lo, hi = hand.actuation_limits()
+    radial = hand.base_positions / np.linalg.norm(hand.base_positions, axis=1, keepdims=True)
+    target = hand.base_positions + 0.12 * radial + np.array([0.0, 0.0, 0.03])
+    _, errors = _track_updates(hand, target, 100)
+    corners = np.where(np.arange(hand.actuation_dim) % 2 == 0, lo, 0.0)  # every joint curled outward
+    np.testing.assert_array_less(errors[-1], _sampled_best(hand, target, rng, corners) + 2e-3)
 
 
 def test_sequential_and_batched_line_search_agree(rng: np.random.Generator) -> None:
