@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from softact.geometry import (
@@ -26,11 +27,26 @@ def test_procrustes_recovers_similarity(rng: np.random.Generator) -> None:
 
 
 def test_procrustes_reflection_safe(rng: np.random.Generator) -> None:
-    """Even for mirrored data the rotation is proper (det +1)."""
+    """For mirrored data the rotation is proper (det +1) and is the best rotation: no brute-force search beats its cost."""
+    from scipy.optimize import minimize
+
     x = rng.normal(size=(10, 3))
+    x -= x.mean(axis=0)
     y = x * np.array([1.0, 1.0, -1.0])
-    _, r, _ = procrustes(x, y, scale=False)
+    _, r, t = procrustes(x, y, scale=False)
     assert abs(np.linalg.det(r) - 1.0) < 1e-10
+    np.testing.assert_allclose(t, 0.0, atol=1e-12)  # both sets are centred
+
+    def cost(rotvec: np.ndarray) -> float:
+        return float(np.sum((x @ Rotation.from_rotvec(rotvec).as_matrix().T - y) ** 2))
+
+    samples = Rotation.random(5000, random_state=7).as_rotvec()
+    costs = np.array([cost(v) for v in samples])
+    refined = min(minimize(cost, samples[i], method="BFGS").fun for i in np.argsort(costs)[:5])
+    found = float(np.sum((x @ r.T - y) ** 2))
+    assert found <= refined + 1e-9
+    assert found == pytest.approx(refined, abs=1e-6)
+    assert cost(np.zeros(3)) > found + 1e-2  # the identity is not the answer
 
 
 def test_fit_plane_normal(rng: np.random.Generator) -> None:
@@ -58,8 +74,6 @@ def test_rotation_between_and_quaternions(rng: np.random.Generator) -> None:
 
 def test_bad_point_sets_raise_input_error() -> None:
     """Too few or non-finite points, or mismatched Procrustes sets, raise InputError naming the function."""
-    import pytest
-
     from softact.errors import InputError
 
     with pytest.raises(InputError, match="fit_plane: need at least 3 points, got 2"):

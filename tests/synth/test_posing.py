@@ -70,7 +70,19 @@ def test_single_joint_flexion_matches_rotation(hand):
     frame = hand.joint_frames[10]
     expected = hand.joints[10] + (frame @ rot_x(-angle) @ frame.T) @ (hand.joints[12] - hand.joints[10])
     assert np.allclose(joints[12], expected, atol=1e-12)
-    assert np.allclose(rot_z(0.3) @ rot_z(-0.3), np.eye(3))
+
+
+def test_elementary_rotations_are_right_handed():
+    """rot_x / rot_z turn the next axis toward the one after it by +angle (right-handed), matching the explicit matrices."""
+    a = 0.3
+    c, s = np.cos(a), np.sin(a)
+    np.testing.assert_allclose(rot_z(a), [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], atol=1e-15)
+    np.testing.assert_allclose(rot_x(a), [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]], atol=1e-15)
+    np.testing.assert_allclose(rot_z(a) @ [1.0, 0.0, 0.0], [c, s, 0.0], atol=1e-15)  # x turns toward +y
+    np.testing.assert_allclose(rot_x(a) @ [0.0, 1.0, 0.0], [0.0, c, s], atol=1e-15)  # y turns toward +z
+    batch = rot_z(np.array([a, -a]))
+    assert batch.shape == (2, 3, 3)
+    np.testing.assert_allclose(batch[1] @ [1.0, 0.0, 0.0], [c, -s, 0.0], atol=1e-15)
 
 
 def test_skinned_vertices_follow_their_bone(hand, rng):
