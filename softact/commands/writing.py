@@ -16,8 +16,8 @@ def register(subparsers: Any) -> None:
 
     def add_config(q: argparse.ArgumentParser) -> None:
         q.add_argument("--config", default=None, help="YAML preset (e.g. configs/writing_quick.yaml); defaults otherwise")
-        q.add_argument("--set", dest="overrides", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
-                       help="config overrides, e.g. --set ppo.total_timesteps=42000 env.variant=full")
+        q.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a config field, e.g. --set ppo.total_timesteps=42000 (repeatable)")
 
     t = sub.add_parser("train", help="train the PPO finger policy")
     add_config(t)
@@ -64,7 +64,8 @@ def register(subparsers: Any) -> None:
         s = sub.add_parser(name, help="CMA-ES fit of per-joint Kp, Kd to a recorded trajectory" + (" (alias of sysid)" if name == "fit-gains" else ""))
         s.add_argument("recording", metavar="REAL.npz", help="t (T,) s, target (T,J) rad, measured (T,J) rad[, joint_names]")
         s.add_argument("--config", default=None, help="YAML with SysIdConfig fields")
-        s.add_argument("--set", dest="overrides", nargs="+", action="extend", default=[], metavar="KEY=VALUE", help="SysIdConfig overrides, e.g. --set max_iterations=50")
+        s.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a SysIdConfig field, e.g. --set max_iterations=50 (repeatable)")
         s.add_argument("--out", default=None, help="write the fitted gains as JSON here")
         s.add_argument("--json", action="store_true", help="print per joint kp, kd as JSON")
         s.set_defaults(func=_sysid)

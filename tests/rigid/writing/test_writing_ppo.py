@@ -76,7 +76,8 @@ def test_cli_calibrate_and_sysid(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert {"a", "b", "c", "error_pct", "no_dead_zone"} <= set(t0) and (tmp_path / "cal.json").exists()
     rec = np.load(tmp_path / "joints.npz")
     np.savez(tmp_path / "two.npz", t=rec["t"][:200], target=rec["target"][:200, :2], measured=rec["measured"][:200, :2])
-    assert main(["writing", "fit-gains", str(tmp_path / "two.npz"), "--json", "--set", "max_iterations=10"]) == 0
+    # --set takes one KEY=VALUE (repeatable), so the recording may follow it.
+    assert main(["writing", "fit-gains", "--json", "--set", "max_iterations=10", "--set", "seed=1", str(tmp_path / "two.npz")]) == 0
     gains = json.loads(capsys.readouterr().out)["joints"]
     assert set(gains) == {"joint0", "joint1"} and {"kp", "kd"} <= set(gains["joint0"])
 

@@ -118,7 +118,8 @@ def test_bc_clones_the_scripted_actions_and_writes_a_loadable_run(tmp_path: Path
 def test_cli_eval_accepts_the_scripted_policy(capsys: pytest.CaptureFixture[str]) -> None:
     """`softact writing eval --run-dir scripted --json` rolls out the scripted controller and prints the metrics."""
     rc = main(["writing", "eval", "--run-dir", "scripted", "--trials", "1", "--json",
-               "--set", "env.num_envs=1", "ppo.num_envs=1", "ppo.num_minibatches=1", "env.episode_steps=4", "env.sim.settle_time=0.02"])
+               "--set", "env.num_envs=1", "--set", "ppo.num_envs=1", "--set", "ppo.num_minibatches=1",
+               "--set", "env.episode_steps=4", "--set", "env.sim.settle_time=0.02"])
     assert rc == 0
     m = json.loads(capsys.readouterr().out)
     assert m["summary"]["steps_alive"] == 4
