@@ -2,9 +2,11 @@
 
 The surface is the undirected graph of unique mesh edges weighted by Euclidean length; a point
 maps to its nearest vertex (KD-tree) and the distance between two points is the shortest edge
-path between their vertices (``scipy.sparse.csgraph.dijkstra``). Graph distances over-estimate
-true surface geodesics by a bounded factor that shrinks with mesh refinement (on a subdivided
-icosphere: see ``tests/geometry/test_geodesic.py`` and ``docs/retargeting.md``).
+path between their vertices (``scipy.sparse.csgraph.dijkstra``). Graph distances are not exact
+surface geodesics: on a subdivided icosphere they lie within −0.1 %…+17 % of the great-circle
+arcs. The small under-estimate (chords cutting the curved surface) shrinks as O(h²) with
+refinement; the over-estimate is the metrication error of paths restricted to mesh edges and does
+not vanish with refinement (``tests/geometry/test_geodesic.py``, ``docs/retargeting.md``).
 """
 
 from __future__ import annotations

@@ -100,8 +100,9 @@ def nearest_vertex_per_frame(
         frame_vertices: ``(T, V, 3)`` vertex positions per frame, m.
         frames: ``(K,)`` frame index of each query, in ``[0, T)``.
         points: ``(K, 3)`` query positions, m.
-        cell: Grid cell size, m; default: the cube root of the mean volume per vertex of the
-            first frame's bounding box (about one vertex per cell on a surface mesh that fills it).
+        cell: Grid cell size, m; default: twice the cube root of the mean volume per vertex of
+            the first frame's bounding box (about eight vertices per cell if they filled the box; a
+            surface mesh leaves most cells empty, so the occupied ones hold a few).
 
     Returns:
         ``(K,)`` int64 vertex indices.

@@ -1,10 +1,13 @@
 """Stage 2: online contact-informed fingertip refinement and Jacobian torque tracking (Appendix D).
 
 Per frame t and robot finger i tracking human finger π(i):
-``w_ij = ‖f_j‖ exp(−λ d_geo(s_i, c_j))`` and ``δ_i = Σ_j w_ij (c_j − s_i) / (Σ_j w_ij + ε)``, where
+``w_ij = ‖f_j‖ exp(−λ d_geo(s_i, c_j))`` and ``δ_i = Σ_j w_ij (c'_j − s_i) / (Σ_j w_ij + ε)``, where
 ``s_i`` is robot finger i's fingertip target in world coordinates (the mapped skeleton fingertip
 carried through the EE pose; its geodesic position on the human hand is the fingertip vertex of
-π(i)) and ``c_j`` the frame's contacts. δ is rotated into the robot EE frame (not scaled: the
+π(i)), ``c_j`` the frame's contacts (``d_geo`` runs on the human hand to c_j's vertex) and
+``c'_j = c_j + r n_j`` where a pad of radius ``r`` touching the object at c_j has its centre
+(``n_j`` the object normal; ``c'_j = c_j`` for a hand without a pad model, r = 0;
+:func:`softact.retarget.pipeline.pad_contact_targets`). δ is rotated into the robot EE frame (not scaled: the
 object has the same size for both hands) and clamped to ``‖δ_i‖ ≤ δ_max``; the corrected target
 is tracked by damped-least-squares Jacobian torque control, and the demonstrated contact force is
 added as a feed-forward torque ``J_θᵀ F`` (:func:`force_feedforward`).
@@ -33,7 +36,8 @@ def contact_pull(
     Args:
         tip_points: ``(N, 3)`` fingertip positions s_i, m; or ``(T, N, 3)`` with ``contact_frame``.
         tip_to_contact_distance: ``(N, k)`` geodesic distances d_geo(s_i, c_j), m.
-        contact_points: ``(k, 3)`` contact positions c_j, m.
+        contact_points: ``(k, 3)`` points the pull goes to, m: the pad-centre targets
+            ``c'_j = c_j + r n_j`` in the retargeter (the contacts c_j themselves when r = 0).
         contact_forces: ``(k, 3)`` contact forces f_j, N.
         decay: λ, 1/m.
         epsilon: ε, N.

@@ -180,7 +180,8 @@ def close_finger(
         stop_dof = hit - base + 1  # flexion DOF index of the touching segment
         active = [d for d in active if d > stop_dof]
         s0 = hi
-        # Back off to the exact contact depth for the remaining distal joints.
+        # The remaining distal joints close on from s0; if their segments already touch there, the
+        # finger is done.
         if active and clearance(s0)[0] <= 0:
             break
     return current, touched

@@ -17,7 +17,7 @@ from softact.synth.objects import RigidObject, make_object
 
 @dataclass(frozen=True, eq=False)
 class TaskSpec:
-    """Everything :func:`softact.synth.demo.make_demo` needs to script one demo."""
+    """Everything :func:`softact.synth.virtual_demo.make_demo` needs to script one demo."""
 
     name: str
     """Task name, also the demo's ``task`` key."""
