@@ -185,29 +185,10 @@ def _sysid(args: argparse.Namespace) -> int:
 def _synth(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    import numpy as np
+    from softact.rigid.writing.synthetic import write_synthetic_data
 
-    from softact.fileio import atomic_path, save_npz_atomic
-    from softact.rigid.writing.calibration import synthetic_calibration_data
-    from softact.rigid.writing.hand import HandConfig
-    from softact.rigid.writing.joints import simulate_joint
-    from softact.rigid.writing.sysid import JOINT_NAMES, SysIdConfig, excitation_targets
-
-    rng = np.random.default_rng(args.seed)
+    write_synthetic_data(args.out, seed=args.seed)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    lines = ["taxel,voltage,force"]
-    for tid in range(8):
-        a, b, c = rng.uniform(0.08, 0.2), rng.uniform(0.85, 1.1), rng.uniform(0.05, 0.18)
-        v, f = synthetic_calibration_data(rng, a, b, c, n=45, outliers=2)
-        lines += [f"{tid},{int(vi)},{fi:.5f}" for vi, fi in zip(v, f)]
-    with atomic_path(out / "calibration.csv") as tmp:
-        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    hand, sc = HandConfig(), SysIdConfig()
-    dt, n = 0.005, 400
-    targets = excitation_targets(rng, n, 6, dt)
-    meas = np.stack([simulate_joint(targets[:, j], 0.0, np.array([hand.kp[j]]), np.array([hand.kd[j]]), sc.joint_inertia, dt, sc.substeps)[:, 0] for j in range(6)], 1)
-    meas += rng.normal(0, 1e-3, meas.shape)
-    save_npz_atomic(out / "joints.npz", {"t": dt * np.arange(n), "target": targets, "measured": meas, "joint_names": np.array(JOINT_NAMES)})
-    print(f"wrote {out / 'calibration.csv'} (8 taxels) and {out / 'joints.npz'} (gains of Table C2, 1 mrad noise)")
+    print(f"wrote {out / 'calibration.csv'} (8 taxels), {out / 'joints.npz'} (gains of Table C2, 1 mrad noise) and "
+          f"{out / 'synth_config.json'} (the true parameters)")
     return 0

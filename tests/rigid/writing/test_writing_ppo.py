@@ -74,6 +74,12 @@ def test_cli_calibrate_and_sysid(tmp_path: Path, capsys: pytest.CaptureFixture[s
     doc = json.loads(capsys.readouterr().out)
     t0 = doc["taxels"][0]
     assert {"a", "b", "c", "error_pct", "no_dead_zone"} <= set(t0) and (tmp_path / "cal.json").exists()
+    # The fitted curves recover the true parameters synth-data recorded (outliers and noise included).
+    truth = json.loads((tmp_path / "synth_config.json").read_text())
+    assert truth["seed"] == 0 and len(truth["taxels"]) == len(doc["taxels"]) == 8
+    for fit, true in zip(doc["taxels"], truth["taxels"]):
+        assert fit["a"] == pytest.approx(true["a"], rel=0.06) and fit["b"] == pytest.approx(true["b"], rel=0.01)
+        assert fit["c"] == pytest.approx(true["c"], abs=0.01)
     rec = np.load(tmp_path / "joints.npz")
     np.savez(tmp_path / "two.npz", t=rec["t"][:200], target=rec["target"][:200, :2], measured=rec["measured"][:200, :2])
     # --set takes one KEY=VALUE (repeatable), so the recording may follow it.
