@@ -61,9 +61,10 @@ class EvalConfig:
     success_fraction: float = 0.9
     """Fraction of hold-phase frames that must be on target for a success."""
     sampler: str | None = None
-    """Override the policy's inference sampler ('ddpm' or 'ddim'); None keeps the checkpoint's."""
+    """Override the policy's inference sampler ('ddpm' or 'ddim'); None keeps the checkpoint's.
+    :func:`evaluate` switches the policy to it (and leaves it switched); ignored by the baselines."""
     inference_steps: int | None = None
-    """Override the number of denoising steps."""
+    """Override the number of denoising steps (None: the checkpoint's ``num_inference_steps``)."""
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")
@@ -71,6 +72,7 @@ class EvalConfig:
         require(self.success_tolerance > 0, "success_tolerance", f"must be > 0 m, got {self.success_tolerance}")
         require(0 < self.success_fraction <= 1, "success_fraction", f"must be in (0, 1], got {self.success_fraction}")
         require(self.sampler in (None, "ddpm", "ddim"), "sampler", f"expected 'ddpm' or 'ddim', got {self.sampler!r}")
+        require(self.inference_steps is None or self.inference_steps >= 1, "inference_steps", f"must be >= 1, got {self.inference_steps}")
 
 
 class HandPlant(Protocol):
@@ -139,6 +141,18 @@ class PolicyController:
             raise InputError(f"reset: {len(seeds)} seeds for {len(episodes)} rollouts")
         self.policy.reset()
         self.generators = [torch.Generator(device=self.policy.device).manual_seed(int(s)) for s in seeds]
+
+    def use_sampler(self, kind: str | None, steps: int | None) -> None:
+        """Sample with ``kind`` ('ddpm'/'ddim'; None: the checkpoint's) and ``steps`` (None: the checkpoint's).
+
+        Nothing changes when the policy already samples so (a fast sampler set up by the caller is
+        kept); otherwise the policy is switched, with the options of its last ``set_sampler`` call.
+        """
+        model = self.policy.model
+        want = (kind or self.policy.config.inference_scheduler, steps or self.policy.config.inference_steps)
+        if model.sampler_spec != want:
+            log.info("evaluation: switching the policy's sampler from %s-%d to %s-%d", *model.sampler_spec, *want)
+            self.policy.set_sampler(*want, **model.sampler_options)
 
     def act(self, t: int, obs: np.ndarray) -> np.ndarray:
         """One queued (or freshly predicted) action per batch row."""
@@ -330,6 +344,9 @@ def evaluate(controller: Controller, plant: HandPlant, episodes: Sequence[Episod
              cfg: EvalConfig, batch_size: int = 64) -> tuple[list[Rollout], dict[str, Any]]:
     """Run ``cfg.episodes`` rollouts cycling through ``episodes``; return them and the metrics.
 
+    ``cfg.sampler`` / ``cfg.inference_steps``, when set, switch a policy controller's sampler first
+    (:meth:`PolicyController.use_sampler`).
+
     Raises:
         InputError: No episodes, or an episode of another hand layout than the plant's.
     """
@@ -339,6 +356,12 @@ def evaluate(controller: Controller, plant: HandPlant, episodes: Sequence[Episod
     for ep in episodes:
         if (ep.num_fingers, ep.actuation_dim) != (h.num_fingers, h.actuation_dim):
             raise InputError(f"{ep.name}: key 'actuation': (N_f, A) = {(ep.num_fingers, ep.actuation_dim)} does not match the hand's {(h.num_fingers, h.actuation_dim)}")
+    if cfg.sampler is not None or cfg.inference_steps is not None:
+        use_sampler = getattr(controller, "use_sampler", None)
+        if use_sampler is None:
+            log.warning("evaluation: EvalConfig.sampler/inference_steps ignored, controller %r has no diffusion sampler", controller.name)
+        else:
+            use_sampler(cfg.sampler, cfg.inference_steps)
     chosen = [episodes[i % len(episodes)] for i in range(cfg.episodes)]
     seeds = [cfg.seed + i for i in range(cfg.episodes)]
     rollouts: list[Rollout] = []

@@ -75,6 +75,13 @@ class DiffusionModel(nn.Module):
         self._fast: tuple[FastSampler, ...] = ()
         self._graphs: dict[int, CudaGraphSampler] = {}
         self._cuda_graph = True
+        self.sampler_options: dict[str, object] = {"fast": False, "dtype": None, "cuda_graph": True, "layout": "conv"}
+        """The keyword options of the last :meth:`set_sampler` call (fast path, dtype, CUDA graph, layout)."""
+
+    @property
+    def sampler_spec(self) -> tuple[str, int]:
+        """The inference sampler in use: ``('ddpm' | 'ddim', denoising steps)``."""
+        return ("ddim" if isinstance(self.sampler, DDIMScheduler) else "ddpm", len(self.sampler.timesteps))
 
     def set_sampler(self, kind: str, steps: int | None = None, *, fast: bool = False, dtype: torch.dtype | None = None,
                     cuda_graph: bool = True, layout: str = "conv") -> None:
@@ -95,6 +102,7 @@ class DiffusionModel(nn.Module):
                 time-major sequences, fewer and cheaper kernels at batch 1 on a GPU).
         """
         self.sampler = make_inference_scheduler(self.config, kind, steps)
+        self.sampler_options = {"fast": fast, "dtype": dtype, "cuda_graph": cuda_graph, "layout": layout}
         self._graphs = {}
         self._fast = ()
         if fast:

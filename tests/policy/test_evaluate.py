@@ -17,7 +17,7 @@ from softact.policy.evaluate import (
 from softact.policy.train import build_policy
 from tests.meshes import tiny_demo
 
-from .helpers import episodes, small_hand, tiny_run, write_episodes
+from .helpers import TINY_POLICY, episodes, small_hand, tiny_run, write_episodes
 
 
 class _Recorder(ReplayController):
@@ -90,6 +90,36 @@ def test_policy_rollout_does_not_depend_on_its_batch(fast: bool) -> None:
     # Other seeds give other actions (the comparison above is not trivially true).
     other, _ = evaluate(PolicyController(policy), plant, eps[1:], policy.obs_layout, EvalConfig(episodes=1, seed=0))
     assert np.abs(other[0].actuation - alone[0].actuation).max() > 1e-4
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_eval_config_sampler_override_is_applied(fast: bool) -> None:
+    """EvalConfig(sampler='ddim', inference_steps=3) makes evaluate() sample DDIM-3 (3 UNet calls per plan), fast path kept."""
+    import torch
+
+    policy, _ = build_policy(tiny_run(), episodes(2), {})
+    if fast:
+        policy.set_sampler("ddpm", fast=True)
+    assert policy.model.sampler_spec == ("ddpm", TINY_POLICY.num_train_timesteps)
+    calls: list[int] = []
+    handle = policy.model.unet.register_forward_hook(lambda *a: calls.append(1))
+    eps = episodes(2, frames=10)
+    evaluate(PolicyController(policy), QuasiStaticPlant(small_hand()), eps, policy.obs_layout,
+             EvalConfig(episodes=1, sampler="ddim", inference_steps=3))
+    handle.remove()
+    assert policy.model.sampler_spec == ("ddim", 3) and bool(policy.model._fast) == fast
+    if fast:  # the fused sampler's denoiser is not the UNet's forward: count its calls in a second run
+        fused = policy.model._fast[0]
+        denoise = fused.denoise
+        fused.denoise = lambda *a: calls.append(1) or denoise(*a)  # type: ignore[method-assign]
+        evaluate(PolicyController(policy), QuasiStaticPlant(small_hand()), eps, policy.obs_layout,
+                 EvalConfig(episodes=1, sampler="ddim", inference_steps=3))
+        assert policy.model._fast[0] is fused  # already DDIM-3: not rebuilt
+    assert len(calls) == 3 * 3  # 10 frames, Ta = 4: three plans of three DDIM steps
+    # Only the steps: the checkpoint's sampler kind (DDPM) with 2 steps.
+    evaluate(PolicyController(policy), QuasiStaticPlant(small_hand()), eps, policy.obs_layout, EvalConfig(episodes=1, inference_steps=2))
+    assert policy.model.sampler_spec == ("ddpm", 2)
+    assert isinstance(policy.model.sampler.timesteps, torch.Tensor)
 
 
 def test_hold_phase_from_demo_contacts(tmp_path: Path) -> None:
