@@ -25,7 +25,9 @@ def run(args: argparse.Namespace) -> int:
     """Run the retargeter and print its summary."""
     from softact.retarget.cli import run_retarget
 
-    return run_retarget(
+    done = run_retarget(
         demo=args.demo, output=args.output, method=args.method, config=args.config,
         overrides=args.overrides, hand=args.hand, plot=args.plot,
     )
+    print(done.report())
+    return 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 from pathlib import Path
 
 from softact.config import load_config
@@ -13,6 +14,7 @@ from softact.hands.spine import QuasiStaticSpineHand
 from softact.retarget.config import RetargetConfig
 from softact.retarget.pipeline import RetargetTimings, retarget
 from softact.retarget.report import plot_tracking, summary
+from softact.retarget.result import RetargetResult
 
 log = logging.getLogger(__name__)
 
@@ -44,11 +46,48 @@ def build_hand(kind: str, cfg: RetargetConfig) -> SoftHandModel:
     raise InputError(f"--hand: expected 'quasi-static' or 'sim', got {kind!r}")
 
 
+@dataclass(frozen=True, eq=False)
+class RetargetRun:
+    """What one :func:`run_retarget` call produced (the command prints :meth:`report`)."""
+
+    result: RetargetResult
+    """The retargeted trajectory (as written to ``output``)."""
+    output: Path
+    """The ``softact-retarget/1`` file written."""
+    plot: Path | None
+    """The PNG written, if one was asked for."""
+    timings: RetargetTimings
+    """Wall-clock seconds per stage."""
+    duration: float
+    """Length of the demo, s."""
+    num_frames: int
+    """Frames of the demo."""
+
+    def report(self) -> str:
+        """The summary table, the timing line and the files written, as printed by ``softact retarget``."""
+        tm = self.timings
+        lines = [
+            summary(self.result),
+            f"time: stage 1 {1e3 * (tm.surface + tm.stage1):.1f} ms, stage 2 {1e3 * tm.stage2:.1f} ms "
+            f"({1e3 * tm.stage2 / self.num_frames:.3f} ms/frame), {self.duration / tm.total:.0f}x real time "
+            "(the first call in a process, including ~0.3 s of loading compiled kernels; "
+            "steady state: benchmarks/bench_retarget.py)",
+            f"wrote {self.output}",
+        ]
+        if self.plot is not None:
+            lines.append(f"wrote {self.plot}")
+        return "\n".join(lines)
+
+
 def run_retarget(
     *, demo: str, output: str | None, method: str | None, config: str | None, overrides: list[str],
     hand: str, plot: str | None,
-) -> int:
-    """Load, retarget, print the summary, write the output (and plot) atomically."""
+) -> RetargetRun:
+    """Load, retarget, write the output (and plot) atomically; return what was done (nothing printed).
+
+    Raises:
+        InputError: A bad demo, config, override or hand name (the message names it).
+    """
     extra = list(overrides) + ([f"method={method}"] if method else [])
     cfg = load_config(RetargetConfig, config, extra)
     d = load_demo(demo)
@@ -57,14 +96,5 @@ def run_retarget(
     result = retarget(d, model, cfg, demo_path=str(demo), timings=timings)
     out = Path(output) if output else default_output(demo)
     result.save(out)
-    print(summary(result))
-    tm = timings[0]
-    print(f"time: stage 1 {1e3 * (tm.surface + tm.stage1):.1f} ms, stage 2 {1e3 * tm.stage2:.1f} ms "
-          f"({1e3 * tm.stage2 / d.num_frames:.3f} ms/frame), {d.duration / tm.total:.0f}x real time "
-          "(the first call in a process, including ~0.3 s of loading compiled kernels; "
-          "steady state: benchmarks/bench_retarget.py)")
-    print(f"wrote {out}")
-    if plot:
-        plot_tracking(result, plot)
-        print(f"wrote {plot}")
-    return 0
+    plot_path = plot_tracking(result, plot) if plot else None
+    return RetargetRun(result=result, output=out, plot=plot_path, timings=timings[0], duration=d.duration, num_frames=d.num_frames)

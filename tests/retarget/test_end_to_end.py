@@ -110,3 +110,16 @@ def test_cli_rejects_a_geodesic_frame_outside_the_demo(tmp_path: Path, capsys: p
     err = capsys.readouterr().err
     assert "stage1.geodesic_frame" in err and "[0, 11]" in err and "got 99" in err
     assert not (tmp_path / "tiny.retarget.npz").exists()
+
+
+def test_library_run_prints_nothing_and_returns_the_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """softact.retarget.cli.run_retarget writes the file and returns the summary; only the command prints it."""
+    from softact.retarget.cli import run_retarget
+
+    demo_path = save_demo(tiny_demo(), tmp_path / "tiny.npz")
+    done = run_retarget(demo=str(demo_path), output=None, method=None, config=None, overrides=[], hand="quasi-static", plot=None)
+    assert capsys.readouterr().out == ""
+    assert done.output == tmp_path / "tiny.retarget.npz" and done.output.exists() and done.plot is None
+    text = done.report()
+    assert "robot fingers n_r" in text and f"wrote {done.output}" in text and "ms/frame" in text
+    np.testing.assert_array_equal(load_result(done.output).actuation, done.result.actuation)
