@@ -89,6 +89,27 @@ def test_select_action_queue_replans_every_ta_steps() -> None:
     torch.testing.assert_close(calls[1][0], o[3:5])  # after Ta=4 steps: obs of steps 3, 4
 
 
+def test_select_action_executes_horizon_steps_from_to_minus_one() -> None:
+    """With a stub horizon whose action value is its index (+100 per plan), select_action yields To−1 … To+Ta−2, then replans."""
+    policy, ds = build_policy(tiny_run(), episodes(1), {})
+    to, ta, h = TINY_POLICY.n_obs_steps, TINY_POLICY.n_action_steps, TINY_POLICY.horizon
+    plans: list[int] = []
+
+    def stub(obs: torch.Tensor, **kw: object) -> torch.Tensor:
+        plans.append(obs.shape[0])
+        value = torch.arange(h, dtype=torch.float32) + 100 * (len(plans) - 1)
+        return value[None, :, None].expand(obs.shape[0], h, policy.action_dim).clone()
+
+    policy.predict_action_sequence = stub  # type: ignore[method-assign]
+    policy.reset()
+    o = torch.as_tensor(ds.obs[: 2 * ta + 1])
+    got = [policy.select_action(o[i : i + 1]) for i in range(2 * ta + 1)]
+    assert all(torch.all(a == a[0, 0]) for a in got)  # every action dimension carries the index
+    first = list(range(to - 1, to - 1 + ta))
+    assert [int(a[0, 0]) for a in got] == first + [100 + i for i in first] + [200 + to - 1]
+    assert plans == [1, 1, 1]
+
+
 def test_layout_mismatch_is_an_error() -> None:
     """An observation of the wrong width names the expected layout."""
     policy, _ = build_policy(tiny_run(), episodes(1), {})
