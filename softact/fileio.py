@@ -13,13 +13,46 @@ from typing import Any
 import numpy as np
 
 
+def current_umask() -> int:
+    """The process's file-creation mask (read without changing it where ``/proc`` allows)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)  # no /proc: set and restore (not atomic across threads)
+    os.umask(mask)
+    return mask
+
+
+def _fsync_path(path: Path, *, directory: bool = False) -> None:
+    """Flush ``path``'s data (or a folder's entries) to disk; a folder that cannot be opened is skipped."""
+    flags = os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError:
+        if directory:
+            return
+        raise
+    try:
+        os.fsync(fd)
+    except OSError:
+        if not directory:
+            raise
+    finally:
+        os.close(fd)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; rename it onto ``path`` on success.
 
     The temporary file keeps the target's suffix (so libraries that dispatch on it, like
-    matplotlib, behave). On any exception the temporary file is removed and the target is left
-    untouched.
+    matplotlib, behave). On success it gets the permissions of a newly created file
+    (``0o666 & ~umask``, not the owner-only ``0o600`` of :func:`tempfile.mkstemp`), its data is
+    flushed to disk (``fsync``), and it is renamed onto ``path`` (then the folder is synced). On
+    any exception the temporary file is removed and the target is left untouched.
 
     Args:
         path: Final destination. Parent folders are created.
@@ -31,7 +64,10 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     tmp = Path(tmp_name)
     try:
         yield tmp
+        os.chmod(tmp, 0o666 & ~current_umask())
+        _fsync_path(tmp)
         os.replace(tmp, target)
+        _fsync_path(target.parent, directory=True)
     finally:
         if tmp.exists():
             tmp.unlink()
