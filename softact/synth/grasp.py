@@ -22,6 +22,10 @@ from softact.synth.skeleton import BASE_JOINTS
 log = logging.getLogger(__name__)
 
 
+class FingerPenetrationError(ValueError):
+    """A finger already penetrates the object (or an obstacle) in its open pose, so it cannot close onto it."""
+
+
 def finger_vertices(template: HandTemplate, finger: int) -> np.ndarray:
     """Vertices skinned mostly to the segments of ``finger`` (0 thumb .. 4 little)."""
     base = BASE_JOINTS[finger]
@@ -103,7 +107,7 @@ def close_finger(
         segment touched the object (empty if the finger closed fully without touching).
 
     Raises:
-        ValueError: If the finger already penetrates the object in the open pose.
+        FingerPenetrationError: If the finger already penetrates the object in the open pose.
     """
     verts = finger_vertices(template, finger)
     seg = template.vertex_segment[verts]
@@ -153,7 +157,7 @@ def close_finger(
 
     g0, _ = clearance(0.0)
     if g0 <= 0:
-        raise ValueError(f"finger {finger} penetrates the object or an obstacle in the open pose (clearance {g0:.4f} m)")
+        raise FingerPenetrationError(f"finger {finger} penetrates the object or an obstacle in the open pose (clearance {g0:.4f} m)")
     if sequential:
         for dof in (1, 2, 3):
             active = [dof]

@@ -26,7 +26,7 @@ from scipy.spatial.transform import Rotation
 from softact.demo import Demo
 from softact.errors import InputError
 from softact.synth.contacts import GRAVITY, select_contacts, solve_contact_forces
-from softact.synth.grasp import close_finger, finger_obstacle
+from softact.synth.grasp import FingerPenetrationError, close_finger, finger_obstacle
 from softact.synth.hand import SMALL_HAND, TEMPLATE_HAND, HandTemplate, load_hand, make_hand
 from softact.synth.posing import pose_hand
 from softact.synth.tasks import TaskSpec, task_spec
@@ -129,7 +129,7 @@ def _close_all(spec: TaskSpec, template: HandTemplate, grasp_point: np.ndarray) 
                 template, spec.obj, f, start, spec.angles_closed, r_oh, p_oh,
                 penetration=spec.penetration, sequential=f in spec.sequential_closing, obstacle=obstacle,
             )
-        except ValueError:
+        except FingerPenetrationError:
             return None
         if not touched:
             log.debug("task %s: finger %d closed fully without touching the object", spec.name, f)

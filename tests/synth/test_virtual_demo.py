@@ -168,3 +168,24 @@ def test_jittered_hands_make_balanced_demos():
             for t in _held_static_frames(demo):
                 force, _ = _wrench_on_object(demo, t)
                 assert np.linalg.norm(force + m * GRAVITY) < 0.02 * m * 9.81
+
+
+def test_only_penetration_means_no_grasp(monkeypatch: pytest.MonkeyPatch) -> None:
+    """_close_all turns a FingerPenetrationError into "no grasp here" (None) but lets any other ValueError through."""
+    from softact.synth import virtual_demo
+    from softact.synth.grasp import FingerPenetrationError
+
+    spec = task_spec("power_grasp_cylinder")
+    assert [f for f in spec.closing_fingers if f != 0]  # a non-thumb finger closes first (no template needed)
+
+    def penetrates(*args, **kwargs):
+        raise FingerPenetrationError("finger 1 penetrates the object in the open pose")
+
+    def broken(*args, **kwargs):
+        raise ValueError("an unrelated bug")
+
+    monkeypatch.setattr(virtual_demo, "close_finger", penetrates)
+    assert virtual_demo._close_all(spec, None, np.zeros(3)) is None
+    monkeypatch.setattr(virtual_demo, "close_finger", broken)
+    with pytest.raises(ValueError, match="unrelated bug"):
+        virtual_demo._close_all(spec, None, np.zeros(3))
