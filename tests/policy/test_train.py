@@ -101,6 +101,32 @@ def test_resume_may_extend_training_and_uses_the_checkpoint_normaliser(tmp_path:
         assert torch.equal(back[k], v), k
 
 
+def test_saved_policy_and_validation_use_the_ema_weights(tmp_path: Path) -> None:
+    """model.safetensors equals the EMA shadow (not checkpoint/raw); the last validation loss is the EMA policy's."""
+    from softact.policy.data import WindowDataset
+    from softact.policy.train import validation_loss
+
+    eps = episodes(3)
+    res = train(tiny_run(), eps, tmp_path / "run", progress=False)
+    out = tmp_path / "run"
+    saved = DiffusionPolicy.from_pretrained(out)
+    raw = DiffusionPolicy.from_pretrained(out / "checkpoint" / "raw")
+    state = torch.load(out / "checkpoint" / "training_state.pt", map_location="cpu", weights_only=True)
+    shadow = state["ema"]["shadow_params"]
+    names = [n for n, _ in saved.model.named_parameters()]
+    assert len(shadow) == len(names) and state["ema"]["optimization_step"] == res.steps
+    params = dict(saved.model.named_parameters())
+    for name, ema_p in zip(names, shadow):
+        assert torch.equal(params[name].detach(), ema_p), name
+    assert max(float((params[n] - p).detach().abs().max()) for n, p in raw.model.named_parameters()) > 1e-6
+    meta = json.loads((out / "train_config.json").read_text())
+    val = WindowDataset([e for e in eps if e.name in meta["val_episodes"]], saved.obs_layout, horizon=8, n_obs_steps=2, n_action_steps=4)
+    epoch, loss = res.val_loss[-1]
+    assert epoch == 4
+    assert loss == pytest.approx(validation_loss(saved, val, torch.device("cpu"), seed=2), rel=1e-6)
+    assert loss != pytest.approx(validation_loss(raw, val, torch.device("cpu"), seed=2), rel=1e-4)
+
+
 def test_missing_cuda_is_an_error() -> None:
     """Explicitly asking for CUDA without it is an InputError; auto falls back to CPU."""
     if torch.cuda.is_available():
