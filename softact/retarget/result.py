@@ -136,7 +136,15 @@ def load_result(path: str | os.PathLike[str]) -> RetargetResult:
             continue
         v = arrays[name]
         if name in ("hand", "config"):
-            kwargs[name] = json.loads(str(v))
+            if v.shape != () or v.dtype.kind != "U":
+                raise InputError(f"{p}: key '{name}': expected a JSON object string, got {v.dtype} {list(v.shape)}")
+            try:
+                value = json.loads(str(v))
+            except json.JSONDecodeError as exc:
+                raise InputError(f"{p}: key '{name}': not valid JSON ({exc})") from exc
+            if not isinstance(value, dict):
+                raise InputError(f"{p}: key '{name}': expected a JSON object, got {type(value).__name__}")
+            kwargs[name] = value
         elif name in ("method", "task", "demo"):
             kwargs[name] = str(v)
         elif name in ("fps", "alignment_scale"):

@@ -1,0 +1,48 @@
+"""softact-retarget/1 loading: malformed files raise InputError naming the file and key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from softact.errors import InputError
+from softact.retarget import load_result, retarget
+from tests.meshes import tiny_demo
+
+
+@pytest.fixture(scope="module")
+def result_arrays(tmp_path_factory: pytest.TempPathFactory) -> dict[str, np.ndarray]:
+    """The archive contents of a valid retarget result of the tiny demo."""
+    path = retarget(tiny_demo()).save(tmp_path_factory.mktemp("res") / "r.npz")
+    with np.load(path) as data:
+        return {k: data[k] for k in data.files}
+
+
+def _write(tmp_path: Path, arrays: dict[str, np.ndarray], **changes: np.ndarray) -> Path:
+    path = tmp_path / "bad.retarget.npz"
+    np.savez(path, **{**arrays, **changes})
+    return path
+
+
+def test_valid_result_loads(tmp_path: Path, result_arrays: dict[str, np.ndarray]) -> None:
+    """The unchanged archive loads with its hand and config as dicts."""
+    res = load_result(_write(tmp_path, result_arrays))
+    assert isinstance(res.hand, dict) and res.config["method"] == "softact"
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "pattern"),
+    [
+        ("hand", np.array("{not json"), r"key 'hand': not valid JSON"),
+        ("config", np.array("[1, 2]"), r"key 'config': expected a JSON object, got list"),
+        ("config", np.array(3), r"key 'config': expected a JSON object string"),
+    ],
+)
+def test_bad_json_keys_raise_input_error(tmp_path: Path, result_arrays: dict, key: str, value: np.ndarray, pattern: str) -> None:
+    """Malformed hand/config JSON raises InputError naming the file and the key (not a JSONDecodeError)."""
+    path = _write(tmp_path, result_arrays, **{key: value})
+    with pytest.raises(InputError, match=pattern) as info:
+        load_result(path)
+    assert str(path) in str(info.value)
