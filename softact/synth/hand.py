@@ -18,6 +18,7 @@ import dataclasses
 import json
 import logging
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -453,7 +454,7 @@ def load_hand(path: str | os.PathLike[str]) -> HandTemplate:
             arrays = {k: data[k] for k in data.files}
     except FileNotFoundError as exc:
         raise InputError(f"{p}: no such hand file") from exc
-    except (OSError, ValueError, EOFError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise InputError(f"{p}: cannot read as a {HAND_FORMAT} .npz archive ({exc})") from exc
     if "format" not in arrays or str(arrays["format"]) != HAND_FORMAT:
         raise InputError(f"{p}: key 'format': expected '{HAND_FORMAT}', got {arrays.get('format')!r}")

@@ -131,3 +131,7 @@ def test_bad_hand_file_errors(tmp_path):
         load_hand(bad)
     with pytest.raises(InputError, match="no such"):
         load_hand(tmp_path / "missing.npz")
+    corrupt = tmp_path / "corrupt.npz"
+    corrupt.write_bytes(b"PK\x03\x04" + bytes(60))  # zip magic, broken archive: zipfile.BadZipFile
+    with pytest.raises(InputError, match=r"corrupt\.npz: cannot read as a softact-hand/1"):
+        load_hand(corrupt)
