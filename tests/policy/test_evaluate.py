@@ -67,8 +67,30 @@ def test_policy_rollouts_replan_every_ta_frames() -> None:
     rolls, metrics = evaluate(PolicyController(policy), QuasiStaticPlant(small_hand()), eps, policy.obs_layout, EvalConfig(episodes=3))
     assert calls == [3, 3, 3]  # 10 frames, Ta = 4, one batch of 3 rollouts
     assert [r.fingertips.shape for r in rolls] == [(10, 2, 3)] * 3
+    # The metrics, recomputed from the returned rollouts (synthetic episodes: every finger loaded, no
+    # demo so the hold phase is the whole episode).
+    cfg = EvalConfig(episodes=3)
+    rmse_ref = [float(np.sqrt(np.mean(np.sum((r.fingertips - r.episode.fingertip_reference) ** 2, axis=-1)))) for r in rolls]
+    rmse_tgt = [float(np.sqrt(np.mean(np.sum((r.fingertips - r.episode.fingertip_target) ** 2, axis=-1)))) for r in rolls]
+    on_target = []
+    for r in rolls:
+        slack = (np.linalg.norm(r.fingertips - r.episode.fingertip_target, axis=-1)
+                 - np.linalg.norm(r.episode.fingertip_actual - r.episode.fingertip_target, axis=-1))
+        on_target.append(float(np.mean([all(row <= cfg.success_tolerance) for row in slack])))
+    import statistics
+
     s = metrics["summary"]
-    assert s["rollouts"] == 3 and s["rmse_reference_var"] >= 0 and 0 <= s["success_rate"] <= 1
+    assert s["rollouts"] == 3 and [m["seed"] for m in metrics["per_episode"]] == [0, 1, 2]
+    assert [m["loaded_fingers"] for m in metrics["per_episode"]] == [[0, 1]] * 3
+    assert [m["rmse_reference"] for m in metrics["per_episode"]] == pytest.approx(rmse_ref, rel=1e-12)
+    assert s["rmse_reference_mean"] == pytest.approx(statistics.mean(rmse_ref), rel=1e-12)
+    assert s["rmse_reference_var"] == pytest.approx(statistics.variance(rmse_ref), rel=1e-9)
+    assert s["rmse_reference_std"] == pytest.approx(statistics.stdev(rmse_ref), rel=1e-9)
+    assert s["rmse_target_mean"] == pytest.approx(statistics.mean(rmse_tgt), rel=1e-12)
+    assert s["rmse_target_var"] == pytest.approx(statistics.variance(rmse_tgt), rel=1e-9)
+    assert s["on_target_fraction_mean"] == pytest.approx(statistics.mean(on_target), rel=1e-12)
+    assert s["success_rate"] == pytest.approx(statistics.mean([f >= cfg.success_fraction for f in on_target]))
+    assert s["rmse_reference_var"] > 0  # three rollouts with different seeds differ
 
 
 @pytest.mark.parametrize("fast", [False, True])
