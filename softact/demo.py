@@ -178,12 +178,14 @@ def validate_arrays(arrays: dict[str, np.ndarray], source: str = "<demo>") -> De
     joints = ck.get("joints", ("T", "J", 3), "float", sizes=n)
     parents = ck.get("joint_parents", ("J",), "int", sizes=n)
     ck.index_range("joint_parents", parents, -1, n["J"], "parent joint indices (−1 for the root)")
-    if np.any(parents == np.arange(n["J"])):
-        ck.fail("joint_parents", "a joint cannot be its own parent")
+    _check_tree(ck, parents)
     jfinger = ck.get("joint_finger", ("J",), "int", sizes=n)
     ck.index_range("joint_finger", jfinger, -1, 5, "finger labels (0 thumb .. 4 little, −1 palm)")
     tips = ck.get("fingertip_joints", (5,), "int", sizes=n)
     ck.index_range("fingertip_joints", tips, 0, n["J"], "joint indices")
+    values, counts = np.unique(tips, return_counts=True)
+    if np.any(counts > 1):
+        ck.fail("fingertip_joints", f"joint {int(values[counts > 1][0])} is listed for more than one finger; expected 5 distinct joints")
     wrist = ck.get("wrist_pose", ("T", 7), "float", sizes=n)
     _check_quaternions(ck, "wrist_pose", wrist)
     cframe = ck.get("contact_frame", ("K",), "int", sizes=n)
@@ -226,6 +228,19 @@ def validate_arrays(arrays: dict[str, np.ndarray], source: str = "<demo>") -> De
         contact_point=cpoint, contact_force=cforce, vertex_finger=vfinger, object_pose=opose,
         object_vertices=overt, object_faces=oface, task=task, extras=extras,
     )
+
+
+def _check_tree(ck: _Checker, parents: np.ndarray) -> None:
+    """Fail unless ``parents`` is one tree: a single root (−1) and every joint's ancestors reach it."""
+    roots = np.flatnonzero(parents < 0)
+    if roots.size != 1:
+        ck.fail("joint_parents", f"expected a tree with exactly one root (parent −1), got {roots.size} roots")
+    ancestor = np.arange(parents.shape[0])
+    for _ in range(parents.shape[0]):  # a tree's depth is < J
+        ancestor = np.where(ancestor >= 0, parents[np.maximum(ancestor, 0)], -1)
+    cyclic = np.flatnonzero(ancestor >= 0)
+    if cyclic.size:
+        ck.fail("joint_parents", f"joint {int(cyclic[0])} does not reach the root: the parents form a cycle (expected a tree)")
 
 
 def _check_quaternions(ck: _Checker, key: str, pose: np.ndarray) -> None:

@@ -70,6 +70,28 @@ def _quat(a: dict) -> None:
     a["wrist_pose"][2, 3:] = [2.0, 0, 0, 0]
 
 
+def _self_parent(a: dict) -> None:
+    a["joint_parents"] = a["joint_parents"].copy()
+    a["joint_parents"][3] = 3
+
+
+def _cycle(a: dict) -> None:
+    p = a["joint_parents"].copy()
+    child = int(np.flatnonzero(p >= 0)[-1])  # a joint and its parent point at each other
+    p[p[child]] = child
+    a["joint_parents"] = p
+
+
+def _two_roots(a: dict) -> None:
+    a["joint_parents"] = a["joint_parents"].copy()
+    a["joint_parents"][np.flatnonzero(a["joint_parents"] >= 0)[0]] = -1
+
+
+def _duplicate_tip(a: dict) -> None:
+    a["fingertip_joints"] = a["fingertip_joints"].copy()
+    a["fingertip_joints"][1] = a["fingertip_joints"][0]
+
+
 def _normal_shape(a: dict) -> None:
     a["contact_normal"] = np.ones((a["contact_point"].shape[0], 2))
 
@@ -97,6 +119,10 @@ def _vertex_dtype(a: dict) -> None:
         (_tag, r"key 'format': expected 'softact-demo/1'"),
         (_dtype, r"key 'hand_faces': expected integer array"),
         (_quat, r"key 'wrist_pose': frame 2: quaternion"),
+        (_self_parent, r"key 'joint_parents': joint \d+ does not reach the root: the parents form a cycle"),
+        (_cycle, r"key 'joint_parents': joint \d+ does not reach the root: the parents form a cycle"),
+        (_two_roots, r"key 'joint_parents': expected a tree with exactly one root \(parent −1\), got 2 roots"),
+        (_duplicate_tip, r"key 'fingertip_joints': joint \d+ is listed for more than one finger"),
         (_normal_shape, r"key 'contact_normal': expected shape \[K,3\]"),
         (_normal_zero, r"key 'contact_normal': contact 0: zero-length normal"),
         (_vertex_range, r"key 'contact_vertex': index \d+ out of range: expected hand vertex indices"),
