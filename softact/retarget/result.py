@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from softact.demo import FINGER_NAMES
 from softact.errors import InputError
 from softact.fileio import save_npz_atomic
 
@@ -130,6 +131,23 @@ def load_result(path: str | os.PathLike[str]) -> RetargetResult:
                 ok &= sizes.setdefault(want, got) == got
         if not ok:
             raise InputError(f"{p}: key '{key}': expected shape [{','.join(map(str, shape))}] with {sizes}, got {list(a.shape)}")
+    for key in ("finger_allocation", "finger_mapping"):
+        if arrays[key].dtype.kind not in "iu":
+            raise InputError(f"{p}: key '{key}': expected an integer array, got dtype {arrays[key].dtype}")
+    mapping = arrays["finger_mapping"]
+    if mapping.size and (mapping.min() < 0 or mapping.max() >= len(FINGER_NAMES)):
+        bad = int(mapping[(mapping < 0) | (mapping >= len(FINGER_NAMES))][0])
+        raise InputError(f"{p}: key 'finger_mapping': index {bad} out of range: expected human finger labels in [0, {len(FINGER_NAMES) - 1}]")
+    if np.any(arrays["finger_allocation"] < 0):
+        raise InputError(f"{p}: key 'finger_allocation': expected counts >= 0, got {arrays['finger_allocation'].tolist()}")
+    for key in (*_ARRAY_SHAPES, *_OPTIONAL_SHAPES):
+        a = arrays.get(key)
+        if a is None or key in ("finger_allocation", "finger_mapping", "workspace_overlap"):
+            continue
+        if a.dtype.kind not in "fiu":
+            raise InputError(f"{p}: key '{key}': expected a float array, got dtype {a.dtype}")
+        if not np.all(np.isfinite(a)):
+            raise InputError(f"{p}: key '{key}': non-finite value (NaN or inf) at index {np.argwhere(~np.isfinite(a))[0].tolist()}")
     kwargs: dict[str, Any] = {}
     for name in names:
         if name not in arrays:

@@ -46,3 +46,22 @@ def test_bad_json_keys_raise_input_error(tmp_path: Path, result_arrays: dict, ke
     with pytest.raises(InputError, match=pattern) as info:
         load_result(path)
     assert str(path) in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("key", "mutate", "pattern"),
+    [
+        ("finger_mapping", lambda a: a.astype(float), r"key 'finger_mapping': expected an integer array"),
+        ("finger_mapping", lambda a: a + 5, r"key 'finger_mapping': index \d+ out of range: expected human finger labels in \[0, 4\]"),
+        ("finger_mapping", lambda a: a - 10, r"key 'finger_mapping': index -\d+ out of range"),
+        ("finger_allocation", lambda a: a - 9, r"key 'finger_allocation': expected counts >= 0"),
+        ("actuation", lambda a: np.where(np.arange(a.size).reshape(a.shape) == 7, np.nan, a), r"key 'actuation': non-finite value"),
+        ("ee_pose", lambda a: a.astype(str), r"key 'ee_pose': expected a float array"),
+    ],
+)
+def test_bad_arrays_raise_input_error(tmp_path: Path, result_arrays: dict, key: str, mutate, pattern: str) -> None:
+    """Wrong dtypes, out-of-range finger labels (which the summary indexes) and NaNs are rejected naming file and key."""
+    path = _write(tmp_path, result_arrays, **{key: mutate(result_arrays[key])})
+    with pytest.raises(InputError, match=pattern) as info:
+        load_result(path)
+    assert str(path) in str(info.value)
