@@ -215,17 +215,46 @@ class DiffusionPolicy(nn.Module):
         return policy.to(device).eval()
 
 
+def recover_staged(target: str | os.PathLike[str]) -> Path | None:
+    """Repair what an interrupted :class:`staged_directory` swap of ``target`` left behind.
+
+    The swap moves ``target`` to a sibling ``.<name>.*.old``, moves the new build into place and
+    removes the ``.old``. A crash between the two moves leaves no ``target``: the newest ``.old``
+    (the complete previous directory) is moved back. A crash after them leaves a stale ``.old``
+    beside ``target``: it is removed. Temporary ``.tmp`` builds are left alone.
+
+    Returns:
+        The restored ``target``, or None when nothing was restored.
+    """
+    target = Path(target)
+    olds = sorted(target.parent.glob(f".{target.name}.*.old"), key=lambda p: p.stat().st_mtime) if target.parent.is_dir() else []
+    olds = [p for p in olds if p.is_dir()]
+    restored = None
+    if olds and not target.exists():
+        newest = olds.pop()
+        os.replace(newest, target)
+        log.warning("%s was missing after an interrupted swap; restored the previous version from %s", target, newest.name)
+        restored = target
+    for p in olds:
+        log.warning("removing %s, left over from an interrupted swap of %s", p, target)
+        shutil.rmtree(p, ignore_errors=True)
+    return restored
+
+
 class staged_directory:  # noqa: N801 - used like a function
     """Context manager: build a directory in a temporary sibling, then swap it into place.
 
     On success the old directory (if any) is replaced by the new one; on error the temporary
-    directory is removed and the old one is untouched.
+    directory is removed and the old one is untouched. A crash in the middle of the swap leaves
+    the previous directory as ``.<name>.*.old``; :func:`recover_staged` (called on entry, and by
+    ``train --resume``) moves it back.
     """
 
     def __init__(self, target: Path) -> None:
         self.target = Path(target)
 
     def __enter__(self) -> Path:
+        recover_staged(self.target)
         self.target.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.", suffix=".tmp", dir=self.target.parent))
         return self.tmp

@@ -34,7 +34,7 @@ from softact.fileio import atomic_path, write_json_atomic
 from softact.policy.config import DiffusionTrainConfig
 from softact.policy.data import Episode, WindowDataset, resolve_features, split_episodes
 from softact.policy.normalize import MinMaxNormalizer
-from softact.policy.policy import DiffusionPolicy, staged_directory
+from softact.policy.policy import DiffusionPolicy, recover_staged, staged_directory
 
 log = logging.getLogger(__name__)
 
@@ -469,6 +469,7 @@ def _load_state(out: Path, config: DiffusionTrainConfig, facts: dict[str, Any], 
                 optimizer: torch.optim.Optimizer, scheduler: Any, ema: Any, noise_gen: torch.Generator, result: TrainResult,
                 device: torch.device) -> tuple[int, int, list[float]]:
     path = out / "checkpoint" / STATE_FILE
+    recover_staged(out / "checkpoint")  # a crash while the last checkpoint was swapped in
     if not path.is_file():
         raise InputError(f"--resume: no checkpoint at {path}")
     state = torch.load(path, map_location="cpu", weights_only=True)

@@ -127,6 +127,34 @@ def test_saved_policy_and_validation_use_the_ema_weights(tmp_path: Path) -> None
     assert loss != pytest.approx(validation_loss(raw, val, torch.device("cpu"), seed=2), rel=1e-4)
 
 
+def test_resume_recovers_a_checkpoint_left_by_an_interrupted_swap(tmp_path: Path) -> None:
+    """A crash between the two renames of the checkpoint swap leaves only .checkpoint.*.old: resume restores it and continues."""
+    import os
+
+    eps = episodes(2)
+    full = train(tiny_run(), eps, tmp_path / "full", progress=False)
+    run = tmp_path / "r"
+    train(tiny_run(max_steps=3), eps, run, progress=False)
+    os.replace(run / "checkpoint", run / ".checkpoint.x1y2.old")  # the first rename of the swap happened ...
+    (run / ".checkpoint.z3w4.tmp").mkdir()  # ... the new build never moved into place
+    rest = train(tiny_run(), eps, run, resume=True, progress=False)
+    assert rest.steps == full.steps and rest.lr == full.lr[3:]
+    assert (run / "checkpoint" / "training_state.pt").is_file()
+    assert not list(run.glob(".checkpoint.*.old"))
+
+
+def test_recover_staged_removes_a_stale_old_copy(tmp_path: Path) -> None:
+    """A crash after the swap (target in place, .old not yet removed) only leaves the .old to clean up."""
+    from softact.policy.policy import recover_staged
+
+    (tmp_path / "ck").mkdir()
+    (tmp_path / "ck" / "new").write_text("new")
+    (tmp_path / ".ck.a.old").mkdir()
+    assert recover_staged(tmp_path / "ck") is None
+    assert (tmp_path / "ck" / "new").read_text() == "new" and not (tmp_path / ".ck.a.old").exists()
+    assert recover_staged(tmp_path / "missing") is None
+
+
 def test_missing_cuda_is_an_error() -> None:
     """Explicitly asking for CUDA without it is an InputError; auto falls back to CPU."""
     if torch.cuda.is_available():
