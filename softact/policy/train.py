@@ -112,7 +112,14 @@ def epoch_batches(num_windows: int, batch_size: int, world_size: int, seed: int,
 
     The last partial batch is truncated to a multiple of ``world_size`` (dropped if empty), so
     every rank gets the same number of samples and the DDP mean equals the global mean.
+
+    Raises:
+        InputError: Fewer windows than DDP processes (no batch at all: every process needs one window per step).
     """
+    if num_windows < world_size:
+        raise InputError(f"train: {num_windows} training window(s) cannot fill one step of train.batch_size = {batch_size} over "
+                         f"{world_size} DDP processes (each needs at least one window per step): use at most {num_windows} "
+                         "process(es) or more/longer episodes")
     perm = np.random.default_rng([seed, epoch]).permutation(num_windows)
     size = max(world_size, (min(batch_size, num_windows) // world_size) * world_size)
     out = []

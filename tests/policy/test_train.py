@@ -170,6 +170,13 @@ def test_epoch_batches_cover_and_split_evenly() -> None:
     assert [len(x) for x in b] == [8, 8, 6]
     assert len(set(np.concatenate(b))) == 22
     assert [len(x) for x in epoch_batches(5, 256, 1, 0, 0)] == [5]
+    assert [len(x) for x in epoch_batches(2, 8, 2, 0, 0)] == [2]
+
+
+def test_fewer_windows_than_ddp_processes_is_an_error() -> None:
+    """One window over two DDP processes gives no batch: an InputError naming batch size, world size and window count."""
+    with pytest.raises(InputError, match=r"1 training window\(s\) cannot fill one step of train.batch_size = 8 over 2 DDP processes"):
+        epoch_batches(1, 8, 2, seed=0, epoch=0)
 
 
 def test_ddpm_learns_both_modes_of_bimodal_actions() -> None:
