@@ -27,16 +27,20 @@ def summary(result: RetargetResult) -> str:
 
 
 def plot_tracking(result: RetargetResult, path: str | os.PathLike[str]) -> Path:
-    """Write a PNG: 3-D target vs achieved fingertip paths (EE frame) and error over time."""
-    import matplotlib
+    """Write a PNG: 3-D target vs achieved fingertip paths (EE frame) and error over time.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Renders on its own Agg canvas (no pyplot, no change of the process's matplotlib backend).
+    """
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
 
     t = np.arange(result.num_frames) / result.fps
-    fig = plt.figure(figsize=(12, 5))
+    fig = Figure(figsize=(12, 5))
+    FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 2, 1, projection="3d")
-    colors = plt.cm.tab10(np.arange(result.finger_mapping.shape[0]) % 10)
+    colors = matplotlib.colormaps["tab10"](np.arange(result.finger_mapping.shape[0]) % 10)
     for i, r in enumerate(result.finger_mapping):
         ref = result.fingertip_reference[:, i] * 1e3
         tgt = result.fingertip_target[:, i] * 1e3
@@ -63,5 +67,4 @@ def plot_tracking(result: RetargetResult, path: str | os.PathLike[str]) -> Path:
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
-    plt.close(fig)
     return Path(path)

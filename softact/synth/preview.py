@@ -42,10 +42,9 @@ def render_frame(
         force_scale: Arrow length per newton of contact force on the hand, m/N.
         title: Figure title; task, frame and contact count if None.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     verts = np.asarray(demo.hand_vertices[frame], dtype=np.float64)
@@ -60,7 +59,8 @@ def render_frame(
         ov = np.asarray(demo.object_vertices, dtype=np.float64) @ rot.T + pose[:3]
         obj_tris = (ov, np.asarray(demo.object_faces))
     pts, frc = demo.contacts_at(frame)
-    fig = plt.figure(figsize=(5 * len(views), 5.2))
+    fig = Figure(figsize=(5 * len(views), 5.2))  # its own Agg canvas: no pyplot, the backend is left alone
+    FigureCanvasAgg(fig)
     centre = verts.mean(axis=0) if obj_tris is None else 0.5 * (verts.mean(axis=0) + obj_tris[0].mean(axis=0))
     radius = 0.11
     for i, (elev, azim) in enumerate(views):
@@ -86,5 +86,4 @@ def render_frame(
     target = Path(path)
     with atomic_path(target) as tmp:
         fig.savefig(tmp, dpi=90)
-    plt.close(fig)
     return target

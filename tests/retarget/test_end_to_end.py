@@ -123,3 +123,31 @@ def test_library_run_prints_nothing_and_returns_the_report(tmp_path: Path, capsy
     text = done.report()
     assert "robot fingers n_r" in text and f"wrote {done.output}" in text and "ms/frame" in text
     np.testing.assert_array_equal(load_result(done.output).actuation, done.result.actuation)
+
+
+def test_plots_leave_the_matplotlib_backend_alone(tmp_path: Path) -> None:
+    """plot_tracking and the demo preview render without a display, without pyplot and without switching the chosen backend."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, matplotlib\n"
+        "matplotlib.use('svg')\n"
+        "from softact.retarget import retarget\n"
+        "from softact.retarget.report import plot_tracking\n"
+        "from softact.synth.preview import render_frame\n"
+        "from tests.meshes import tiny_demo\n"
+        "d = tiny_demo()\n"
+        f"plot_tracking(retarget(d), {str(tmp_path / 'a.png')!r})\n"
+        f"render_frame(d, 5, {str(tmp_path / 'b.png')!r})\n"
+        "assert matplotlib.get_backend() == 'svg', matplotlib.get_backend()\n"
+        "assert 'matplotlib.pyplot' not in sys.modules\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "MPLBACKEND", "WAYLAND_DISPLAY")}
+    env["OMP_NUM_THREADS"] = "1"
+    root = Path(__file__).resolve().parents[2]
+    proc = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    for name in ("a.png", "b.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
