@@ -229,20 +229,30 @@ def kinematic_trajectory(ep: Episode, hand: SoftHandModel) -> np.ndarray:
 def frame_observations(layout: Sequence[tuple[str, int]], actuation: np.ndarray, tips: np.ndarray,
                        ee_pose: np.ndarray, object_pose: np.ndarray | None) -> np.ndarray:
     """Observation rows ``(B, Do)`` from the hand state ``(B, N_f, A)``, ``(B, N_f, 3)`` and poses ``(B, 7)``
-    (position + quaternion; observed as :func:`~softact.policy.data.pose_features`)."""
+    (position + quaternion; observed as :func:`~softact.policy.data.pose_features`).
+
+    Raises:
+        InputError: An unknown feature in ``layout``, a feature whose width differs from the
+            layout's, or ``object_pose`` observed without one (as :func:`~softact.policy.data.episode_observations`).
+    """
     b = actuation.shape[0]
     parts = []
-    for name, _ in layout:
+    for name, dim in layout:
         if name == "actuation":
-            parts.append(actuation.reshape(b, -1))
+            x = actuation.reshape(b, -1)
         elif name == "fingertip_actual":
-            parts.append(tips.reshape(b, -1))
+            x = tips.reshape(b, -1)
         elif name == "ee_pose":
-            parts.append(pose_features(ee_pose))
+            x = pose_features(ee_pose)
         elif name == "object_pose":
             if object_pose is None:
                 raise InputError("object_pose: the policy observes the object pose but the evaluation episode has none")
-            parts.append(pose_features(object_pose))
+            x = pose_features(object_pose)
+        else:
+            raise InputError(f"obs_features: unknown feature {name!r} in the observation layout")
+        if x.shape[1] != dim:
+            raise InputError(f"observation layout: feature '{name}' has {x.shape[1]} values per frame, the policy expects {dim}")
+        parts.append(x)
     return np.concatenate(parts, axis=1)
 
 

@@ -144,6 +144,22 @@ def test_eval_config_sampler_override_is_applied(fast: bool) -> None:
     assert isinstance(policy.model.sampler.timesteps, torch.Tensor)
 
 
+def test_frame_observations_reject_unknown_or_misfit_features() -> None:
+    """An unknown feature name or a width other than the layout's raises, as episode_observations does."""
+    from softact.errors import InputError
+    from softact.policy.evaluate import frame_observations
+
+    ep = episodes(1)[0]
+    layout = resolve_features(("actuation", "ee_pose"), [ep])
+    args = (ep.actuation[:1], ep.fingertip_actual[:1], ep.ee_pose[:1], None)
+    np.testing.assert_allclose(frame_observations(layout, *args), episode_observations(ep, layout)[:1], atol=1e-12)
+    for bad in ([*layout, ("joint_angles", 3)], [("actuation", 5), *layout[1:]]):
+        with pytest.raises(InputError):
+            episode_observations(ep, bad)
+        with pytest.raises(InputError, match="joint_angles|expects 5"):
+            frame_observations(bad, *args)
+
+
 def test_hold_phase_from_demo_contacts(tmp_path: Path) -> None:
     """The hold phase spans the demo's first to last contact frame; without a demo, the whole episode."""
     demo = tiny_demo(frames=12)
