@@ -40,15 +40,30 @@ def hand_from_description(desc: dict[str, Any] | None, kind: str = "quasi-static
         return QuasiStaticSpineHand(cfg)
     if kind == "sim":
         try:
-            from softact.sim.config import FingerConfig, HandSimConfig
             from softact.sim.hand_model import SimSoftHand  # heavy: warp, newton
         except ImportError as exc:
             raise InputError(f"--hand sim: the Newton simulator backend is not available ({exc})") from exc
-        # The FEM hand with the spine geometry, stiffness and limits of the quasi-static one.
-        finger = FingerConfig(num_capsules=cfg.num_capsules, capsule_length=cfg.capsule_length, tip_offset=cfg.tip_offset,
-                              joint_stiffness=cfg.joint_stiffness, torque_limit=cfg.torque_limit)
-        return SimSoftHand(HandSimConfig(num_fingers=cfg.num_fingers, base_radius=cfg.base_radius, finger=finger))
+        return SimSoftHand(sim_hand_config(cfg))
     raise InputError(f"--hand: expected 'quasi-static' or 'sim', got {kind!r}")
+
+
+def sim_hand_config(cfg: Any) -> Any:
+    """The FEM hand (``softact.sim.config.HandSimConfig``) standing in for a quasi-static spine hand in evaluation.
+
+    Same finger count, base radius, spine geometry, joint stiffness and torque limits as the
+    :class:`~softact.hands.spine.SpineHandConfig` ``cfg``, and **no gravity**: the quasi-static
+    model the policy is trained on has none, and the evaluation plant does not pass the episode's
+    EE pose to the simulator, so gravity along world −z with the EE fixed upright would bend the
+    fingers in a direction that has nothing to do with the episode. What still differs from the
+    quasi-static model: the soft body's own elasticity (the FEM finger is stiffer than a spine of
+    the same joint stiffness, see ``softact validate-sim stiffness``) and the absence of the
+    objects and contacts.
+    """
+    from softact.sim.config import FingerConfig, HandSimConfig
+
+    finger = FingerConfig(num_capsules=cfg.num_capsules, capsule_length=cfg.capsule_length, tip_offset=cfg.tip_offset,
+                          joint_stiffness=cfg.joint_stiffness, torque_limit=cfg.torque_limit)
+    return HandSimConfig(num_fingers=cfg.num_fingers, base_radius=cfg.base_radius, finger=finger, gravity=(0.0, 0.0, 0.0))
 
 
 def load_episodes(paths: Sequence[str | Path]) -> tuple[list[Path], list[Episode]]:

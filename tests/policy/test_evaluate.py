@@ -160,6 +160,35 @@ def test_frame_observations_reject_unknown_or_misfit_features() -> None:
             frame_observations(bad, *args)
 
 
+def test_sim_hand_config_is_gravity_free_with_the_spine_geometry() -> None:
+    """--hand sim's FEM hand has no gravity (like the quasi-static training model) and the spine's geometry and limits."""
+    from softact.hands.spine import SpineHandConfig
+    from softact.policy.cli import sim_hand_config
+
+    spine = SpineHandConfig(num_fingers=2, num_capsules=3, capsule_length=0.02, tip_offset=0.004, joint_stiffness=0.3)
+    sim = sim_hand_config(spine)
+    assert sim.gravity == (0.0, 0.0, 0.0)
+    assert (sim.num_fingers, sim.base_radius) == (2, spine.base_radius)
+    f = sim.finger
+    assert (f.num_capsules, f.capsule_length, f.tip_offset, f.joint_stiffness, f.torque_limit) == (3, 0.02, 0.004, 0.3, spine.torque_limit)
+
+
+@pytest.mark.slow
+def test_sim_hand_rest_fingertips_match_the_quasi_static_hand() -> None:
+    """The FEM hand of --hand sim (built from an episode's hand description) rests where the quasi-static spine does (< 1 µm)."""
+    pytest.importorskip("warp")
+    pytest.importorskip("newton")
+    from softact.hands.spine import QuasiStaticSpineHand, SpineHandConfig
+    from softact.policy.cli import hand_from_description
+    from softact.retarget.pipeline import hand_description
+
+    qs = QuasiStaticSpineHand(SpineHandConfig())
+    sim = hand_from_description(hand_description(qs), "sim")
+    rest = np.zeros((1, qs.num_fingers, qs.actuation_dim))
+    # With gravity along -z (the former setting) the fingertips sagged by 6.5 µm.
+    np.testing.assert_allclose(sim.fingertip_positions(rest), qs.fingertip_positions(rest), rtol=0, atol=1e-6)
+
+
 def test_hold_phase_from_demo_contacts(tmp_path: Path) -> None:
     """The hold phase spans the demo's first to last contact frame; without a demo, the whole episode."""
     demo = tiny_demo(frames=12)
