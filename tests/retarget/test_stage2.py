@@ -99,7 +99,7 @@ def test_tracker_error_never_grows_on_an_unreachable_target(rng: np.random.Gener
 
 @pytest.mark.xfail(strict=True, reason="known limitation: on unreachable targets the DLS tracker stalls where clipped steps "
                    "stop descending (projected gradient ≠ 0), 13 mm (this target) to 25 mm (the EE origin) short of the "
-                   "sampled best; see the helper report")
+                   "sampled best; docs/retargeting.md, Stage 2, 'Known limitation'")
 def test_tracker_reaches_the_sampled_best_on_an_unreachable_target(rng: np.random.Generator) -> None:
     """On an unreachable target the tracker ends within 2 mm of the brute-force best over sampled feasible actuations."""
     hand = QuasiStaticSpineHand()
