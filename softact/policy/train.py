@@ -261,7 +261,7 @@ def train(
     # What a resumed run must find unchanged besides the config (stored with every checkpoint).
     facts = {"num_train_windows": len(ds), "num_val_windows": len(val_ds) if val_ds else 0, "steps_per_epoch": steps_per_epoch,
              "samples_per_epoch": int(sum(len(b) for b in first_epoch)), "schedule_steps": schedule_steps,
-             "data_hash": data_hash(ds, val_ds, [*metadata["train_episodes"], "|", *metadata["val_episodes"]])}
+             "device_type": device.type, "data_hash": data_hash(ds, val_ds, [*metadata["train_episodes"], "|", *metadata["val_episodes"]])}
     scheduler = get_cosine_schedule_with_warmup(optimizer, num_warmup_steps=tc.warmup_steps, num_training_steps=schedule_steps)
     ema = EMAModel(params, decay=tc.ema_decay, use_ema_warmup=True, power=tc.ema_power, inv_gamma=1.0, foreach=True)
     noise_gen = torch.Generator(device=device).manual_seed(tc.seed + 1)
@@ -397,8 +397,9 @@ def _versions() -> dict[str, str]:
 RESUME_MAY_CHANGE = frozenset({"epochs", "max_steps", "checkpoint_every_epochs", "val_every_epochs", "device"})
 """``train`` fields a resumed run may change: how long it runs (``epochs`` only while the LR schedule
 length stays the same, i.e. with ``schedule_steps`` set), how often it checkpoints and validates, and
-where it runs (another device continues the same run, though not bit for bit). Every other field of
-``policy``, ``train`` and ``augment`` must equal the checkpoint's."""
+the device's name (it must still resolve to the checkpoint's device type, CPU or CUDA: the noise
+generator's state is per type). Every other field of ``policy``, ``train`` and ``augment`` must equal
+the checkpoint's."""
 
 
 def data_hash(ds: WindowDataset, val_ds: WindowDataset | None, names: Sequence[str] = ()) -> str:
@@ -463,11 +464,13 @@ def check_resume(path: Path, saved: DiffusionTrainConfig, config: DiffusionTrain
     if saved_facts is None:
         log.warning("--resume: %s predates the stored data facts; the data cannot be checked against it", path)
         return
-    for key in ("num_train_windows", "num_val_windows", "steps_per_epoch", "samples_per_epoch", "schedule_steps", "data_hash"):
+    for key in ("num_train_windows", "num_val_windows", "steps_per_epoch", "samples_per_epoch", "schedule_steps", "device_type",
+                "data_hash"):
         if key in saved_facts and saved_facts[key] != facts[key]:
             hint = {"data_hash": "the training or validation data differ: other files, episodes, augmentation or split",
                     "schedule_steps": "the LR schedule would change length, epochs × steps per epoch; to train longer, "
                                       f"set train.schedule_steps: {saved_facts[key]}",
+                    "device_type": "the saved noise-generator state belongs to the checkpoint's device type",
                     }.get(key, "other data, or another DDP world size")
             raise InputError(f"--resume: {path}: {key} = {facts[key]!r} differs from the checkpoint's {saved_facts[key]!r} ({hint})")
 

@@ -83,6 +83,16 @@ def test_resume_rejects_other_data_and_training_settings(tmp_path: Path) -> None
         train(tiny_run(epochs=6), episodes(2), run, resume=True, progress=False)
 
 
+def test_resume_refuses_another_device_type() -> None:
+    """A checkpoint written on CUDA does not resume on the CPU (its noise-generator state is CUDA's), naming both."""
+    from softact.policy.train import check_resume
+
+    cfg = tiny_run()
+    check_resume(Path("ck"), cfg, tiny_run(device="auto"), {"device_type": "cpu"}, {"device_type": "cpu"})
+    with pytest.raises(InputError, match="device_type = 'cpu' differs from the checkpoint's 'cuda'"):
+        check_resume(Path("ck"), cfg, cfg, {"device_type": "cuda"}, {"device_type": "cpu"})
+
+
 def test_resume_may_extend_training_and_uses_the_checkpoint_normaliser(tmp_path: Path) -> None:
     """With a fixed schedule_steps, more epochs resume; the normaliser comes from the checkpoint, not a refit."""
     from softact.policy.normalize import MinMaxNormalizer
