@@ -89,6 +89,14 @@ class Stage2Config:
     """Largest fingertip error corrected in one update (the error is clamped to this norm), m."""
     max_backtracks: int = 2
     """Step halvings tried when an update would increase a finger's error."""
+    stall_fallback: Literal["gradient", "hold"] = "gradient"
+    """What a finger does when no damped-least-squares step length (the step and its
+    ``max_backtracks`` halvings) keeps its error from growing: ``gradient`` tries a projected-gradient
+    step ``Δτ = α d``, ``d = P Jᵀ e`` (``e`` the clamped error, m; P zeroes the torques at a limit
+    that d pushes further), ``α = ‖d‖² / ‖J d‖²`` in (N·m/m)² (the minimiser of the linearised error
+    ``½‖e − J α d‖²``), clipped to the limits and tried with the same halvings; the finger holds only
+    if that fails too. ``hold`` holds at once (the behaviour before 2026-12-18, which stalls short of
+    the best reachable pose on unreachable targets). Either way the error never grows within a frame."""
     tolerance: float = 1e-5
     """Fingertip error below which a finger needs no further update this frame, m."""
     null_space_gain: float = 0.05
@@ -107,6 +115,7 @@ class Stage2Config:
         require(self.max_step > 0, "max_step", f"must be > 0 m, got {self.max_step}")
         require(self.tolerance >= 0, "tolerance", f"must be >= 0 m, got {self.tolerance}")
         require(self.max_backtracks >= 0, "max_backtracks", f"must be >= 0, got {self.max_backtracks}")
+        require(self.stall_fallback in ("gradient", "hold"), "stall_fallback", f"must be 'gradient' or 'hold', got {self.stall_fallback!r}")
         require(0 <= self.null_space_gain <= 1, "null_space_gain", f"must be in [0, 1], got {self.null_space_gain}")
 
 

@@ -109,9 +109,13 @@ class JacobianTracker:
 
     Each update: ``Δτ = g Jᵀ (J Jᵀ + μ² I)⁻¹ e + k_n (I − J⁺J)(τ_rest − τ)`` with the error ``e``
     clamped to ``max_step``, then clipped to the actuation limits; a finger whose error would
-    grow halves its step (up to ``max_backtracks`` times) and otherwise holds still for the rest of
-    the frame, so the error never increases within a frame. Updates stop early once every finger
-    is within ``tolerance`` or holding. With the quasi-static hand, one update is one settle of the hand; for a
+    grow halves its step (up to ``max_backtracks`` times). If the step it ends with does not lower
+    its error (on an unreachable target the clipped DLS step can stop being a descent direction),
+    the finger tries the projected-gradient step of :meth:`_gradient_step` from where it was, with
+    the same halvings, and takes it if it lowers the error (``stall_fallback="gradient"``);
+    otherwise it keeps the DLS outcome: the step if it kept the error, else it holds still for the
+    rest of the frame. So the error never increases within a frame. Updates stop early once every finger is within
+    ``tolerance`` or holding. With the quasi-static hand, one update is one settle of the hand; for a
     dynamic simulator the same law runs once per control tick.
 
     Args:
@@ -176,6 +180,55 @@ class JacobianTracker:
             dtau += c.null_space_gain * (proj @ (self.rest - tau)[..., None])[..., 0]
         return dtau
 
+    def _gradient_step(self, jac: np.ndarray, err: np.ndarray, tau: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Projected-gradient fallback ``Δτ = α d`` for the fingers in ``mask``, ``(N_f, A)`` N·m.
+
+        ``d = P Jᵀ e`` is the steepest descent of ``½‖e‖²`` with the components that push a torque
+        at its limit further zeroed, and ``α = ‖d‖² / ‖J d‖² = eᵀ J d / ‖J d‖²`` the minimiser of the
+        linearised error ``½‖e − J α d‖²`` along d (the Cauchy point). Also returns the fingers of
+        ``mask`` without such a step (``d = 0``: a stationary point of the error on the torque box).
+        """
+        d = np.einsum("fia,fi->fa", jac, err)
+        d[((tau >= self.upper) & (d > 0)) | ((tau <= self.lower) & (d < 0))] = 0.0
+        jd = np.einsum("fia,fa->fi", jac, d)
+        num, den = np.einsum("fa,fa->f", d, d), np.einsum("fi,fi->f", jd, jd)
+        none = mask & ((num == 0.0) | (den == 0.0))
+        use = mask & ~none
+        d[use] *= (num[use] / den[use])[:, None]
+        d[~use] = 0.0
+        return d, none
+
+    def _descent_search(
+        self, tau: np.ndarray, tip: np.ndarray, jac: np.ndarray, dtau: np.ndarray, target: np.ndarray,
+        old_err: np.ndarray, mask: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For the fingers in ``mask``, the longest ``clip(τ + factor Δτ)`` whose error is below ``old_err``.
+
+        Returns the new actuation, fingertips and Jacobian (the inputs where no step length lowers
+        the error or outside ``mask``) and which fingers found one, ``(N_f,)``.
+        """
+        new_tau, new_tip, new_jac = tau.copy(), tip.copy(), jac.copy()
+        if self._batched:
+            cand = np.clip(tau[None] + self._factors[:, None, None] * dtau[None], self.lower, self.upper)
+            ctip, cjac = self._fk_jac(cand)
+            ok = (np.linalg.norm(target - ctip, axis=-1) < old_err) & mask[None]  # (C, N_f)
+            found = ok.any(axis=0)
+            idx = np.flatnonzero(found)
+            pick = np.argmax(ok, axis=0)[idx]
+            new_tau[idx], new_tip[idx], new_jac[idx] = cand[pick, idx], ctip[pick, idx], cjac[pick, idx]
+            return new_tau, new_tip, new_jac, found
+        found = np.zeros(tau.shape[0], dtype=bool)
+        for factor in self._factors:
+            todo = mask & ~found
+            if not np.any(todo):
+                break
+            cand = np.clip(tau + factor * dtau, self.lower, self.upper)
+            ctip, cjac = self._fk_jac(cand)
+            ok = todo & (np.linalg.norm(target - ctip, axis=1) < old_err)
+            new_tau[ok], new_tip[ok], new_jac[ok] = cand[ok], ctip[ok], cjac[ok]
+            found |= ok
+        return new_tau, new_tip, new_jac, found
+
     def reset(self, actuation: np.ndarray | None = None) -> None:
         """Restart from ``actuation`` (default: the rest actuation), ``(N_f, A)``."""
         self.actuation = (self.rest if actuation is None else np.asarray(actuation, dtype=float)).copy()
@@ -205,7 +258,7 @@ class JacobianTracker:
             targets, np.ascontiguousarray(self.actuation), np.ascontiguousarray(self.lower),
             np.ascontiguousarray(self.upper), np.ascontiguousarray(self.rest), kin.frames, kin.joint1, kin.lengths,
             kin.stiffness, c.tracking_iterations, c.tracking_gain, c.damping**2, c.max_step, self._factors,
-            c.tolerance, c.null_space_gain,
+            c.tolerance, c.null_space_gain, c.stall_fallback == "gradient",
         )
         if len(targets):
             self.actuation = act[-1].copy()
@@ -238,10 +291,20 @@ class JacobianTracker:
                 dtau = self._dls_step(np.where(blocked[:, None, :], 0.0, jac), err, tau, mu2)
                 dtau[blocked] = 0.0
             dtau[~active] = 0.0
-            if self._batched:
-                tau, tip, jac, stuck = self._line_search_batched(tau, tip, jac, dtau, target, old_err)
-            else:
-                tau, tip, jac, stuck = self._line_search(tau, tip, jac, dtau, target, old_err)
+            search = self._line_search_batched if self._batched else self._line_search
+            new_tau, new_tip, new_jac, stuck = search(tau, tip, jac, dtau, target, old_err)
+            if c.stall_fallback == "gradient":
+                # Fingers whose DLS step does not lower the error (held, or a step that keeps the
+                # error) try the projected-gradient step from where they were.
+                fallback = active & (np.linalg.norm(target - new_tip, axis=1) >= old_err)
+                if np.any(fallback):
+                    gstep, none = self._gradient_step(jac, err, tau, fallback)
+                    fallback &= ~none
+                    if np.any(fallback):
+                        g_tau, g_tip, g_jac, take = self._descent_search(tau, tip, jac, gstep, target, old_err, fallback)
+                        new_tau[take], new_tip[take], new_jac[take] = g_tau[take], g_tip[take], g_jac[take]
+                        stuck &= ~take
+            tau, tip, jac = new_tau, new_tip, new_jac
             stalled |= stuck
         self.actuation = tau
         self._state = (tip, jac)

@@ -67,6 +67,53 @@ def _dls(
 
 
 @numba.njit(cache=True)
+def _gradient_step(jac: np.ndarray, err: np.ndarray, tau: np.ndarray, lower: np.ndarray, upper: np.ndarray, out: np.ndarray) -> bool:
+    """``out = α d``, ``d = P Jᵀ e`` (torques at a limit pushed further zeroed), ``α = ‖d‖² / ‖J d‖²``; False if d = 0."""
+    a = tau.shape[0]
+    num = 0.0
+    for c in range(a):
+        s = jac[0, c] * err[0] + jac[1, c] * err[1] + jac[2, c] * err[2]
+        if (tau[c] >= upper[c] and s > 0.0) or (tau[c] <= lower[c] and s < 0.0):
+            s = 0.0
+        out[c] = s
+        num += s * s
+    den = 0.0
+    for i in range(3):
+        s = 0.0
+        for c in range(a):
+            s += jac[i, c] * out[c]
+        den += s * s
+    if num == 0.0 or den == 0.0:
+        return False
+    alpha = num / den
+    for c in range(a):
+        out[c] *= alpha
+    return True
+
+
+@numba.njit(cache=True)
+def _search(
+    tau: np.ndarray, dtau: np.ndarray, factors: np.ndarray, lower: np.ndarray, upper: np.ndarray, target: np.ndarray,
+    old_err: float, strict: bool, frames: np.ndarray, joint1: np.ndarray, lengths: np.ndarray, stiffness: float,
+    cand: np.ndarray, cand_tip: np.ndarray,
+) -> float:
+    """Put into ``cand`` the longest ``clip(τ + factor Δτ)`` whose error is at most ``old_err`` (below it if
+    ``strict``) and return that error, m; ``inf`` if no factor qualifies."""
+    a = tau.shape[0]
+    for factor in factors:
+        for c in range(a):
+            cand[c] = min(max(tau[c] + factor * dtau[c], lower[c]), upper[c])
+        spine_tip(cand, frames, joint1, lengths, stiffness, cand_tip)
+        e2 = 0.0
+        for d in range(3):
+            e2 += (target[d] - cand_tip[d]) ** 2
+        e = np.sqrt(e2)
+        if (e < old_err) if strict else (e <= old_err + 1e-12):
+            return e
+    return np.inf
+
+
+@numba.njit(cache=True)
 def track_spine(
     target: np.ndarray,
     tau0: np.ndarray,
@@ -84,13 +131,17 @@ def track_spine(
     factors: np.ndarray,
     tolerance: float,
     null_gain: float,
+    gradient_fallback: bool,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Track ``target (T, N_f, 3)`` (EE frame, m) from actuation ``tau0 (N_f, A)``.
 
     Per frame and finger, up to ``iterations`` damped-least-squares updates, each clamped to
     ``max_step`` of fingertip error, re-solved without the columns of torques saturated in the
     step's direction, clipped to the limits and accepted at the longest of ``factors`` that does
-    not increase the error (else the finger holds for the rest of the frame).
+    not increase the error (else the finger holds for the rest of the frame). With
+    ``gradient_fallback``, a finger whose DLS step does not lower its error first tries the
+    projected-gradient step ``α P Jᵀ e``, ``α = ‖P Jᵀ e‖² / ‖J P Jᵀ e‖²``, at the same ``factors``, and
+    takes the longest that lowers it.
 
     Returns:
         ``(actuation (T, N_f, A) N·m, achieved fingertips (T, N_f, 3) m)``.
@@ -105,6 +156,8 @@ def track_spine(
     err = np.empty(3)
     dtau = np.empty(a)
     cand = np.empty(a)
+    gstep = np.empty(a)
+    gcand = np.empty(a)
     full = np.ones(a, dtype=np.bool_)
     free = np.empty(a, dtype=np.bool_)
     for f in range(nf):
@@ -133,17 +186,15 @@ def track_spine(
                     for c in range(a):
                         if not free[c]:
                             dtau[c] = 0.0
-                accepted = False
-                for factor in factors:
-                    for c in range(a):
-                        cand[c] = min(max(tau[c] + factor * dtau[c], lower[f, c]), upper[f, c])
-                    spine_tip(cand, frames[f], joint1[f], lengths, stiffness, cand_tip)
-                    e2 = 0.0
-                    for d in range(3):
-                        e2 += (target[t, f, d] - cand_tip[d]) ** 2
-                    if np.sqrt(e2) <= old_err + 1e-12:
+                new_err = _search(tau, dtau, factors, lower[f], upper[f], target[t, f], old_err, False,
+                                  frames[f], joint1[f], lengths, stiffness, cand, cand_tip)
+                accepted = new_err < np.inf
+                if gradient_fallback and new_err >= old_err and _gradient_step(jac, err, tau, lower[f], upper[f], gstep):
+                    # The DLS step does not lower the error: try the projected-gradient step instead.
+                    if _search(tau, gstep, factors, lower[f], upper[f], target[t, f], old_err, True,
+                               frames[f], joint1[f], lengths, stiffness, gcand, cand_tip) < old_err:
+                        cand[:] = gcand
                         accepted = True
-                        break
                 if not accepted:
                     break  # no step helps (a local minimum, typically at the limits): hold
                 tau[:] = cand

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from softact.errors import ConfigError
 from softact.hands import QuasiStaticSpineHand
 from softact.retarget.config import Stage2Config
 from softact.retarget.stage2 import JacobianTracker, clamp_norm, contact_pull
@@ -53,9 +54,9 @@ def test_tracker_reaches_reachable_targets(rng: np.random.Generator) -> None:
     assert np.all(tau >= lo) and np.all(tau <= hi)
 
 
-def _track_updates(hand: QuasiStaticSpineHand, target: np.ndarray, updates: int) -> tuple[np.ndarray, np.ndarray]:
+def _track_updates(hand: QuasiStaticSpineHand, target: np.ndarray, updates: int, stall_fallback: str = "gradient") -> tuple[np.ndarray, np.ndarray]:
     """One tracker update per frame toward a fixed target: final actuation and the error after each update ``(U, N_f)``."""
-    tracker = JacobianTracker(hand, Stage2Config(tracking_iterations=1))
+    tracker = JacobianTracker(hand, Stage2Config(tracking_iterations=1, stall_fallback=stall_fallback))
     errors = []
     for _ in range(updates):
         tau, tip = tracker.step(target)
@@ -97,9 +98,6 @@ def test_tracker_error_never_grows_on_an_unreachable_target(rng: np.random.Gener
     assert np.all(np.isclose(np.abs(tau), hi, rtol=0, atol=1e-12).any(axis=1))
 
 
-@pytest.mark.xfail(strict=True, reason="known limitation: on unreachable targets the DLS tracker stalls where clipped steps "
-                   "stop descending (projected gradient ≠ 0), 13 mm (this target) to 25 mm (the EE origin) short of the "
-                   "sampled best; docs/retargeting.md, Stage 2, 'Known limitation'")
 def test_tracker_reaches_the_sampled_best_on_an_unreachable_target(rng: np.random.Generator) -> None:
     """On an unreachable target the tracker ends within 2 mm of the brute-force best over sampled feasible actuations."""
     hand = QuasiStaticSpineHand()
@@ -111,7 +109,47 @@ def test_tracker_reaches_the_sampled_best_on_an_unreachable_target(rng: np.rando
     np.testing.assert_array_less(errors[-1], _sampled_best(hand, target, rng, corners) + 2e-3)
 
 
-def test_sequential_and_batched_line_search_agree(rng: np.random.Generator) -> None:
+def test_holding_instead_of_the_gradient_fallback_stalls_on_an_unreachable_target() -> None:
+    """With ``stall_fallback="hold"`` (no projected-gradient step) the same target stalls > 10 mm farther than with the fallback."""
+    hand = QuasiStaticSpineHand()
+    radial = hand.base_positions / np.linalg.norm(hand.base_positions, axis=1, keepdims=True)
+    target = hand.base_positions + 0.12 * radial + np.array([0.0, 0.0, 0.03])
+    _, gradient = _track_updates(hand, target, 100)
+    _, hold = _track_updates(hand, target, 100, stall_fallback="hold")
+    assert np.all(np.diff(hold, axis=0) <= 1e-12)
+    assert np.all(hold[-1] > gradient[-1] + 0.01)
+    np.testing.assert_array_equal(hold[-1], hold[-20])  # held: no update helps any more
+
+
+def test_gradient_fallback_leaves_reachable_tracking_unchanged(rng: np.random.Generator) -> None:
+    """Where every DLS step lowers the error (reachable targets, a smooth walk), the fallback changes nothing: identical actuation with and without it, on both paths."""
+    hand = QuasiStaticSpineHand()
+    lo, hi = hand.actuation_limits()
+    walk = np.cumsum(rng.normal(scale=0.002, size=(60, *lo.shape)), axis=0)
+    targets = hand.fingertip_positions(np.clip(walk, 0.8 * lo, 0.8 * hi))
+    results = {}
+    for mode in ("gradient", "hold"):
+        # Within ~20 µm of a target the null-space pull can outweigh the remaining error, so a DLS
+        # step may stop lowering it (a stall, where the fallback does act); a 0.1 mm tolerance
+        # stops the updates before that.
+        cfg = Stage2Config(stall_fallback=mode, tolerance=1e-4)
+        per_frame = JacobianTracker(hand, cfg)
+        steps = np.stack([per_frame.step(t)[0] for t in targets])
+        compiled = JacobianTracker(hand, cfg).track(targets)[0]
+        results[mode] = (steps, compiled)
+    np.testing.assert_array_equal(results["gradient"][0], results["hold"][0])
+    np.testing.assert_array_equal(results["gradient"][1], results["hold"][1])
+    assert np.abs(np.diff(results["gradient"][0], axis=0)).max() > 1e-3  # the fingers do move
+
+
+def test_stall_fallback_is_validated() -> None:
+    """An unknown ``stall_fallback`` is a configuration error naming the field."""
+    with pytest.raises(ConfigError, match="stall_fallback"):
+        Stage2Config(stall_fallback="trust-region")
+
+
+@pytest.mark.parametrize("stall_fallback", ["gradient", "hold"])
+def test_sequential_and_batched_line_search_agree(rng: np.random.Generator, stall_fallback: str) -> None:
     """A hand without batched Jacobians (e.g. the simulator) gets the same tracking result."""
     hand = QuasiStaticSpineHand()
 
@@ -125,7 +163,8 @@ def test_sequential_and_batched_line_search_agree(rng: np.random.Generator) -> N
     lo, hi = hand.actuation_limits()
     targets = hand.fingertip_positions(rng.uniform(lo, hi, size=(6, *lo.shape)))
     targets[3] += 0.03  # an unreachable frame exercises backtracking and holding
-    fast, slow = JacobianTracker(hand, Stage2Config()), JacobianTracker(Unbatched(), Stage2Config())
+    cfg = Stage2Config(stall_fallback=stall_fallback)
+    fast, slow = JacobianTracker(hand, cfg), JacobianTracker(Unbatched(), cfg)
     assert fast._batched and not slow._batched
     for tgt in targets:
         ta, pa = fast.step(tgt)
@@ -134,17 +173,20 @@ def test_sequential_and_batched_line_search_agree(rng: np.random.Generator) -> N
         np.testing.assert_allclose(pa, pb, atol=1e-12)
 
 
-def test_compiled_trajectory_tracking_matches_per_frame_steps(rng: np.random.Generator) -> None:
-    """`track` on the spine hand (compiled path) equals frame-by-frame `step`, limits and holds included."""
+@pytest.mark.parametrize("stall_fallback", ["gradient", "hold"])
+def test_compiled_trajectory_tracking_matches_per_frame_steps(rng: np.random.Generator, stall_fallback: str) -> None:
+    """`track` on the spine hand (compiled path) equals frame-by-frame `step`, limits, holds and the gradient fallback included."""
     hand = QuasiStaticSpineHand()
     lo, hi = hand.actuation_limits()
     # A smooth random walk of reachable targets, plus frames far out of reach (saturation, holds).
     walk = np.cumsum(rng.normal(scale=0.004, size=(40, *lo.shape)), axis=0)
     targets = hand.fingertip_positions(np.clip(walk, 1.5 * lo, 1.5 * hi))
     targets[25:30] += np.array([0.0, 0.0, -0.05])
-    cfg = Stage2Config()
+    cfg = Stage2Config(stall_fallback=stall_fallback)
     tracker = JacobianTracker(hand, cfg)
     tau_c, tip_c = tracker.track(targets)
+    other = JacobianTracker(hand, Stage2Config(stall_fallback="hold" if stall_fallback == "gradient" else "gradient"))
+    assert np.abs(other.track(targets)[0] - tau_c).max() > 1e-4, "the case must exercise the gradient fallback"
     reference = JacobianTracker(hand, cfg)
     steps = [reference.step(t) for t in targets]
     tau_r, tip_r = np.stack([s[0] for s in steps]), np.stack([s[1] for s in steps])
