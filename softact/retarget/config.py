@@ -90,13 +90,14 @@ class Stage2Config:
     max_backtracks: int = 2
     """Step halvings tried when an update would increase a finger's error."""
     stall_fallback: Literal["gradient", "hold"] = "gradient"
-    """What a finger does when no damped-least-squares step length (the step and its
-    ``max_backtracks`` halvings) keeps its error from growing: ``gradient`` tries a projected-gradient
-    step ``Δτ = α d``, ``d = P Jᵀ e`` (``e`` the clamped error, m; P zeroes the torques at a limit
-    that d pushes further), ``α = ‖d‖² / ‖J d‖²`` in (N·m/m)² (the minimiser of the linearised error
-    ``½‖e − J α d‖²``), clipped to the limits and tried with the same halvings; the finger holds only
-    if that fails too. ``hold`` holds at once (the behaviour before 2026-12-18, which stalls short of
-    the best reachable pose on unreachable targets). Either way the error never grows within a frame."""
+    """What a finger does when its damped-least-squares update (the step or one of its
+    ``max_backtracks`` halvings) does not lower its error: ``gradient`` tries a projected-gradient
+    step ``Δτ = d / ‖J_P‖_F²`` with the same halvings, ``d = P Jᵀ e`` (``e`` the clamped error, m; P
+    zeroes the components that push a torque at its limit further; ``J_P`` the Jacobian's other
+    columns, m/(N·m)), and takes it if it lowers the error by more than 1e-12 m; the finger holds
+    only if that fails too. ``hold`` holds at once (the behaviour before 2026-12-18, which stalls
+    short of the best reachable pose on unreachable targets). Either way the error never grows
+    within a frame."""
     tolerance: float = 1e-5
     """Fingertip error below which a finger needs no further update this frame, m."""
     null_space_gain: float = 0.05

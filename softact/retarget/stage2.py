@@ -112,7 +112,8 @@ class JacobianTracker:
     grow halves its step (up to ``max_backtracks`` times). If the step it ends with does not lower
     its error (on an unreachable target the clipped DLS step can stop being a descent direction),
     the finger tries the projected-gradient step of :meth:`_gradient_step` from where it was, with
-    the same halvings, and takes it if it lowers the error (``stall_fallback="gradient"``);
+    the same halvings, and takes it if it lowers the error by more than 1e-12 m
+    (``stall_fallback="gradient"``);
     otherwise it keeps the DLS outcome: the step if it kept the error, else it holds still for the
     rest of the frame. So the error never increases within a frame. Updates stop early once every finger is within
     ``tolerance`` or holding. With the quasi-static hand, one update is one settle of the hand; for a
@@ -181,20 +182,24 @@ class JacobianTracker:
         return dtau
 
     def _gradient_step(self, jac: np.ndarray, err: np.ndarray, tau: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Projected-gradient fallback ``Δτ = α d`` for the fingers in ``mask``, ``(N_f, A)`` N·m.
+        """Projected-gradient fallback ``Δτ = d / ‖J_P‖_F²`` for the fingers in ``mask``, ``(N_f, A)`` N·m.
 
         ``d = P Jᵀ e`` is the steepest descent of ``½‖e‖²`` with the components that push a torque
-        at its limit further zeroed, and ``α = ‖d‖² / ‖J d‖² = eᵀ J d / ‖J d‖²`` the minimiser of the
-        linearised error ``½‖e − J α d‖²`` along d (the Cauchy point). Also returns the fingers of
-        ``mask`` without such a step (``d = 0``: a stationary point of the error on the torque box).
+        at its limit further zeroed (P), and ``J_P`` the Jacobian's columns that stay free. The step
+        length ``1 / ‖J_P‖_F² ≤ 1 / λ_max(J_Pᵀ J_P)`` (1/L for the Lipschitz constant L of the
+        linearised gradient) cannot overshoot along any direction; the longer Cauchy step
+        ``‖d‖² / ‖J d‖²`` can (it is long when J nearly annihilates d, and then amplifies the error's
+        other components: the per-frame and compiled paths parted by 1e-2 N·m on the shipped demos).
+        Also returns the fingers of ``mask`` without such a step (``d = 0``: a stationary point of
+        the error on the torque box).
         """
         d = np.einsum("fia,fi->fa", jac, err)
-        d[((tau >= self.upper) & (d > 0)) | ((tau <= self.lower) & (d < 0))] = 0.0
-        jd = np.einsum("fia,fa->fi", jac, d)
-        num, den = np.einsum("fa,fa->f", d, d), np.einsum("fi,fi->f", jd, jd)
-        none = mask & ((num == 0.0) | (den == 0.0))
+        free = ~(((tau >= self.upper) & (d > 0)) | ((tau <= self.lower) & (d < 0)))
+        d[~free] = 0.0
+        fro = np.einsum("fia,fa->f", jac**2, free.astype(float))  # ‖J_P‖_F²
+        none = mask & ~np.any(d != 0.0, axis=1)
         use = mask & ~none
-        d[use] *= (num[use] / den[use])[:, None]
+        d[use] /= fro[use, None]
         d[~use] = 0.0
         return d, none
 
@@ -202,7 +207,10 @@ class JacobianTracker:
         self, tau: np.ndarray, tip: np.ndarray, jac: np.ndarray, dtau: np.ndarray, target: np.ndarray,
         old_err: np.ndarray, mask: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """For the fingers in ``mask``, the longest ``clip(τ + factor Δτ)`` whose error is below ``old_err``.
+        """For the fingers in ``mask``, the longest ``clip(τ + factor Δτ)`` whose error is below ``old_err − 1e-12`` m.
+
+        The margin keeps round-off-sized "improvements" at a stationary point from counting (they
+        would move the torques along directions that do not move the tip, differently on each path).
 
         Returns the new actuation, fingertips and Jacobian (the inputs where no step length lowers
         the error or outside ``mask``) and which fingers found one, ``(N_f,)``.
@@ -211,7 +219,7 @@ class JacobianTracker:
         if self._batched:
             cand = np.clip(tau[None] + self._factors[:, None, None] * dtau[None], self.lower, self.upper)
             ctip, cjac = self._fk_jac(cand)
-            ok = (np.linalg.norm(target - ctip, axis=-1) < old_err) & mask[None]  # (C, N_f)
+            ok = (np.linalg.norm(target - ctip, axis=-1) < old_err - 1e-12) & mask[None]  # (C, N_f)
             found = ok.any(axis=0)
             idx = np.flatnonzero(found)
             pick = np.argmax(ok, axis=0)[idx]
@@ -224,7 +232,7 @@ class JacobianTracker:
                 break
             cand = np.clip(tau + factor * dtau, self.lower, self.upper)
             ctip, cjac = self._fk_jac(cand)
-            ok = todo & (np.linalg.norm(target - ctip, axis=1) < old_err)
+            ok = todo & (np.linalg.norm(target - ctip, axis=1) < old_err - 1e-12)
             new_tau[ok], new_tip[ok], new_jac[ok] = cand[ok], ctip[ok], cjac[ok]
             found |= ok
         return new_tau, new_tip, new_jac, found
@@ -294,9 +302,9 @@ class JacobianTracker:
             search = self._line_search_batched if self._batched else self._line_search
             new_tau, new_tip, new_jac, stuck = search(tau, tip, jac, dtau, target, old_err)
             if c.stall_fallback == "gradient":
-                # Fingers whose DLS step does not lower the error (held, or a step that keeps the
-                # error) try the projected-gradient step from where they were.
-                fallback = active & (np.linalg.norm(target - new_tip, axis=1) >= old_err)
+                # Fingers whose DLS step does not lower the error (held, or a step that keeps it to
+                # round-off) try the projected-gradient step from where they were.
+                fallback = active & (np.linalg.norm(target - new_tip, axis=1) >= old_err - 1e-12)
                 if np.any(fallback):
                     gstep, none = self._gradient_step(jac, err, tau, fallback)
                     fallback &= ~none

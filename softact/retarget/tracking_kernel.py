@@ -68,26 +68,23 @@ def _dls(
 
 @numba.njit(cache=True)
 def _gradient_step(jac: np.ndarray, err: np.ndarray, tau: np.ndarray, lower: np.ndarray, upper: np.ndarray, out: np.ndarray) -> bool:
-    """``out = α d``, ``d = P Jᵀ e`` (torques at a limit pushed further zeroed), ``α = ‖d‖² / ‖J d‖²``; False if d = 0."""
+    """``out = d / ‖J_P‖_F²``, ``d = P Jᵀ e`` (components pushing a torque at its limit further zeroed,
+    ``J_P`` the other columns); False if d = 0 (see ``JacobianTracker._gradient_step``)."""
     a = tau.shape[0]
-    num = 0.0
+    fro = 0.0
+    nonzero = False
     for c in range(a):
         s = jac[0, c] * err[0] + jac[1, c] * err[1] + jac[2, c] * err[2]
         if (tau[c] >= upper[c] and s > 0.0) or (tau[c] <= lower[c] and s < 0.0):
             s = 0.0
+        else:
+            fro += jac[0, c] * jac[0, c] + jac[1, c] * jac[1, c] + jac[2, c] * jac[2, c]
         out[c] = s
-        num += s * s
-    den = 0.0
-    for i in range(3):
-        s = 0.0
-        for c in range(a):
-            s += jac[i, c] * out[c]
-        den += s * s
-    if num == 0.0 or den == 0.0:
+        nonzero = nonzero or s != 0.0
+    if not nonzero:
         return False
-    alpha = num / den
     for c in range(a):
-        out[c] *= alpha
+        out[c] /= fro
     return True
 
 
@@ -97,8 +94,8 @@ def _search(
     old_err: float, strict: bool, frames: np.ndarray, joint1: np.ndarray, lengths: np.ndarray, stiffness: float,
     cand: np.ndarray, cand_tip: np.ndarray,
 ) -> float:
-    """Put into ``cand`` the longest ``clip(τ + factor Δτ)`` whose error is at most ``old_err`` (below it if
-    ``strict``) and return that error, m; ``inf`` if no factor qualifies."""
+    """Put into ``cand`` the longest ``clip(τ + factor Δτ)`` whose error is at most ``old_err + 1e-12`` (below
+    ``old_err − 1e-12`` if ``strict``) and return that error, m; ``inf`` if no factor qualifies."""
     a = tau.shape[0]
     for factor in factors:
         for c in range(a):
@@ -108,7 +105,7 @@ def _search(
         for d in range(3):
             e2 += (target[d] - cand_tip[d]) ** 2
         e = np.sqrt(e2)
-        if (e < old_err) if strict else (e <= old_err + 1e-12):
+        if (e < old_err - 1e-12) if strict else (e <= old_err + 1e-12):
             return e
     return np.inf
 
@@ -139,9 +136,9 @@ def track_spine(
     ``max_step`` of fingertip error, re-solved without the columns of torques saturated in the
     step's direction, clipped to the limits and accepted at the longest of ``factors`` that does
     not increase the error (else the finger holds for the rest of the frame). With
-    ``gradient_fallback``, a finger whose DLS step does not lower its error first tries the
-    projected-gradient step ``α P Jᵀ e``, ``α = ‖P Jᵀ e‖² / ‖J P Jᵀ e‖²``, at the same ``factors``, and
-    takes the longest that lowers it.
+    ``gradient_fallback``, a finger whose DLS step does not lower its error by more than 1e-12 m
+    tries the projected-gradient step of :func:`_gradient_step` at the same ``factors`` and takes
+    the longest that lowers it by more than that.
 
     Returns:
         ``(actuation (T, N_f, A) N·m, achieved fingertips (T, N_f, 3) m)``.
@@ -189,10 +186,10 @@ def track_spine(
                 new_err = _search(tau, dtau, factors, lower[f], upper[f], target[t, f], old_err, False,
                                   frames[f], joint1[f], lengths, stiffness, cand, cand_tip)
                 accepted = new_err < np.inf
-                if gradient_fallback and new_err >= old_err and _gradient_step(jac, err, tau, lower[f], upper[f], gstep):
+                if gradient_fallback and new_err >= old_err - 1e-12 and _gradient_step(jac, err, tau, lower[f], upper[f], gstep):
                     # The DLS step does not lower the error: try the projected-gradient step instead.
                     if _search(tau, gstep, factors, lower[f], upper[f], target[t, f], old_err, True,
-                               frames[f], joint1[f], lengths, stiffness, gcand, cand_tip) < old_err:
+                               frames[f], joint1[f], lengths, stiffness, gcand, cand_tip) < np.inf:
                         cand[:] = gcand
                         accepted = True
                 if not accepted:

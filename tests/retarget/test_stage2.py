@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from softact.demo import load_demo
 from softact.errors import ConfigError
 from softact.hands import QuasiStaticSpineHand
+from softact.retarget import RetargetConfig, retarget
 from softact.retarget.config import Stage2Config
+from softact.retarget.pipeline import tracking_hand
 from softact.retarget.stage2 import JacobianTracker, clamp_norm, contact_pull
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_delta_zero_without_contacts() -> None:
@@ -195,6 +202,19 @@ def test_compiled_trajectory_tracking_matches_per_frame_steps(rng: np.random.Gen
     np.testing.assert_allclose(tip_c, tip_r, atol=1e-9)
     # The tracker continues from where the trajectory ended, like repeated `step` calls.
     np.testing.assert_allclose(tracker.track(targets[:3])[0], [reference.step(t)[0] for t in targets[:3]], atol=1e-9)
+
+
+def test_compiled_and_per_frame_paths_agree_on_a_shipped_demo() -> None:
+    """On the shipped tripod pinch's Stage 2 targets (partly unreachable: many fallback steps) both tracking paths agree to 1e-9."""
+    result = retarget(load_demo(ROOT / "demos" / "tripod_pinch_sphere.npz"))
+    targets = result.fingertip_target
+    cfg = RetargetConfig()
+    hand = tracking_hand(QuasiStaticSpineHand(cfg.hand), cfg.stage2.pad_radius)
+    reference = JacobianTracker(hand, cfg.stage2)
+    steps = np.stack([reference.step(t)[0] for t in targets])
+    tau_c, _ = JacobianTracker(hand, cfg.stage2).track(targets)
+    np.testing.assert_allclose(tau_c, steps, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(tau_c, result.actuation, rtol=0, atol=0)  # what `retarget` ships is the compiled path
 
 
 def test_contact_pull_over_frames_equals_per_frame(rng: np.random.Generator) -> None:
