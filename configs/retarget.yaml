@@ -37,3 +37,4 @@ stage2:
   max_backtracks: 2
   tolerance: 1.0e-05
   null_space_gain: 0.05
+  stall_fallback: gradient
