@@ -15,7 +15,7 @@ real-time factor, and ratios against two baselines run in the same process:
 It also reports the one-off cost a fresh process pays on its first ``retarget`` call (loading the
 compiled kernels from numba's cache), measured in a subprocess.
 
-Usage: python benchmarks/bench_retarget.py [--repeats 5] [--demos demos/*.npz] [--no-large]
+Usage: python benchmarks/bench_retarget.py [--repeats 5] [--demos demos/*.npz] [--no-large] [--baseline KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from softact.config import load_config
 from softact.demo import Demo, load_demo, save_demo
 from softact.geometry import SurfaceGeodesics
 from softact.hands import QuasiStaticSpineHand
@@ -107,20 +108,34 @@ def bench(name: str, demo: Demo, repeats: int, cfg: RetargetConfig) -> dict[str,
     }
 
 
+def with_baseline(row: dict[str, float | str | int], demo: Demo, repeats: int,
+                  base_cfg: RetargetConfig | None) -> dict[str, float | str | int]:
+    """``row`` plus the baseline config's total, Stage 2 cost, ratio and RMSE (unchanged when there is no baseline)."""
+    if base_cfg is None:
+        return row
+    b = bench(str(row["demo"]), demo, repeats, base_cfg)
+    return {**row, "baseline_total_ms": b["total_ms"], "baseline_stage2_ms_per_frame": b["stage2_ms_per_frame"],
+            "total_vs_baseline": float(row["total_ms"]) / float(b["total_ms"]), "baseline_rmse_mm": b["rmse_mm"]}
+
+
 def main() -> None:
     """Run the benchmark and print the table."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--demos", nargs="*", default=sorted(glob.glob("demos/*.npz")))
     ap.add_argument("--no-large", action="store_true", help="skip the synthesised ~5k-vertex hand")
+    ap.add_argument("--baseline", dest="baseline", action="append", default=[], metavar="KEY=VALUE",
+                    help="also time every demo with these RetargetConfig overrides (repeatable), e.g. "
+                         "--baseline stage2.stall_fallback=hold; adds the baseline's total and the ratio")
     args = ap.parse_args()
     cfg = RetargetConfig()
+    base_cfg = load_config(RetargetConfig, None, args.baseline) if args.baseline else None
     load0 = f"{os.getloadavg()[0]:.2f}"
     rows = []
     for path in args.demos:
         if path.endswith(".retarget.npz"):
             continue
-        rows.append(bench(Path(path).stem, load_demo(path), args.repeats, cfg))
+        rows.append(with_baseline(bench(Path(path).stem, load_demo(path), args.repeats, cfg), load_demo(path), args.repeats, base_cfg))
     if not args.no_large:
         import dataclasses
 
@@ -131,7 +146,7 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:  # through the file format, as a user's demo arrives
             save_demo(demo, Path(tmp) / "power_grasp_5k.npz")
             demo = load_demo(Path(tmp) / "power_grasp_5k.npz")
-        rows.append(bench("power_grasp_5k_300f", demo, args.repeats, cfg))
+        rows.append(with_baseline(bench("power_grasp_5k_300f", demo, args.repeats, cfg), demo, args.repeats, base_cfg))
     print(f"device: CPU ({platform.processor() or platform.machine()}, {os.cpu_count()} cores), "
           f"median of {args.repeats} repeats")
     print(f"load average before/after: {load0} / {os.getloadavg()[0]:.2f}")
@@ -140,6 +155,9 @@ def main() -> None:
     cols = ["demo", "V", "T", "K", "stage1_ms", "stage2_ms_per_frame", "total_ms", "realtime_x", "cpu_ms",
             "realtime_x_cpu", "generic_stage2_ms_per_frame", "speedup_stage2", "baseline_loads_ms", "speedup_loads",
             "load_rel_diff", "rmse_mm"]
+    if base_cfg is not None:
+        print(f"baseline: {', '.join(args.baseline)} (timed right after each demo, same process)")
+        cols += ["baseline_total_ms", "baseline_stage2_ms_per_frame", "total_vs_baseline", "baseline_rmse_mm"]
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for r in rows:
