@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -100,17 +101,14 @@ def _cantilever(args: argparse.Namespace) -> int:
     return 0
 
 
-def _finger(args: argparse.Namespace) -> int:
+def _hand_and_finger(args: argparse.Namespace, check: str) -> tuple[Any, Any]:
+    """The ``--config`` hand and its finger with ``--cell`` / ``--mesh`` applied (``InputError`` naming the check)."""
     import dataclasses
-    import json
 
     from softact.config import load_config
     from softact.errors import ConfigError, InputError
     from softact.sim.config import HandSimConfig
-    from softact.sim.finger_check import check_finger
-    from softact.sim.warp_setup import init_warp
 
-    init_warp()
     try:
         cfg = load_config(HandSimConfig, args.config)
         finger = cfg.finger
@@ -118,6 +116,22 @@ def _finger(args: argparse.Namespace) -> int:
             finger = dataclasses.replace(finger, cell=args.cell)
         if args.mesh is not None:
             finger = dataclasses.replace(finger, mesh=args.mesh)
+    except ConfigError as exc:
+        raise InputError(f"validate-sim {check}: {exc}") from exc
+    return cfg, finger
+
+
+def _finger(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
+    from softact.errors import ConfigError, InputError
+    from softact.sim.finger_check import check_finger
+    from softact.sim.warp_setup import init_warp
+
+    init_warp()
+    cfg, finger = _hand_and_finger(args, "finger")
+    try:
         solver = cfg.solver
         if args.iterations is not None:
             solver = dataclasses.replace(solver, iterations=args.iterations)
@@ -140,25 +154,13 @@ def _finger(args: argparse.Namespace) -> int:
 
 
 def _stiffness(args: argparse.Namespace) -> int:
-    import dataclasses
     import json
 
-    from softact.config import load_config
-    from softact.errors import ConfigError, InputError
     from softact.sim.calibrate import AXES, fit_joint_stiffness, write_calibrated_hand
-    from softact.sim.config import HandSimConfig
     from softact.sim.warp_setup import init_warp
 
     init_warp()
-    try:
-        cfg = load_config(HandSimConfig, args.config)
-        finger = cfg.finger
-        if args.cell is not None:
-            finger = dataclasses.replace(finger, cell=args.cell)
-        if args.mesh is not None:
-            finger = dataclasses.replace(finger, mesh=args.mesh)
-    except ConfigError as exc:
-        raise InputError(f"validate-sim stiffness: {exc}") from exc
+    cfg, finger = _hand_and_finger(args, "stiffness")
     kwargs = {} if args.torques is None else {"torques": tuple(args.torques)}
     fit = fit_joint_stiffness(finger, cfg.solver, device=args.device, **kwargs)
     if args.out:
