@@ -92,12 +92,17 @@ def test_tracker_saturates_at_limits(rng: np.random.Generator) -> None:
     np.testing.assert_array_less(errors[-1], best + 5e-4)
 
 
+def _outside_target(hand: QuasiStaticSpineHand) -> np.ndarray:
+    """A target 12 cm radially outside each finger's base and 3 cm up (unreachable), ``(N_f, 3)`` m."""
+    radial = hand.base_positions / np.linalg.norm(hand.base_positions, axis=1, keepdims=True)
+    return hand.base_positions + 0.12 * radial + np.array([0.0, 0.0, 0.03])
+
+
 def test_tracker_error_never_grows_on_an_unreachable_target(rng: np.random.Generator) -> None:
     """A target 12 cm outside the hand: the error is non-increasing per update and the torques saturate within the limits."""
     hand = QuasiStaticSpineHand()
     lo, hi = hand.actuation_limits()
-    radial = hand.base_positions / np.linalg.norm(hand.base_positions, axis=1, keepdims=True)
-    target = hand.base_positions + 0.12 * radial + np.array([0.0, 0.0, 0.03])
+    target = _outside_target(hand)
     tau, errors = _track_updates(hand, target, 100)
     assert np.all(np.diff(errors, axis=0) <= 1e-12)
     assert errors[-1].max() < errors[0].min() - 0.02
@@ -109,8 +114,7 @@ def test_tracker_reaches_the_sampled_best_on_an_unreachable_target(rng: np.rando
     """On an unreachable target the tracker ends within 2 mm of the brute-force best over sampled feasible actuations."""
     hand = QuasiStaticSpineHand()
     lo, hi = hand.actuation_limits()
-    radial = hand.base_positions / np.linalg.norm(hand.base_positions, axis=1, keepdims=True)
-    target = hand.base_positions + 0.12 * radial + np.array([0.0, 0.0, 0.03])
+    target = _outside_target(hand)
     _, errors = _track_updates(hand, target, 100)
     corners = np.where(np.arange(hand.actuation_dim) % 2 == 0, lo, 0.0)  # every joint curled outward
     np.testing.assert_array_less(errors[-1], _sampled_best(hand, target, rng, corners) + 2e-3)
@@ -119,8 +123,7 @@ def test_tracker_reaches_the_sampled_best_on_an_unreachable_target(rng: np.rando
 def test_holding_instead_of_the_gradient_fallback_stalls_on_an_unreachable_target() -> None:
     """With ``stall_fallback="hold"`` (no projected-gradient step) the same target stalls > 10 mm farther than with the fallback."""
     hand = QuasiStaticSpineHand()
-    radial = hand.base_positions / np.linalg.norm(hand.base_positions, axis=1, keepdims=True)
-    target = hand.base_positions + 0.12 * radial + np.array([0.0, 0.0, 0.03])
+    target = _outside_target(hand)
     _, gradient = _track_updates(hand, target, 100)
     _, hold = _track_updates(hand, target, 100, stall_fallback="hold")
     assert np.all(np.diff(hold, axis=0) <= 1e-12)
