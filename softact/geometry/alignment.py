@@ -61,13 +61,16 @@ def procrustes(
         ``(s, R (D, D) proper rotation, t (D,))``.
 
     Raises:
-        InputError: Source and target of different shapes.
+        InputError: Source and target of different shapes, or bad weights.
     """
     x = np.asarray(source, dtype=float)
     y = np.asarray(target, dtype=float)
     if x.shape != y.shape or x.ndim != 2:
         raise InputError(f"procrustes: source {x.shape} and target {y.shape} must be equal (N, D)")
     w = np.ones(x.shape[0]) if weights is None else np.asarray(weights, dtype=float)
+    if w.shape != (x.shape[0],) or not np.all(np.isfinite(w)) or np.any(w < 0) or not w.sum() > 0:
+        raise InputError(f"procrustes: weights must be ({x.shape[0]},) finite, non-negative and not all zero, "
+                         f"got shape {w.shape}")
     w = w / w.sum()
     mx = w @ x
     my = w @ y

@@ -100,8 +100,3 @@ class SurfaceGeodesics:
         # The graph is stored symmetric, so the directed search gives the undirected distances
         # without csgraph symmetrising it on every call.
         return dijkstra(self.graph, directed=True, indices=src, limit=limit)
-
-    def distance_to_set(self, sources: np.ndarray, *, limit: float = np.inf) -> np.ndarray:
-        """Distance from every vertex to the nearest of ``sources`` (one multi-source run), ``(V,)``."""
-        src = np.atleast_1d(np.asarray(sources, dtype=np.int64))
-        return dijkstra(self.graph, directed=True, indices=src, limit=limit, min_only=True)

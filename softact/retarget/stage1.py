@@ -83,10 +83,6 @@ class Alignment:
         """Map ``(..., 3)`` wrist-frame points to the EE frame."""
         return self.scale * points @ self.rotation.T + self.translation
 
-    def apply_vector(self, vectors: np.ndarray) -> np.ndarray:
-        """Map ``(..., 3)`` displacement vectors (no translation)."""
-        return self.scale * vectors @ self.rotation.T
-
 
 def _rot_z(angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from softact.errors import InputError
 from softact.geometry import (
     fit_plane,
     matrix_to_quat,
@@ -24,6 +25,23 @@ def test_procrustes_recovers_similarity(rng: np.random.Generator) -> None:
     assert abs(s - 0.37) < 1e-10
     np.testing.assert_allclose(r, rot, atol=1e-10)
     np.testing.assert_allclose(t, [0.1, -0.2, 0.3], atol=1e-10)
+
+
+def test_weighted_procrustes_ignores_zero_weight_outliers(rng: np.random.Generator) -> None:
+    """With zero weight on corrupted pairs the weighted fit recovers the inliers' exact similarity; unweighted it does not."""
+    x = rng.normal(size=(30, 3))
+    rot = Rotation.random(random_state=4).as_matrix()
+    y = 0.7 * x @ rot.T + np.array([0.2, -0.1, 0.4])
+    y[:5] += rng.normal(scale=0.5, size=(5, 3))  # outliers
+    w = np.r_[np.zeros(5), np.ones(25)]
+    s, r, t = procrustes(x, y, weights=w)
+    assert s == pytest.approx(0.7, abs=1e-12)
+    np.testing.assert_allclose(r, rot, atol=1e-12)
+    np.testing.assert_allclose(t, [0.2, -0.1, 0.4], atol=1e-12)
+    assert abs(procrustes(x, y)[0] - 0.7) > 1e-3
+    for bad in (np.ones(29), -w, np.zeros(30), np.full(30, np.nan)):
+        with pytest.raises(InputError, match="weights must be"):
+            procrustes(x, y, weights=bad)
 
 
 def test_procrustes_reflection_safe(rng: np.random.Generator) -> None:
@@ -74,8 +92,6 @@ def test_rotation_between_and_quaternions(rng: np.random.Generator) -> None:
 
 def test_bad_point_sets_raise_input_error() -> None:
     """Too few or non-finite points, or mismatched Procrustes sets, raise InputError naming the function."""
-    from softact.errors import InputError
-
     with pytest.raises(InputError, match="fit_plane: need at least 3 points, got 2"):
         fit_plane(np.zeros((2, 3)))
     with pytest.raises(InputError, match="fit_plane: .*non-finite"):
