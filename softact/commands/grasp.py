@@ -12,6 +12,10 @@ Subcommands:
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from softact.rigid.grasp.study import StudyConfig
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -29,6 +33,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--out", required=True, help="output folder")
     ev.add_argument("overrides", nargs="*", help="KEY=VALUE config overrides, e.g. learning.eval_duration=5")
+    ev.add_argument("--set", dest="set_overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="a config override, as the positional ones (repeatable; the form every command takes)")
     ev.set_defaults(func=_eval)
     st = sub.add_parser("study", help="refinement, reuse and corrupted-finger study (Tables 1–2, Fig. 12 shapes)")
     st.add_argument("--config", default=None, help="YAML with StudyConfig values")
@@ -37,6 +43,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     st.add_argument("--out", required=True, help="output folder (resumes what is already there)")
     st.add_argument("--docs", default=None, help="also write the tables into this markdown file between the study markers")
     st.add_argument("overrides", nargs="*", help="KEY=VALUE config overrides")
+    st.add_argument("--set", dest="set_overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="a config override, as the positional ones (repeatable)")
     st.set_defaults(func=_study)
     ho = sub.add_parser("hold", help="friction check: does the squeezed object stay under its weight and a sweep?")
     ho.add_argument("--object", default="small_can", help="small_can, big_can, box or ruler")
@@ -49,12 +57,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
-def _load(args: argparse.Namespace):
+def _load(args: argparse.Namespace) -> StudyConfig:
     from softact.config import load_config
     from softact.rigid.grasp.study import QUICK_OVERRIDES, StudyConfig
 
     quick = list(QUICK_OVERRIDES) if args.quick else []
-    return load_config(StudyConfig, args.config, quick + list(args.overrides))
+    return load_config(StudyConfig, args.config, quick + list(args.overrides) + list(args.set_overrides))
 
 
 def _eval(args: argparse.Namespace) -> int:
@@ -94,7 +102,7 @@ def _study(args: argparse.Namespace) -> int:
     results = Study(cfg, args.out, progress=True, workers=args.workers).run()
     if args.docs:
         write_docs_tables(Path(args.docs), Path(args.out), results)
-    print((Path(args.out) / "tables.md").read_text())
+    print((Path(args.out) / "tables.md").read_text(encoding="utf-8"))
     return 0
 
 

@@ -28,8 +28,11 @@ def test_grasp_eval_omega0_writes_metrics_and_config(tmp_path: Path) -> None:
     assert metrics["dropped"] == 0.0 and metrics["time_in_fc"] > 90.0
     lab = GraspLab(get_object("box"), LearningConfig(simulator="numpy", demo_duration=1.0, eval_duration=1.0, pre_grasp_duration=0.5), seed=0)
     assert metrics == pytest.approx(lab.evaluate(lab.fit(lab.demonstrate())))
+    # The same overrides in the --set form every command takes (one KEY=VALUE each).
     assert main(["grasp", "eval", "--object", "box", "--phase", "Omega0", "--seed", "1", "--out", str(tmp_path / "ev1"),
-                 "learning.simulator=numpy", "learning.demo_duration=1.0", "learning.eval_duration=1.0", "learning.pre_grasp_duration=0.5"]) == 0
+                 "--set", "learning.simulator=numpy", "--set", "learning.demo_duration=1.0", "--set", "learning.eval_duration=1.0",
+                 "--set", "learning.pre_grasp_duration=0.5"]) == 0
+    assert json.loads((tmp_path / "ev1" / "config.json").read_text())["study"]["learning"] == cfg["study"]["learning"]
     assert json.loads((tmp_path / "ev1" / "metrics.json").read_text())["contact_error"] != metrics["contact_error"]
 
 
