@@ -5,10 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from softact.rigid.writing.training import WritingRunConfig
 
 
-def register(subparsers: Any) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``writing`` and its subcommands."""
     p = subparsers.add_parser("writing", help="rigid-hand tactile in-hand writing", description=__doc__)
     sub = p.add_subparsers(dest="writing_command", metavar="SUBCOMMAND")
@@ -76,7 +79,7 @@ def register(subparsers: Any) -> None:
     d.set_defaults(func=_synth)
 
 
-def _run_config(args: argparse.Namespace) -> Any:
+def _run_config(args: argparse.Namespace) -> WritingRunConfig:
     from softact.config import load_config
     from softact.rigid.writing.training import WritingRunConfig
 
