@@ -457,9 +457,12 @@ class Pipeline:
             spec["observe_contacts"] = config_to_dict(self.cfg.contact)
 
         def body(folder: Path, resume: bool) -> dict[str, Any]:
+            from softact.policy.policy import recover_staged
             from softact.policy.train import train
 
             eps, files = self.episodes(method, seed)
+            if resume:
+                recover_staged(folder / "checkpoint")  # a crash mid checkpoint swap leaves the previous one aside
             resume = resume and (folder / "checkpoint").is_dir()
             result = train(tcfg, eps, folder, resume=resume, data_files=files, progress=True)
             return {"epochs": result.epochs, "steps": result.steps,
