@@ -36,7 +36,12 @@ def test_shipped_policy_matches_its_config_and_episodes() -> None:
 
 @pytest.mark.slow
 def test_shipped_policy_tracks_the_shipped_demos() -> None:
-    """Four DDIM-10 rollouts (one per demo) on the quasi-static hand: at least three succeed, RMSE near replay's."""
+    """Sixteen DDIM-10 rollouts (four per demo) on the quasi-static hand: at least 10 succeed, RMSE near replay's.
+
+    Measured for the shipped policy at this seed: 12 of 16 (13 of 16 at seed 0, docs/policy.md); four rollouts
+    were too few for a stable bound (1 to 4 of 4 succeed depending on the seed, with hold-phase on-target
+    fractions of 0.89 against the 0.9 a success needs).
+    """
     from softact.policy.cli import hand_from_description, load_episodes
     from softact.policy.evaluate import EvalConfig, PolicyController, QuasiStaticPlant, ReplayController, evaluate
     from softact.policy.policy import DiffusionPolicy
@@ -45,9 +50,9 @@ def test_shipped_policy_tracks_the_shipped_demos() -> None:
     policy.set_sampler("ddim", 10)
     _, eps = load_episodes([POLICY / "episodes"])
     plant = QuasiStaticPlant(hand_from_description(policy.metadata["hand"]))
-    cfg = EvalConfig(episodes=len(eps), seed=100)
+    cfg = EvalConfig(episodes=16, seed=100)
     _, ours = evaluate(PolicyController(policy), plant, eps, policy.obs_layout, cfg)
     _, replay = evaluate(ReplayController(), plant, eps, policy.obs_layout, cfg)
-    assert sum(m["success"] for m in ours["per_episode"]) >= 3
+    assert sum(m["success"] for m in ours["per_episode"]) >= 10
     assert ours["summary"]["rmse_reference_mean"] < replay["summary"]["rmse_reference_mean"] + 0.003
     assert np.isfinite(ours["summary"]["rmse_target_mean"])
