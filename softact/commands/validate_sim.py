@@ -44,9 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "tip's sag. Repeated for each --substeps value, to check that the solver settings are converged for the "
         "mesh (compare against the largest substep count).",
     )
-    f.add_argument("--config", default=None, help="HandSimConfig YAML whose finger, material and solver are used")
-    f.add_argument("--cell", type=float, default=None, help="finger mesh cell, m (default: the config's)")
-    f.add_argument("--mesh", default=None, help="finger mesh file (.obj/.npz) instead of the built-in rounded cylinder")
+    _add_finger_args(f)
     f.add_argument("--substeps", type=int, nargs="+", default=None, help="VBD substeps per step (several: a sweep)")
     f.add_argument("--iterations", type=int, default=None, help="VBD iterations per substep (default: the config's)")
     f.add_argument("--bend-torque", type=float, default=0.01, help="tau_x on every joint, N·m (default 0.01)")
@@ -62,15 +60,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "finger the soft body stiffens. --out writes the fitted hand as a RetargetConfig YAML fragment and the fit "
         "as JSON beside it.",
     )
-    k.add_argument("--config", default=None, help="HandSimConfig YAML whose finger and solver are used")
-    k.add_argument("--cell", type=float, default=None, help="finger mesh cell, m (default: the config's)")
-    k.add_argument("--mesh", default=None, help="finger mesh file (.obj/.npz) instead of the built-in rounded cylinder")
+    _add_finger_args(k)
     k.add_argument("--torques", type=float, nargs="+", default=None,
                    help="torque magnitudes on every joint, N·m (default 0.02 0.04 0.06 0.08)")
     k.add_argument("--out", default=None, help="write the calibrated hand here (YAML, 'hand:' of RetargetConfig)")
     k.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default)")
     k.add_argument("--json", action="store_true", help="print the fit as JSON")
     k.set_defaults(func=_stiffness)
+
+
+def _add_finger_args(p: argparse.ArgumentParser) -> None:
+    """The finger options of the ``finger`` and ``stiffness`` checks (read by :func:`_hand_and_finger`)."""
+    p.add_argument("--config", default=None, help="HandSimConfig YAML whose finger, material and solver are used")
+    p.add_argument("--cell", type=float, default=None, help="finger mesh cell, m (default: the config's)")
+    p.add_argument("--mesh", default=None, help="finger mesh file (.obj/.npz) instead of the built-in rounded cylinder")
 
 
 def _cantilever(args: argparse.Namespace) -> int:
