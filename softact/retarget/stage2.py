@@ -15,6 +15,8 @@ added as a feed-forward torque ``J_θᵀ F`` (:func:`force_feedforward`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from softact.hands.base import SoftHandModel
@@ -139,35 +141,47 @@ class JacobianTracker:
         fast = getattr(hand, "fingertip_positions_and_jacobian", None)
         self._fk_jac = fast if fast is not None else (lambda a: (hand.fingertip_positions(a), hand.fingertip_jacobian(a)))
 
-    def _line_search(
-        self, tau: np.ndarray, tip: np.ndarray, jac: np.ndarray, dtau: np.ndarray, target: np.ndarray, old_err: np.ndarray
+    def _longest_step(
+        self, tau: np.ndarray, tip: np.ndarray, jac: np.ndarray, dtau: np.ndarray, target: np.ndarray,
+        accept: Callable[[np.ndarray], np.ndarray], mask: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Halve the step of fingers whose error grows; hold those that never improve."""
-        for _ in range(self.config.max_backtracks + 1):
-            new_tau = np.clip(tau + dtau, self.lower, self.upper)
-            new_tip, new_jac = self._fk_jac(new_tau)
-            worse = np.linalg.norm(target - new_tip, axis=1) > old_err + 1e-12
-            if not np.any(worse):
-                return new_tau, new_tip, new_jac, worse
-            dtau[worse] *= 0.5
-        # No step helps (a local minimum, typically at the torque limits): hold those fingers.
-        # A finger's tip depends on its own torques only, so the others keep their step.
-        new_tau[worse], new_tip[worse], new_jac[worse] = tau[worse], tip[worse], jac[worse]
-        return new_tau, new_tip, new_jac, worse
+        """For every finger (of ``mask``), the longest ``clip(τ + factor Δτ)`` whose error ``accept`` takes.
 
-    def _line_search_batched(
-        self, tau: np.ndarray, tip: np.ndarray, jac: np.ndarray, dtau: np.ndarray, target: np.ndarray, old_err: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The same line search with every step length evaluated in one batched model call."""
-        cand = np.clip(tau[None] + self._factors[:, None, None] * dtau[None], self.lower, self.upper)  # (C, N_f, A)
-        ctip, cjac = self._fk_jac(cand)
-        ok = np.linalg.norm(target - ctip, axis=-1) <= old_err + 1e-12  # (C, N_f)
-        stuck = ~ok.any(axis=0)
-        pick = np.argmax(ok, axis=0)  # longest step that does not increase the error
-        fingers = np.arange(tau.shape[0])
-        new_tau, new_tip, new_jac = cand[pick, fingers], ctip[pick, fingers], cjac[pick, fingers]
-        new_tau[stuck], new_tip[stuck], new_jac[stuck] = tau[stuck], tip[stuck], jac[stuck]
-        return new_tau, new_tip, new_jac, stuck
+        The factors are 1, ½, ¼, … (``max_backtracks`` halvings). A finger's tip depends on its own
+        torques only, so each finger takes its own factor. Models with batched forward kinematics
+        evaluate every factor in one call; others one factor at a time, only while some finger has
+        none yet.
+
+        Args:
+            accept: ``errors (..., N_f) m → bool``, which candidate errors are good enough.
+            mask: Fingers to search (default: all); the others keep ``τ``.
+
+        Returns:
+            The new actuation, fingertips and Jacobian (the inputs where no factor is accepted or
+            outside ``mask``) and which fingers found a step, ``(N_f,)``.
+        """
+        mask = np.ones(tau.shape[0], dtype=bool) if mask is None else mask
+        new_tau, new_tip, new_jac = tau.copy(), tip.copy(), jac.copy()
+        if self._batched:
+            cand = np.clip(tau[None] + self._factors[:, None, None] * dtau[None], self.lower, self.upper)  # (C, N_f, A)
+            ctip, cjac = self._fk_jac(cand)
+            ok = accept(np.linalg.norm(target - ctip, axis=-1)) & mask[None]  # (C, N_f)
+            found = ok.any(axis=0)
+            idx = np.flatnonzero(found)
+            pick = np.argmax(ok, axis=0)[idx]  # the longest accepted step
+            new_tau[idx], new_tip[idx], new_jac[idx] = cand[pick, idx], ctip[pick, idx], cjac[pick, idx]
+            return new_tau, new_tip, new_jac, found
+        found = np.zeros(tau.shape[0], dtype=bool)
+        for factor in self._factors:
+            todo = mask & ~found
+            if not np.any(todo):
+                break
+            cand = np.clip(tau + factor * dtau, self.lower, self.upper)
+            ctip, cjac = self._fk_jac(cand)
+            ok = todo & accept(np.linalg.norm(target - ctip, axis=1))
+            new_tau[ok], new_tip[ok], new_jac[ok] = cand[ok], ctip[ok], cjac[ok]
+            found |= ok
+        return new_tau, new_tip, new_jac, found
 
     def _dls_step(self, jac: np.ndarray, err: np.ndarray, tau: np.ndarray, mu2: float) -> np.ndarray:
         """``g Jᵀ(JJᵀ + μ²I)⁻¹ e + k_n (I − J⁺J)(τ_rest − τ)`` for every finger, ``(N_f, A)``."""
@@ -202,40 +216,6 @@ class JacobianTracker:
         d[use] /= fro[use, None]
         d[~use] = 0.0
         return d, none
-
-    def _descent_search(
-        self, tau: np.ndarray, tip: np.ndarray, jac: np.ndarray, dtau: np.ndarray, target: np.ndarray,
-        old_err: np.ndarray, mask: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """For the fingers in ``mask``, the longest ``clip(τ + factor Δτ)`` whose error is below ``old_err − 1e-12`` m.
-
-        The margin keeps round-off-sized "improvements" at a stationary point from counting (they
-        would move the torques along directions that do not move the tip, differently on each path).
-
-        Returns the new actuation, fingertips and Jacobian (the inputs where no step length lowers
-        the error or outside ``mask``) and which fingers found one, ``(N_f,)``.
-        """
-        new_tau, new_tip, new_jac = tau.copy(), tip.copy(), jac.copy()
-        if self._batched:
-            cand = np.clip(tau[None] + self._factors[:, None, None] * dtau[None], self.lower, self.upper)
-            ctip, cjac = self._fk_jac(cand)
-            ok = (np.linalg.norm(target - ctip, axis=-1) < old_err - 1e-12) & mask[None]  # (C, N_f)
-            found = ok.any(axis=0)
-            idx = np.flatnonzero(found)
-            pick = np.argmax(ok, axis=0)[idx]
-            new_tau[idx], new_tip[idx], new_jac[idx] = cand[pick, idx], ctip[pick, idx], cjac[pick, idx]
-            return new_tau, new_tip, new_jac, found
-        found = np.zeros(tau.shape[0], dtype=bool)
-        for factor in self._factors:
-            todo = mask & ~found
-            if not np.any(todo):
-                break
-            cand = np.clip(tau + factor * dtau, self.lower, self.upper)
-            ctip, cjac = self._fk_jac(cand)
-            ok = todo & (np.linalg.norm(target - ctip, axis=1) < old_err - 1e-12)
-            new_tau[ok], new_tip[ok], new_jac[ok] = cand[ok], ctip[ok], cjac[ok]
-            found |= ok
-        return new_tau, new_tip, new_jac, found
 
     def reset(self, actuation: np.ndarray | None = None) -> None:
         """Restart from ``actuation`` (default: the rest actuation), ``(N_f, A)``."""
@@ -299,8 +279,11 @@ class JacobianTracker:
                 dtau = self._dls_step(np.where(blocked[:, None, :], 0.0, jac), err, tau, mu2)
                 dtau[blocked] = 0.0
             dtau[~active] = 0.0
-            search = self._line_search_batched if self._batched else self._line_search
-            new_tau, new_tip, new_jac, stuck = search(tau, tip, jac, dtau, target, old_err)
+            # The longest step that does not increase the error; fingers with none hold (a local
+            # minimum, typically at the torque limits).
+            new_tau, new_tip, new_jac, moved = self._longest_step(tau, tip, jac, dtau, target,
+                                                                   lambda e: e <= old_err + 1e-12)
+            stuck = ~moved
             if c.stall_fallback == "gradient":
                 # Fingers whose DLS step does not lower the error (held, or a step that keeps it to
                 # round-off) try the projected-gradient step from where they were.
@@ -309,7 +292,10 @@ class JacobianTracker:
                     gstep, none = self._gradient_step(jac, err, tau, fallback)
                     fallback &= ~none
                     if np.any(fallback):
-                        g_tau, g_tip, g_jac, take = self._descent_search(tau, tip, jac, gstep, target, old_err, fallback)
+                        # A margin keeps round-off-sized "improvements" at a stationary point from
+                        # counting (they would move torques along directions that do not move the tip).
+                        g_tau, g_tip, g_jac, take = self._longest_step(tau, tip, jac, gstep, target,
+                                                                       lambda e: e < old_err - 1e-12, fallback)
                         new_tau[take], new_tip[take], new_jac[take] = g_tau[take], g_tip[take], g_jac[take]
                         stuck &= ~take
             tau, tip, jac = new_tau, new_tip, new_jac
