@@ -20,9 +20,11 @@ same method), a policy (training seed ``diffusion.train.seed + p``) and an evalu
 replay hands of seeds ``0 … eval_hands−1``, so a policy's rollout on hand ``e`` meets the same
 model mismatch as the replay of seed ``e``.
 
-A stage is identified by its configuration and inputs (the demos' bytes, the upstream stages'
-hashes), not by the code: after changing the code, use a new run folder or delete the stage
-folders it affects.
+A stage is identified by its configuration, its inputs (the demos' bytes, the upstream stages'
+hashes) and its code: the digest of the modules it runs (:data:`STAGE_CODE`, with every softact
+module they import, and this module, whose stage bodies run them; comments and docstrings left
+out, :func:`softact.study.stages.code_digest`). A code change redoes the stages that run it and
+those downstream of them; the other stages are skipped.
 """
 
 from __future__ import annotations
@@ -59,11 +61,28 @@ from softact.study.forces import demo_finger_forces, force_error
 from softact.study.hold import evaluate_grasp
 from softact.study.learned import KeypointRegressor
 from softact.study.methods import run_method
-from softact.study.stages import StageRunner, file_digest
+from softact.study.stages import StageRunner, code_digest, file_digest
 
 log = logging.getLogger(__name__)
 
 STAGES = ("retarget", "replay", "dataset", "train", "eval", "fem", "report")
+
+STAGE_CODE: dict[str, tuple[str, ...]] = {
+    "retarget": ("softact.study.methods",),
+    "replay": ("softact.study.compare", "softact.study.contact", "softact.study.hold", "softact.study.forces"),
+    "dataset": ("softact.study.methods", "softact.policy.augment"),
+    "train": ("softact.policy.train", "softact.policy.policy", "softact.policy.data", "softact.study.contact"),
+    "eval": ("softact.policy.evaluate", "softact.policy.policy", "softact.policy.data", "softact.policy.train",
+             "softact.study.contact", "softact.study.hold", "softact.study.forces"),
+    "fem": ("softact.study.fem", "softact.study.compare"),
+}
+"""The modules each stage kind runs: with every softact module they import, and this module's own
+code (its stage bodies call them), they make the ``code`` digest of the stage's specification."""
+
+
+def stage_code(kind: str) -> str:
+    """The ``code`` digest of stage kind ``kind`` (:data:`STAGE_CODE` and their imports, plus this module)."""
+    return code_digest(STAGE_CODE[kind], shallow=(__name__,))
 """Stage kinds in run order (``fem`` runs only with ``replay = fem``)."""
 
 
@@ -320,7 +339,7 @@ class Pipeline:
         """Retarget every demo with ``method`` and seed ``seed``; returns the stage hash."""
         rcfg = self.retarget_config(seed)
         spec = {"stage": "retarget", "method": method, "seed": seed, "retarget": config_to_dict(rcfg),
-                "demos": {d.stem: d.digest for d in self.inputs}}
+                "demos": {d.stem: d.digest for d in self.inputs}, "code": stage_code("retarget")}
         if method == "learned":
             spec["regressor"] = {"samples": self.cfg.regressor_samples, "iterations": self.cfg.regressor_iterations}
 
@@ -340,7 +359,8 @@ class Pipeline:
     def stage_replay(self, method: str, seed: int, upstream: str) -> str:
         """Open-loop replay of every retargeted demo on the randomised hand of ``seed``: tracking, success, forces."""
         spec = {"stage": "replay", "retarget": upstream, "seed": seed, "contact": config_to_dict(self.cfg.contact),
-                "perturbation": [self.cfg.stiffness_scale, self.cfg.length_scale, self.cfg.radius_scale]}
+                "perturbation": [self.cfg.stiffness_scale, self.cfg.length_scale, self.cfg.radius_scale],
+                "code": stage_code("replay")}
 
         def body(folder: Path, resume: bool) -> dict[str, Any]:
             from softact.retarget import load_result
@@ -367,7 +387,8 @@ class Pipeline:
 
     def stage_dataset(self, method: str, seed: int, upstream: str) -> str:
         """Perturbed re-retargeted copies of every demo with ``method`` (the dataset = sources + copies)."""
-        spec = {"stage": "dataset", "retarget": upstream, "augment": config_to_dict(self.cfg.augment)}
+        spec = {"stage": "dataset", "retarget": upstream, "augment": config_to_dict(self.cfg.augment),
+                "code": stage_code("dataset")}
 
         def body(folder: Path, resume: bool) -> dict[str, Any]:
             rcfg = self.retarget_config(seed)
@@ -452,7 +473,7 @@ class Pipeline:
     def stage_train(self, method: str, seed: int, upstream: str) -> str:
         """Train the diffusion policy of (method, seed) (resumes a partial run from its checkpoint)."""
         tcfg = self.train_config(seed)
-        spec = {"stage": "train", "dataset": upstream, "diffusion": config_to_dict(tcfg)}
+        spec = {"stage": "train", "dataset": upstream, "diffusion": config_to_dict(tcfg), "code": stage_code("train")}
         if self.cfg.observe_contacts:
             spec["observe_contacts"] = config_to_dict(self.cfg.contact)
 
@@ -475,7 +496,8 @@ class Pipeline:
         """Roll the policy out (receding horizon) on the randomised hands; tracking, success, forces per rollout."""
         spec = {"stage": "eval", "train": upstream, "hands": self.cfg.eval_hands, "sampler": self.cfg.eval_sampler,
                 "steps": self.cfg.eval_steps, "init_noise": self.cfg.eval_init_noise, "contact": config_to_dict(self.cfg.contact),
-                "perturbation": [self.cfg.stiffness_scale, self.cfg.length_scale, self.cfg.radius_scale]}
+                "perturbation": [self.cfg.stiffness_scale, self.cfg.length_scale, self.cfg.radius_scale],
+                "code": stage_code("eval")}
 
         def body(folder: Path, resume: bool) -> dict[str, Any]:
             from softact.policy.data import load_episode
@@ -517,7 +539,7 @@ class Pipeline:
         hashes = []
         for seed in range(n):
             mine = {m: h for (m, s), h in sorted(upstream.items()) if s == seed}
-            spec = {"stage": "fem", "seed": seed, "retarget": mine, "fem": fem}
+            spec = {"stage": "fem", "seed": seed, "retarget": mine, "fem": fem, "code": stage_code("fem")}
 
             def body(folder: Path, resume: bool, seed: int = seed, methods: tuple[str, ...] = tuple(mine)) -> dict[str, Any]:
                 from softact.retarget import load_result

@@ -10,22 +10,30 @@ file + rename) with the same hash, the wall time and the stage's small result. A
   first), and so every stage downstream of it, since their specifications contain its hash;
 - hands ``resume=True`` to a stage whose folder holds a partial run of the same hash and no
   marker (the training stage continues from its checkpoint; others simply overwrite).
+
+A specification may include :func:`code_digest` of the modules its stage runs, so that a code
+change redoes the stage. The digest covers the code, not its formatting: comments, docstrings
+and blank lines are left out, so editing them redoes nothing.
 """
 
 from __future__ import annotations
 
+import ast
+import functools
 import hashlib
+import importlib.util
 import json
 import logging
 import os
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from softact.errors import InputError
 from softact.fileio import write_json_atomic
 
 log = logging.getLogger(__name__)
@@ -49,6 +57,120 @@ def file_digest(path: str | Path) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()[:16]
+
+
+def _strip_docstrings(tree: ast.AST) -> ast.AST:
+    """``tree`` without the docstrings of its module, classes and functions (in place)."""
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
+                    and isinstance(body[0].value.value, str):
+                node.body = body[1:] or [ast.Pass()]
+    return tree
+
+
+def _module_file(name: str, package_root: Path, package: str) -> Path | None:
+    """Source file of module ``name`` (dotted) of ``package``, or None when it is not one of its modules."""
+    parts = name.split(".")
+    if parts[0] != package:
+        return None
+    base = package_root.joinpath(*parts[1:])
+    for candidate in (base / "__init__.py", base.with_suffix(".py")):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _imported_modules(tree: ast.AST, module: str, is_package: bool) -> set[str]:
+    """Dotted names a module's ``import`` statements (anywhere in it, function-local too) may load."""
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:  # relative import
+                anchor = module.split(".")
+                anchor = anchor[: len(anchor) - node.level + (1 if is_package else 0)]
+                base = ".".join(anchor + ([node.module] if node.module else []))
+            else:
+                base = node.module or ""
+            names.add(base)
+            names.update(f"{base}.{alias.name}" for alias in node.names)  # ``from pkg import submodule``
+    return names
+
+
+@functools.lru_cache(maxsize=64)
+def _digest_cached(modules: tuple[str, ...], shallow: tuple[str, ...], package: str, root: str,
+                   stamp: str) -> tuple[str, tuple[str, ...]]:
+    package_root = Path(root)
+    todo = list(modules)
+    seen: dict[str, Path] = {m: p for m in shallow if (p := _module_file(m, package_root, package)) is not None}
+    while todo:
+        name = todo.pop()
+        parts = name.split(".")
+        for i in range(1, len(parts) + 1):  # importing a.b.c runs a/__init__ and a/b/__init__ first
+            sub = ".".join(parts[:i])
+            if sub in seen:
+                continue
+            path = _module_file(sub, package_root, package)
+            if path is None:
+                continue
+            seen[sub] = path
+            tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+            todo.extend(_imported_modules(tree, sub, path.name == "__init__.py"))
+    h = hashlib.sha256()
+    for name in sorted(seen):
+        tree = _strip_docstrings(ast.parse(seen[name].read_text(encoding="utf-8"), filename=str(seen[name])))
+        h.update(name.encode("utf-8") + b"\0" + ast.dump(tree).encode("utf-8") + b"\0")
+    return h.hexdigest()[:16], tuple(sorted(seen))
+
+
+def code_modules(modules: Sequence[str], *, shallow: Sequence[str] = (), package: str = "softact") -> list[str]:
+    """The modules of ``package`` that ``modules`` (dotted names) import, directly or through each other.
+
+    Imports are read from the source (every ``import`` statement, function-local ones too), so the
+    set is what the modules may load, whatever runs. Importing a module runs its parent packages'
+    ``__init__`` first, so those are included with their own imports. Other packages are left out.
+    Modules of ``shallow`` are included without what they import.
+    """
+    return list(_code(modules, shallow, package)[1])
+
+
+def code_digest(modules: Sequence[str], *, shallow: Sequence[str] = (), package: str = "softact") -> str:
+    """16-hex-digit digest of the code of ``modules`` and of every module of ``package`` they import
+    (:func:`code_modules`), to make the code part of a stage's specification.
+
+    Each file is hashed as its syntax tree without docstrings (``ast.dump``), so comments,
+    docstrings, blank lines and formatting do not change the digest; any change to the code does.
+    The syntax tree's form can change between Python versions, and so the digest.
+
+    Args:
+        modules: Dotted module names, hashed with the modules of ``package`` they import.
+        shallow: Dotted module names hashed without their imports (e.g. a module that imports
+            everything but whose own code is what matters).
+        package: The package whose modules are followed.
+
+    Raises:
+        InputError: A module of ``modules`` or ``shallow`` is not in ``package``.
+    """
+    return _code(modules, shallow, package)[0]
+
+
+def _code(modules: Sequence[str], shallow: Sequence[str], package: str) -> tuple[str, tuple[str, ...]]:
+    spec = importlib.util.find_spec(package)
+    if spec is None or not spec.submodule_search_locations:
+        raise InputError(f"code digest: package {package!r} not found")
+    root = Path(next(iter(spec.submodule_search_locations)))
+    for m in (*modules, *shallow):
+        if _module_file(m, root, package) is None:
+            raise InputError(f"code digest: {m!r} is not a module of {package} (in {root})")
+    # The files' bytes key the cache (parsing is the slow part), so an edited file is parsed again.
+    raw = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        raw.update(str(path).encode("utf-8") + b"\0" + path.read_bytes() + b"\0")
+    stamp = raw.hexdigest()
+    return _digest_cached(tuple(sorted(set(modules))), tuple(sorted(set(shallow))), package, str(root), stamp)
 
 
 @dataclass

@@ -121,7 +121,7 @@ def _ran(result: dict) -> set[str]:
 
 
 def test_replay_stages_resume_after_interruption(pinch: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Interrupted in the third replay, a rerun redoes no completed stage; a contact change redoes only the replays."""
+    """Interrupted in the third replay, a rerun redoes no completed stage; a contact change or a change to the replay's code redoes only the replays, one to the retargeter's code both."""
     cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY)
     out = tmp_path / "run"
     real = Pipeline.stage_replay
@@ -150,6 +150,16 @@ def test_replay_stages_resume_after_interruption(pinch: Path, tmp_path: Path, mo
     assert _ran(Pipeline([pinch], changed, out).run(stages)) == {f"replay/{m}/seed{s}" for m in ("softact", "kinematic") for s in (0, 1)}
     rows = json.loads((out / "report" / "metrics.json").read_text())["rows"]["replay"]
     assert len(rows) == 4 and all(np.isfinite(r["tracking_rmse"]) and isinstance(r["success"], bool) for r in rows)
+    import softact.study.pipeline as pipeline_module
+
+    real_code = pipeline_module.stage_code
+    every = {f"{k}/{m}/seed{s}" for m in ("softact", "kinematic") for s in (0, 1) for k in ("retarget", "replay")}
+    for edited, redone in (("replay", {r for r in every if r.startswith("replay/")}), ("retarget", every)):
+        monkeypatch.setattr(pipeline_module, "stage_code", lambda kind, e=edited: real_code(kind) + ("+edit" if kind == e else ""))
+        assert _ran(Pipeline([pinch], changed, out).run(stages)) == redone
+    monkeypatch.setattr(pipeline_module, "stage_code", real_code)
+    assert _ran(Pipeline([pinch], changed, out).run(stages)) == every  # back to the code of the folders' last run
+    assert json.loads((out / "replay" / "softact" / "seed0" / STAGE_FILE).read_text())["spec"]["code"] == real_code("replay")
     with pytest.raises(ValueError, match="has not completed"):
         Pipeline([pinch], cfg, tmp_path / "empty").run(("replay",))
 
