@@ -5,7 +5,8 @@ Every (object, repetition) uses its own seed, derived from the study seed, so re
 reproducible and a resumed study recomputes nothing it already stored: each finished unit of work
 is written to ``<out>/units/<name>.json`` atomically, with the hash of everything it depends on
 (:meth:`Study.unit_hash`), and skipped on the next run only when that hash still matches; a unit
-whose hash differs (changed config, seed, object, source model or :data:`UNIT_VERSION`) is redone.
+whose hash differs (changed config, seed, object, source model, code of :data:`UNIT_CODE` or
+:data:`UNIT_VERSION`) is redone.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from softact.rigid.grasp.learning import GraspLab, LearningConfig
 from softact.rigid.grasp.metrics import GROUPS
 from softact.rigid.grasp.objects import get_object
 from softact.rigid.grasp.stats import format_checks, study_checks
-from softact.study.stages import spec_hash
+from softact.study.stages import code_digest, spec_hash
 
 log = logging.getLogger(__name__)
 
@@ -76,9 +77,14 @@ def _save_model(path: Path, model: ReliableGMR) -> None:
 
 
 UNIT_VERSION = 3
-"""Version of what a unit computes, part of every unit's hash: bump it when a code change alters
-stored results, so a resumed study redoes them (2: shakiness on the contiguous trace; 3: no fit
-on invalid samples, ``fallbacks`` recorded)."""
+"""Version of what a unit computes, part of every unit's hash. Code changes are caught by the
+digest of :data:`UNIT_CODE`; bump it for a change the digest cannot see (e.g. of a dependency's
+behaviour) (2: shakiness on the contiguous trace; 3: no fit on invalid samples, ``fallbacks`` recorded)."""
+
+UNIT_CODE = ("softact.rigid.grasp.learning", "softact.rigid.grasp.gmr", "softact.rigid.grasp.objects")
+"""The modules a unit runs: their code, that of every softact module they import and this module's
+(:func:`softact.study.stages.code_digest`, comments and docstrings left out) are part of every
+unit's hash, so a code change redoes the units."""
 
 
 QUICK_OVERRIDES = (
@@ -165,9 +171,10 @@ class Study:
         return self.out / "units" / ("_".join(unit) + ".json")
 
     def unit_spec(self, unit: tuple[str, ...]) -> dict:
-        """Everything the result of ``unit`` depends on: unit version, learning config, study seed,
+        """Everything the result of ``unit`` depends on: unit version, code digest, learning config, study seed,
         the objects, the corrupted-finger flag (DRR) and the hash of the source DRR unit (reuse)."""
-        spec = {"version": UNIT_VERSION, "unit": list(unit), "seed": self.cfg.seed, "learning": config_to_dict(self.cfg.learning)}
+        spec = {"version": UNIT_VERSION, "code": code_digest(UNIT_CODE, shallow=(__name__,)), "unit": list(unit),
+                "seed": self.cfg.seed, "learning": config_to_dict(self.cfg.learning)}
         if unit[0] == "drr":
             return spec | {"object": config_to_dict(get_object(unit[1])), "corrupt": self.cfg.corrupt}
         a, b, rep = unit[1], unit[2], unit[3]

@@ -54,7 +54,7 @@ def test_collect_tables_plots_and_docs(tmp_path: Path) -> None:
 
 
 def test_resume_redoes_units_of_a_changed_config_only(tmp_path: Path, monkeypatch, caplog) -> None:
-    """A rerun with the same config skips stored units; a changed config (or an unhashed unit) redoes them with a warning."""
+    """A rerun with the same config and code skips stored units; a changed config or code (or an unhashed unit) redoes them with a warning."""
     calls: list[tuple] = []
 
     def fake_drr(self, obj: str, rep: int) -> dict:
@@ -81,6 +81,13 @@ def test_resume_redoes_units_of_a_changed_config_only(tmp_path: Path, monkeypatc
     _write(path, {k: v for k, v in json.loads(path.read_text()).items() if k != "spec_hash"})
     Study(cfg(2.0), out, progress=False).run()
     assert calls[4:] == [("box", 1, 2.0)]
+    # A change to the code the units run redoes them all.
+    import softact.rigid.grasp.study as study_module
+
+    real = study_module.code_digest
+    monkeypatch.setattr(study_module, "code_digest", lambda *args, **kwargs: real(*args, **kwargs) + "+edit")
+    Study(cfg(2.0), out, progress=False).run()
+    assert sorted(calls[5:]) == [("box", 0, 2.0), ("box", 1, 2.0)]
 
 
 def test_reuse_unit_hash_follows_its_source_drr_unit() -> None:
