@@ -91,7 +91,37 @@ def _fail(source: str, key: str, message: str) -> None:
     raise InputError(f"{source}: key '{key}': {message}")
 
 
-def _float_array(arrays: dict[str, np.ndarray], key: str, shape: tuple[int | str, ...], sizes: dict[str, int], source: str) -> np.ndarray:
+_FRAME_KEYS = ("actuation", "fingertip_actual", "fingertip_reference", "fingertip_target", "ee_pose", "object_pose")
+"""Per-frame keys an episode reads (first axis T)."""
+
+
+def _check_frame_counts(arrays: dict[str, Any], source: str) -> None:
+    """Raise naming every per-frame key and its frame count when they disagree (the majority T is the likely good one)."""
+    counts = {k: int(np.shape(arrays[k])[0]) for k in _FRAME_KEYS if k in arrays and np.ndim(arrays[k]) >= 1}
+    if len(set(counts.values())) <= 1:
+        return
+    values = list(counts.values())
+    majority = max(sorted(set(values)), key=values.count)
+    odd = [k for k, c in counts.items() if c != majority]
+    listing = ", ".join(f"{k} {c}" for k, c in counts.items())
+    raise InputError(f"{source}: frame counts differ: {listing}; every per-frame key needs the same T "
+                     f"(most keys have T={majority}; differing: {', '.join(odd)})")
+
+
+def _hand_sizes(hand: dict[str, Any], source: str) -> dict[str, int]:
+    """``N_f`` and ``A`` recorded in the file's ``hand`` JSON (``num_fingers``, ``actuation_dim``), where present."""
+    sizes: dict[str, int] = {}
+    for field, symbol in (("num_fingers", "N_f"), ("actuation_dim", "A")):
+        if field in hand:
+            value = hand[field]
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                _fail(source, "hand", f"field '{field}': expected a positive integer, got {value!r}")
+            sizes[symbol] = value
+    return sizes
+
+
+def _float_array(arrays: dict[str, np.ndarray], key: str, shape: tuple[int | str, ...], sizes: dict[str, int], source: str,
+                 origin: dict[str, str] | None = None) -> np.ndarray:
     if key not in arrays:
         raise InputError(f"{source}: missing required key '{key}' (format {RETARGET_FORMAT})")
     a = np.asarray(arrays[key])
@@ -103,7 +133,8 @@ def _float_array(arrays: dict[str, np.ndarray], key: str, shape: tuple[int | str
             _fail(source, key, f"expected shape {spec}, got {list(a.shape)}")
         if isinstance(want, str):
             if sizes.setdefault(want, got) != got:
-                _fail(source, key, f"expected shape {spec} with {want}={sizes[want]}, got {list(a.shape)}")
+                why = f" ({origin[want]})" if origin and want in origin else ""
+                _fail(source, key, f"expected shape {spec} with {want}={sizes[want]}{why}, got {list(a.shape)}")
     a = a.astype(np.float64)
     if not np.all(np.isfinite(a)):
         _fail(source, key, f"non-finite value at index {np.argwhere(~np.isfinite(a))[0].tolist()}")
@@ -134,19 +165,6 @@ def episode_from_arrays(arrays: dict[str, Any], source: str) -> Episode:
     fps_arr = np.asarray(arrays.get("fps", np.nan))
     if "fps" not in arrays or fps_arr.shape != () or fps_arr.dtype.kind not in "fiu" or not (float(fps_arr) > 0 and np.isfinite(float(fps_arr))):
         _fail(source, "fps", f"expected a positive scalar frame rate (1/s), got {arrays.get('fps')!r}")
-    n: dict[str, int] = {}
-    act = _float_array(arrays, "actuation", ("T", "N_f", "A"), n, source)
-    if n["T"] < 1:
-        _fail(source, "actuation", "expected at least one frame")
-    tips = {k: _float_array(arrays, k, ("T", "N_f", 3), n, source) for k in ("fingertip_actual", "fingertip_reference", "fingertip_target")}
-    ee = _float_array(arrays, "ee_pose", ("T", 7), n, source)
-    obj = _float_array(arrays, "object_pose", ("T", 7), n, source) if "object_pose" in arrays else None
-    for key, pose in (("ee_pose", ee), ("object_pose", obj)):
-        if pose is not None:
-            norm = np.linalg.norm(pose[:, 3:], axis=1)
-            bad = np.flatnonzero(np.abs(norm - 1) > 1e-3)
-            if bad.size:
-                _fail(source, key, f"frame {int(bad[0])}: quaternion (w, x, y, z) has norm {norm[bad[0]]:.4f}, expected 1")
     hand = None
     if "hand" in arrays:
         text = _string(arrays, "hand", source)
@@ -156,6 +174,21 @@ def episode_from_arrays(arrays: dict[str, Any], source: str) -> Episode:
             _fail(source, "hand", f"expected a JSON string of the hand config ({exc})")
         if not isinstance(hand, dict):
             _fail(source, "hand", "expected a JSON object of hand config fields")
+    _check_frame_counts(arrays, source)
+    n: dict[str, int] = _hand_sizes(hand, source) if hand is not None else {}
+    origin = {k: v for k, v in (("N_f", "num_fingers of the file's hand"), ("A", "actuation_dim of the file's hand")) if k in n}
+    act = _float_array(arrays, "actuation", ("T", "N_f", "A"), n, source, origin)
+    if n["T"] < 1:
+        _fail(source, "actuation", "expected at least one frame")
+    tips = {k: _float_array(arrays, k, ("T", "N_f", 3), n, source, origin) for k in ("fingertip_actual", "fingertip_reference", "fingertip_target")}
+    ee = _float_array(arrays, "ee_pose", ("T", 7), n, source)
+    obj = _float_array(arrays, "object_pose", ("T", 7), n, source) if "object_pose" in arrays else None
+    for key, pose in (("ee_pose", ee), ("object_pose", obj)):
+        if pose is not None:
+            norm = np.linalg.norm(pose[:, 3:], axis=1)
+            bad = np.flatnonzero(np.abs(norm - 1) > 1e-3)
+            if bad.size:
+                _fail(source, key, f"frame {int(bad[0])}: quaternion (w, x, y, z) has norm {norm[bad[0]]:.4f}, expected 1")
     rcfg = None
     if "config" in arrays:
         try:

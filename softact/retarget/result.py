@@ -96,14 +96,76 @@ _ARRAY_SHAPES: dict[str, tuple[str | int, ...]] = {
     "actuation": ("T", "N", "A"), "tracking_rmse": ("N",), "refinement": ("T", "N", 3),
     "alignment_rotation": (3, 3), "alignment_translation": (3,), "workspace_overlap": ("N", 5),
 }
-_OPTIONAL_SHAPES: dict[str, tuple[str | int, ...]] = {"force_feedforward": ("T", "N", "A")}
+_OPTIONAL_SHAPES: dict[str, tuple[str | int, ...]] = {"object_pose": ("T", 7), "force_feedforward": ("T", "N", "A")}
+
+
+_FRAME_KEYS: tuple[str, ...] = (
+    "ee_pose", "fingertip_reference", "fingertip_target", "fingertip_actual", "actuation", "refinement",
+    "object_pose", "force_feedforward",
+)
+"""Keys whose first axis is the frame index T (they must all agree)."""
+
+
+def check_frame_counts(arrays: dict[str, Any], keys: tuple[str, ...], source: str) -> None:
+    """Raise if the per-frame ``keys`` present in ``arrays`` disagree on their frame count T.
+
+    The message lists every key with its frame count and names the keys off the majority count
+    (the likely broken ones) instead of blaming whichever key happened to be read second.
+
+    Raises:
+        InputError: Keys with different first-axis lengths (names ``source`` and the keys).
+    """
+    counts = {k: int(np.shape(arrays[k])[0]) for k in keys if k in arrays and np.ndim(arrays[k]) >= 1}
+    if len(set(counts.values())) <= 1:
+        return
+    values = list(counts.values())
+    majority = max(sorted(set(values)), key=values.count)
+    odd = [k for k, n in counts.items() if n != majority]
+    listing = ", ".join(f"{k} {n}" for k, n in counts.items())
+    raise InputError(f"{source}: frame counts differ: {listing}; every per-frame key needs the same T "
+                     f"(most keys have T={majority}; differing: {', '.join(odd)})")
+
+
+def hand_sizes(hand: dict[str, Any], source: str) -> dict[str, int]:
+    """``{"N": num_fingers, "A": actuation_dim}`` from a file's ``hand`` JSON (the fields it has).
+
+    Raises:
+        InputError: A ``num_fingers`` / ``actuation_dim`` that is not a positive integer.
+    """
+    sizes: dict[str, int] = {}
+    for field, symbol in (("num_fingers", "N"), ("actuation_dim", "A")):
+        if field in hand:
+            value = hand[field]
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise InputError(f"{source}: key 'hand': field '{field}': expected a positive integer, got {value!r}")
+            sizes[symbol] = value
+    return sizes
+
+
+def _parse_json(p: Path, name: str, v: np.ndarray) -> dict[str, Any]:
+    if v.shape != () or v.dtype.kind != "U":
+        raise InputError(f"{p}: key '{name}': expected a JSON object string, got {v.dtype} {list(v.shape)}")
+    try:
+        value = json.loads(str(v))
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{p}: key '{name}': not valid JSON ({exc})") from exc
+    if not isinstance(value, dict):
+        raise InputError(f"{p}: key '{name}': expected a JSON object, got {type(value).__name__}")
+    return value
 
 
 def load_result(path: str | os.PathLike[str]) -> RetargetResult:
     """Read and check a ``softact-retarget/1`` file.
 
+    Besides the format tag, keys and dtypes, the shapes are checked for consistency: every
+    per-frame key has the same frame count T, and every per-finger key has ``N_f =
+    hand["num_fingers"]`` fingers and (``actuation``, ``force_feedforward``) ``A =
+    hand["actuation_dim"]`` values per finger, where the file's ``hand`` JSON records them.
+
     Raises:
-        InputError: Unreadable file, wrong format tag, missing key or wrong shape (named).
+        InputError: Unreadable file, wrong format tag, missing key, frame counts that differ
+            between keys, or a shape that disagrees with the others or with the file's ``hand``
+            (named).
     """
     p = Path(path)
     try:
@@ -120,7 +182,10 @@ def load_result(path: str | os.PathLike[str]) -> RetargetResult:
     missing = sorted(required - set(arrays))
     if missing:
         raise InputError(f"{p}: missing key(s) {missing} (format {FORMAT})")
-    sizes: dict[str, int] = {}
+    parsed = {name: _parse_json(p, name, arrays[name]) for name in ("hand", "config")}
+    check_frame_counts(arrays, _FRAME_KEYS, str(p))
+    from_hand = hand_sizes(parsed["hand"], str(p))
+    sizes: dict[str, int] = dict(from_hand)
     for key, shape in {**_ARRAY_SHAPES, **{k: v for k, v in _OPTIONAL_SHAPES.items() if k in arrays}}.items():
         a = arrays[key]
         ok = a.ndim == len(shape)
@@ -130,7 +195,10 @@ def load_result(path: str | os.PathLike[str]) -> RetargetResult:
             else:
                 ok &= sizes.setdefault(want, got) == got
         if not ok:
-            raise InputError(f"{p}: key '{key}': expected shape [{','.join(map(str, shape))}] with {sizes}, got {list(a.shape)}")
+            known = ", ".join(f"{k}={sizes[k]}" for k in shape if isinstance(k, str) and k in sizes)
+            why = [f"{s} = the file's hand {f}" for s, f in (("N", "num_fingers"), ("A", "actuation_dim")) if s in from_hand and s in shape]
+            raise InputError(f"{p}: key '{key}': expected shape [{','.join(map(str, shape))}] with {known}"
+                             f"{' (' + '; '.join(why) + ')' if why else ''}, got {list(a.shape)}")
     for key in ("finger_allocation", "finger_mapping"):
         if arrays[key].dtype.kind not in "iu":
             raise InputError(f"{p}: key '{key}': expected an integer array, got dtype {arrays[key].dtype}")
@@ -154,15 +222,7 @@ def load_result(path: str | os.PathLike[str]) -> RetargetResult:
             continue
         v = arrays[name]
         if name in ("hand", "config"):
-            if v.shape != () or v.dtype.kind != "U":
-                raise InputError(f"{p}: key '{name}': expected a JSON object string, got {v.dtype} {list(v.shape)}")
-            try:
-                value = json.loads(str(v))
-            except json.JSONDecodeError as exc:
-                raise InputError(f"{p}: key '{name}': not valid JSON ({exc})") from exc
-            if not isinstance(value, dict):
-                raise InputError(f"{p}: key '{name}': expected a JSON object, got {type(value).__name__}")
-            kwargs[name] = value
+            kwargs[name] = parsed[name]
         elif name in ("method", "task", "demo"):
             kwargs[name] = str(v)
         elif name in ("fps", "alignment_scale"):

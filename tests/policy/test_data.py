@@ -49,6 +49,28 @@ def test_bad_files_name_file_and_key(tmp_path: Path, mutate: object, match: str)
     assert str(path) in str(info.value)
 
 
+def test_actuation_dim_checked_against_files_hand(tmp_path: Path) -> None:
+    """An actuation whose last axis disagrees with the file's own hand actuation_dim is rejected at load time."""
+    arrays = episode_arrays(episodes(1)[0])
+    a = int(arrays["actuation"].shape[2])
+    arrays["actuation"] = arrays["actuation"][..., : a - 1]
+    path = save_npz_atomic(tmp_path / "bad.retarget.npz", arrays)
+    with pytest.raises(InputError, match=r"key 'actuation': expected shape \[T,N_f,A\] with A=%d \(actuation_dim of the file's hand\), got \[\d+, \d+, %d\]" % (a, a - 1)) as info:
+        load_episode(path)
+    assert str(path) in str(info.value)
+
+
+def test_frame_count_mismatch_lists_all_keys(tmp_path: Path) -> None:
+    """A truncated actuation names every key's frame count and the odd key instead of blaming a correct one."""
+    arrays = episode_arrays(episodes(1)[0])
+    t = int(arrays["actuation"].shape[0])
+    arrays["actuation"] = arrays["actuation"][: t - 4]
+    path = save_npz_atomic(tmp_path / "bad.retarget.npz", arrays)
+    with pytest.raises(InputError, match=r"frame counts differ: actuation %d, fingertip_actual %d, .*differing: actuation\)" % (t - 4, t)) as info:
+        load_episode(path)
+    assert str(path) in str(info.value)
+
+
 def test_missing_file_is_clear(tmp_path: Path) -> None:
     """A missing path is reported as such."""
     with pytest.raises(InputError, match="no such file"):

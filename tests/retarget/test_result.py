@@ -65,3 +65,37 @@ def test_bad_arrays_raise_input_error(tmp_path: Path, result_arrays: dict, key: 
     with pytest.raises(InputError, match=pattern) as info:
         load_result(path)
     assert str(path) in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("key", "mutate", "pattern"),
+    [
+        ("actuation", lambda a: a[..., :10], r"key 'actuation': expected shape \[T,N,A\] with .*A=\d+ .*actuation_dim.*got \[\d+, \d+, 10\]"),
+        ("force_feedforward", lambda a: a[..., :10], r"key 'force_feedforward': expected shape \[T,N,A\] .*actuation_dim"),
+        ("finger_mapping", lambda a: a[:1], r"key 'finger_mapping': expected shape \[N\] with N=\d+ \(N = the file's hand num_fingers\), got \[1\]"),
+        ("tracking_rmse", lambda a: a[:1], r"key 'tracking_rmse': expected shape \[N\] with N=\d+ \(N = the file's hand num_fingers"),
+    ],
+)
+def test_per_finger_shapes_checked_against_hand(tmp_path: Path, result_arrays: dict, key: str, mutate, pattern: str) -> None:
+    """A per-finger key whose N_f or A disagrees with the file's own hand JSON is rejected naming file, key and shape."""
+    path = _write(tmp_path, result_arrays, **{key: mutate(result_arrays[key])})
+    with pytest.raises(InputError, match=pattern) as info:
+        load_result(path)
+    assert str(path) in str(info.value)
+
+
+def test_consistent_arrays_but_wrong_hand_rejected(tmp_path: Path, result_arrays: dict) -> None:
+    """Arrays that agree among themselves but not with the hand's actuation_dim are rejected (not left for eval)."""
+    cut = {k: result_arrays[k][..., :10] for k in ("actuation", "force_feedforward") if k in result_arrays}
+    path = _write(tmp_path, result_arrays, **cut)
+    with pytest.raises(InputError, match=r"key 'actuation': .*actuation_dim"):
+        load_result(path)
+
+
+def test_frame_count_mismatch_names_every_key(tmp_path: Path, result_arrays: dict) -> None:
+    """A truncated per-frame key gives the frame count of each key and names the odd one, not a correct key."""
+    t = result_arrays["actuation"].shape[0]
+    path = _write(tmp_path, result_arrays, actuation=result_arrays["actuation"][: t - 2])
+    with pytest.raises(InputError, match=r"frame counts differ: .*fingertip_actual %d, actuation %d.*differing: actuation\)" % (t, t - 2)) as info:
+        load_result(path)
+    assert str(path) in str(info.value)
