@@ -9,6 +9,7 @@ atomically.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
 import zipfile
 from dataclasses import dataclass
@@ -23,6 +24,18 @@ from softact.fileio import save_npz_atomic
 FORMAT = "softact-demo/1"
 FINGER_NAMES = ("thumb", "index", "middle", "ring", "little")
 """Finger labels 0..4; −1 marks palm/wrist."""
+
+HAND_EXTENT_RANGE = (0.03, 1.0)
+"""Plausible size of a hand, m: the largest side of the axis-aligned bounding box of
+``hand_vertices`` (and of ``joints``) in every frame must lie in this range. A human hand is
+about 0.2 m; the shipped demos span 0.11–0.19 m. Catches positions in mm (×1000) or cm (×100)."""
+OBJECT_EXTENT_MAX = 2.0
+"""Largest plausible side of the ``object_vertices`` bounding box, m (catches an object in mm)."""
+CONTACT_DISTANCE_MAX = 0.02
+"""A contact point farther than this from its frame's hand surface is implausible, m: a warning
+names how many and how far; an error if no contact is this close."""
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(kw_only=True, eq=False)
@@ -215,6 +228,12 @@ def validate_arrays(arrays: dict[str, np.ndarray], source: str = "<demo>") -> De
             ck.fail("object_faces", "given without 'object_vertices'")
         oface = ck.get("object_faces", ("Fo", 3), "int", sizes=n)
         ck.index_range("object_faces", oface, 0, n["Vo"], "object vertex indices")
+    _check_extent(ck, "hand_vertices", verts, "hand mesh")
+    _check_extent(ck, "joints", joints, "skeleton")
+    if overt is not None and overt.size and np.ptp(overt, axis=0).max() > OBJECT_EXTENT_MAX:
+        ck.fail("object_vertices", f"object mesh spans {np.ptp(overt, axis=0).max():.3g} m (largest side), more than "
+                f"{OBJECT_EXTENT_MAX:g} m; positions must be in metres (mm given?)")
+    _check_contacts_near_hand(ck, verts, faces, cframe, cpoint)
     task = None
     if "task" in arrays:
         if arrays["task"].shape != () or arrays["task"].dtype.kind != "U":
@@ -241,6 +260,93 @@ def _check_tree(ck: _Checker, parents: np.ndarray) -> None:
     cyclic = np.flatnonzero(ancestor >= 0)
     if cyclic.size:
         ck.fail("joint_parents", f"joint {int(cyclic[0])} does not reach the root: the parents form a cycle (expected a tree)")
+
+
+def _check_extent(ck: _Checker, key: str, positions: np.ndarray, what: str) -> None:
+    """Fail unless every frame of ``positions (T, N, 3)`` spans a hand-sized box (:data:`HAND_EXTENT_RANGE`)."""
+    lo, hi = HAND_EXTENT_RANGE
+    side = np.ptp(positions, axis=1).max(axis=1)  # (T,) largest bounding-box side per frame, m
+    t_big, t_small = int(np.argmax(side)), int(np.argmin(side))
+    if side[t_big] > hi:
+        ck.fail(key, f"{what} spans {side[t_big]:.3g} m in frame {t_big} (largest bounding-box side; a hand is "
+                f"{lo:g}–{hi:g} m); positions must be in metres (mm given?)")
+    if side[t_small] < lo:
+        ck.fail(key, f"{what} spans only {side[t_small]:.3g} m in frame {t_small} (largest bounding-box side; a hand is "
+                f"{lo:g}–{hi:g} m); positions must be in metres")
+
+
+def _point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Distance from each point ``p (Q, 3)`` to each triangle ``(a, b, c) (F, 3)``: ``(Q, F)``, m.
+
+    Closest point by Voronoi regions of the triangle (Ericson, *Real-Time Collision Detection*
+    §5.1.5), vectorised; degenerate triangles fall back to their nearest corner.
+    """
+    p = p[:, None, :]
+    ab, ac = (b - a)[None], (c - a)[None]
+    ap = p - a[None]
+    d1, d2 = (ab * ap).sum(-1), (ac * ap).sum(-1)
+    bp = p - b[None]
+    d3, d4 = (ab * bp).sum(-1), (ac * bp).sum(-1)
+    cp = p - c[None]
+    d5, d6 = (ab * cp).sum(-1), (ac * cp).sum(-1)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    denom = va + vb + vc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = vb / denom
+        w = vc / denom
+        inside = a[None] + ab * v[..., None] + ac * w[..., None]
+        t_ab = np.clip(d1 / (d1 - d3), 0, 1)
+        t_ac = np.clip(d2 / (d2 - d6), 0, 1)
+        t_bc = np.clip((d4 - d3) / ((d4 - d3) + (d5 - d6)), 0, 1)
+    best = np.full(d1.shape, np.inf)
+    cands = [
+        a[None] + np.zeros_like(p), b[None] + np.zeros_like(p), c[None] + np.zeros_like(p),
+        a[None] + ab * t_ab[..., None], a[None] + ac * t_ac[..., None], b[None] + (c - b)[None] * t_bc[..., None],
+    ]
+    face = (va >= 0) & (vb >= 0) & (vc >= 0) & (denom > 0)
+    for q in cands:
+        best = np.fmin(best, np.linalg.norm(q - p, axis=-1))  # fmin skips the NaN of degenerate edges
+    return np.where(face, np.linalg.norm(inside - p, axis=-1), best)
+
+
+def contact_surface_distance(hand_vertices: np.ndarray, hand_faces: np.ndarray, contact_frame: np.ndarray,
+                             contact_point: np.ndarray) -> np.ndarray:
+    """Distance of each contact point to the hand surface (triangles) of its frame, ``(K,)``, m.
+
+    The nearest vertex bounds the distance from above; only contacts farther than
+    :data:`CONTACT_DISTANCE_MAX` from their nearest vertex are measured against every triangle.
+    """
+    from softact.geometry.nearest import nearest_vertex_per_frame
+
+    if contact_frame.size == 0:
+        return np.zeros(0)
+    idx = nearest_vertex_per_frame(hand_vertices, contact_frame, contact_point)
+    dist = np.linalg.norm(hand_vertices[contact_frame, idx] - contact_point, axis=1)
+    if hand_faces.shape[0] == 0:
+        return dist
+    for t in np.unique(contact_frame[dist > CONTACT_DISTANCE_MAX]):
+        ks = np.flatnonzero((contact_frame == t) & (dist > CONTACT_DISTANCE_MAX))
+        tri = hand_vertices[t][hand_faces]
+        for start in range(0, ks.size, 16):
+            k = ks[start:start + 16]
+            dist[k] = _point_triangle_distance(contact_point[k], tri[:, 0], tri[:, 1], tri[:, 2]).min(axis=1)
+    return dist
+
+
+def _check_contacts_near_hand(ck: _Checker, verts: np.ndarray, faces: np.ndarray, cframe: np.ndarray, cpoint: np.ndarray) -> None:
+    """Warn about contacts far from the hand surface (:data:`CONTACT_DISTANCE_MAX`); fail if none is near."""
+    if cframe.size == 0:
+        return
+    dist = contact_surface_distance(verts, faces, cframe, cpoint)
+    far = dist > CONTACT_DISTANCE_MAX
+    if not far.any():
+        return
+    worst = int(np.argmax(dist))
+    msg = (f"{int(far.sum())} of {dist.size} contact point(s) lie more than {CONTACT_DISTANCE_MAX * 100:g} cm from the "
+           f"hand surface of their frame (farthest: contact {worst}, {dist[worst]:.3g} m)")
+    if far.all():
+        ck.fail("contact_point", msg + "; contacts must lie on the hand, positions in metres (mm given?)")
+    log.warning("%s: key 'contact_point': %s", ck.source, msg)
 
 
 def _check_quaternions(ck: _Checker, key: str, pose: np.ndarray) -> None:

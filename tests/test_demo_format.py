@@ -108,6 +108,33 @@ def _vertex_dtype(a: dict) -> None:
     a["contact_vertex"] = np.zeros(a["contact_frame"].shape, dtype=float)
 
 
+def _hand_mm(a: dict) -> None:
+    a["hand_vertices"] = a["hand_vertices"] * 1000.0
+
+
+def _all_mm(a: dict) -> None:
+    for key in ("hand_vertices", "joints", "contact_point"):
+        a[key] = a[key] * 1000.0
+    a["wrist_pose"] = a["wrist_pose"].copy()
+    a["wrist_pose"][:, :3] *= 1000.0
+
+
+def _joints_mm(a: dict) -> None:
+    a["joints"] = a["joints"] * 1000.0
+
+
+def _hand_tiny(a: dict) -> None:
+    a["hand_vertices"] = a["hand_vertices"] * 0.1
+
+
+def _contacts_mm(a: dict) -> None:
+    a["contact_point"] = a["contact_point"] * 1000.0
+
+
+def _object_mm(a: dict) -> None:
+    a["object_vertices"] = np.array([[0.0, 0, 0], [60.0, 0, 0], [0, 60.0, 0]])
+
+
 @pytest.mark.parametrize(
     ("mutate", "pattern"),
     [
@@ -127,6 +154,12 @@ def _vertex_dtype(a: dict) -> None:
         (_normal_zero, r"key 'contact_normal': contact 0: zero-length normal"),
         (_vertex_range, r"key 'contact_vertex': index \d+ out of range: expected hand vertex indices"),
         (_vertex_dtype, r"key 'contact_vertex': expected integer array \[K\]"),
+        (_hand_mm, r"key 'hand_vertices': hand mesh spans 100 m .*positions must be in metres \(mm given\?\)"),
+        (_all_mm, r"key 'hand_vertices': hand mesh spans 1.* m .*positions must be in metres \(mm given\?\)"),
+        (_joints_mm, r"key 'joints': skeleton spans .* m .*positions must be in metres \(mm given\?\)"),
+        (_hand_tiny, r"key 'hand_vertices': hand mesh spans only 0.01 m .*positions must be in metres"),
+        (_contacts_mm, r"key 'contact_point': \d+ of \d+ contact point\(s\) lie more than 2 cm from the hand surface"),
+        (_object_mm, r"key 'object_vertices': object mesh spans 60 m .*metres \(mm given\?\)"),
     ],
 )
 def test_bad_input_errors(tmp_path: Path, demo_arrays: dict, mutate, pattern: str) -> None:
@@ -136,6 +169,63 @@ def test_bad_input_errors(tmp_path: Path, demo_arrays: dict, mutate, pattern: st
     with pytest.raises(InputError, match=pattern) as info:
         load_demo(path)
     assert str(path) in str(info.value)
+
+
+def test_far_contacts_warn(tmp_path: Path, demo_arrays: dict, caplog: pytest.LogCaptureFixture) -> None:
+    """Some contacts 5 cm off the hand: the demo loads with a warning naming how many and how far."""
+    demo_arrays["contact_point"] = demo_arrays["contact_point"].copy()
+    demo_arrays["contact_point"][:3] += [0.0, 0.0, 0.10]  # the tiny hand is a 5 cm sphere: 5 cm outside it
+    path = _write(tmp_path, demo_arrays)
+    with caplog.at_level("WARNING", logger="softact.demo"):
+        demo = load_demo(path)
+    assert demo.contact_point.shape[0] == demo_arrays["contact_frame"].shape[0]
+    msg = " ".join(r.getMessage() for r in caplog.records)
+    assert str(path) in msg and "key 'contact_point': 3 of" in msg and "more than 2 cm" in msg
+    assert "farthest: contact" in msg
+
+
+def test_near_contacts_do_not_warn(tmp_path: Path, demo_arrays: dict, caplog: pytest.LogCaptureFixture) -> None:
+    """Contacts on the hand surface (within 2 cm) load without a warning."""
+    with caplog.at_level("WARNING", logger="softact.demo"):
+        load_demo(_write(tmp_path, demo_arrays))
+    assert not [r for r in caplog.records if r.levelname == "WARNING"]
+
+
+def test_contact_surface_distance_matches_sampling() -> None:
+    """The point-to-triangle distance equals a dense sampling of the triangle (to its spacing) and never exceeds it."""
+    from softact.demo import _point_triangle_distance
+
+    rng = np.random.default_rng(3)
+    tri = rng.normal(size=(4, 3, 3)) * 0.05
+    pts = rng.normal(size=(50, 3)) * 0.08
+    got = _point_triangle_distance(pts, tri[:, 0], tri[:, 1], tri[:, 2])
+    u, v = np.meshgrid(np.linspace(0, 1, 301), np.linspace(0, 1, 301))
+    keep = u + v <= 1
+    u, v = u[keep], v[keep]
+    for f in range(4):
+        samples = tri[f, 0] + u[:, None] * (tri[f, 1] - tri[f, 0]) + v[:, None] * (tri[f, 2] - tri[f, 0])
+        brute = np.linalg.norm(pts[:, None] - samples[None], axis=-1).min(axis=1)
+        assert np.all(got[:, f] <= brute + 1e-12)
+        np.testing.assert_allclose(got[:, f], brute, atol=5e-4)
+
+
+def test_shipped_and_generated_demos_pass_plausibility() -> None:
+    """Every shipped demo and every generated task × hand template is well inside the size and contact bounds."""
+    from softact.demo import CONTACT_DISTANCE_MAX, HAND_EXTENT_RANGE, contact_surface_distance
+    from softact.synth import make_demo
+
+    demos = [load_demo(p) for p in sorted((Path(__file__).resolve().parents[1] / "demos").glob("*.npz"))]
+    assert len(demos) == 4
+    for hand in ("template", "small"):
+        for task in ("power_grasp_cylinder", "tripod_pinch_sphere", "bulb_twist", "box_reorient"):
+            demos.append(make_demo(task, hand=hand, fps=10.0, duration=1.0, seed=0))
+    lo, hi = HAND_EXTENT_RANGE
+    for d in demos:
+        for pos in (d.hand_vertices, d.joints):
+            side = np.ptp(pos, axis=1).max(axis=1)
+            assert side.min() > 3 * lo and side.max() < hi / 4, d.task
+        dist = contact_surface_distance(d.hand_vertices, d.hand_faces, d.contact_frame, d.contact_point)
+        assert dist.max() < CONTACT_DISTANCE_MAX / 10, d.task
 
 
 def test_unreadable_file(tmp_path: Path) -> None:

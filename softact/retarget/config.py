@@ -9,6 +9,16 @@ from typing import Literal
 from softact.config import require
 from softact.hands.spine import SpineHandConfig
 
+MAX_FINGERTIP_LENGTH = 0.5
+"""Upper bound on the fingertip-scale lengths of the config (``stage1.overlap_radius``,
+``stage2.delta_max``, ``stage2.max_step``, ``stage2.tolerance``), m: more than half a metre is
+larger than any hand, so such a value was almost surely given in mm."""
+
+
+def _length(value: float, field: str, default: float) -> None:
+    require(value <= MAX_FINGERTIP_LENGTH, field,
+            f"must be <= {MAX_FINGERTIP_LENGTH} m (a fingertip-scale length in metres, default {default}; mm given?), got {value}")
+
 
 @dataclass(kw_only=True, frozen=True)
 class Stage1Config:
@@ -45,6 +55,7 @@ class Stage1Config:
         require(self.geodesic_frame >= 0, "geodesic_frame", f"must be >= 0, got {self.geodesic_frame}")
         require(self.workspace_samples >= 10, "workspace_samples", f"must be >= 10, got {self.workspace_samples}")
         require(self.overlap_radius > 0, "overlap_radius", f"must be > 0 m, got {self.overlap_radius}")
+        _length(self.overlap_radius, "overlap_radius", 0.006)
         require(0 < self.overlap_min_fraction <= 1, "overlap_min_fraction", f"must be in (0, 1], got {self.overlap_min_fraction}")
         require(self.mismatch_penalty >= 0, "mismatch_penalty", f"must be >= 0 m, got {self.mismatch_penalty}")
         require(self.alignment_angles >= 1, "alignment_angles", f"must be >= 1, got {self.alignment_angles}")
@@ -106,6 +117,7 @@ class Stage2Config:
     def __post_init__(self) -> None:
         require(self.contact_decay > 0, "contact_decay", f"must be > 0 1/m, got {self.contact_decay}")
         require(self.delta_max >= 0, "delta_max", f"must be >= 0 m, got {self.delta_max}")
+        _length(self.delta_max, "delta_max", 0.015)
         require(self.epsilon > 0, "epsilon", f"must be > 0 N, got {self.epsilon}")
         require(self.force_feedforward >= 0, "force_feedforward", f"must be >= 0, got {self.force_feedforward}")
         require(self.force_component in ("full", "normal"), "force_component", f"must be 'full' or 'normal', got {self.force_component!r}")
@@ -114,7 +126,9 @@ class Stage2Config:
         require(0 < self.tracking_gain <= 1, "tracking_gain", f"must be in (0, 1], got {self.tracking_gain}")
         require(self.damping > 0, "damping", f"must be > 0, got {self.damping}")
         require(self.max_step > 0, "max_step", f"must be > 0 m, got {self.max_step}")
+        _length(self.max_step, "max_step", 0.005)
         require(self.tolerance >= 0, "tolerance", f"must be >= 0 m, got {self.tolerance}")
+        _length(self.tolerance, "tolerance", 1e-5)
         require(self.max_backtracks >= 0, "max_backtracks", f"must be >= 0, got {self.max_backtracks}")
         require(self.stall_fallback in ("gradient", "hold"), "stall_fallback", f"must be 'gradient' or 'hold', got {self.stall_fallback!r}")
         require(0 <= self.null_space_gain <= 1, "null_space_gain", f"must be in [0, 1], got {self.null_space_gain}")
