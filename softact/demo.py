@@ -356,6 +356,23 @@ def _check_quaternions(ck: _Checker, key: str, pose: np.ndarray) -> None:
         ck.fail(key, f"frame {int(bad[0])}: quaternion (w, x, y, z) has norm {norm[bad[0]]:.4f}, expected 1")
 
 
+def _describe_non_zip(path: Path) -> str:
+    """What a file that is not a zip archive looks like, from its first bytes."""
+    with open(path, "rb") as f:
+        head = f.read(512)
+    if not head:
+        return "the file is empty"
+    if head.startswith(b"\x93NUMPY"):
+        return "it is a single-array .npy file"
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError:
+        text = None
+    if text is not None and all(c.isprintable() or c in "\r\n\t" for c in text):
+        return f"it looks like a text file (starts {text.splitlines()[0][:40]!r})" if text.strip() else "it looks like a text file"
+    return f"unrecognised binary content (first bytes {head[:8].hex(' ')})"
+
+
 def load_demo(path: str | os.PathLike[str]) -> Demo:
     """Read and validate a ``softact-demo/1`` file.
 
@@ -363,6 +380,9 @@ def load_demo(path: str | os.PathLike[str]) -> Demo:
         InputError: Unreadable file, or any key that fails its check (the message names both).
     """
     p = Path(path)
+    if p.is_file() and not zipfile.is_zipfile(p):
+        raise InputError(f"{p}: not an .npz (zip) archive: {_describe_non_zip(p)}; a {FORMAT} demo is a NumPy .npz "
+                         "archive (see docs/demo-format.md)")
     try:
         with np.load(p, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}

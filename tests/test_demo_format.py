@@ -228,11 +228,27 @@ def test_shipped_and_generated_demos_pass_plausibility() -> None:
         assert dist.max() < CONTACT_DISTANCE_MAX / 10, d.task
 
 
+def test_text_file_is_not_npz(tmp_path: Path) -> None:
+    """A text file passed as a demo is reported as not an .npz (zip) archive, not as pickled data."""
+    path = tmp_path / "notes.npz"
+    path.write_text("time,x,y\n0,1,2\n")
+    with pytest.raises(InputError) as info:
+        load_demo(path)
+    msg = str(info.value)
+    assert str(path) in msg and "not an .npz (zip) archive" in msg and "text file" in msg
+    assert "pickle" not in msg
+    npy = tmp_path / "single.npz"
+    with open(npy, "wb") as f:
+        np.save(f, np.zeros(3))
+    with pytest.raises(InputError, match=r"not an \.npz \(zip\) archive: it is a single-array \.npy file"):
+        load_demo(npy)
+
+
 def test_unreadable_file(tmp_path: Path) -> None:
     """A file that is not an npz archive gives a clear error."""
     path = tmp_path / "junk.npz"
     path.write_bytes(b"not a zip")
-    with pytest.raises(InputError, match="cannot read"):
+    with pytest.raises(InputError, match=r"not an \.npz \(zip\) archive"):
         load_demo(path)
     with pytest.raises(InputError, match="no such file"):
         load_demo(tmp_path / "absent.npz")
