@@ -46,7 +46,7 @@ def train_row(n: int, args: argparse.Namespace, out: Path) -> dict:
     run_dir = out / f"train_{n}"
     cmd = [
         sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={n}", "-m", "softact.cli",
-        "train-diffusion", "--data", *args.data, "--out", str(run_dir), "--config", args.config,
+        "train-diffusion", "--data", *args.data, "--out", str(run_dir), "--overwrite", "--config", args.config,
         "--set", f"train.batch_size={args.batch}", "--set", f"train.max_steps={args.steps}",
         "--set", f"train.device={'cuda' if args.device == 'cuda' else 'cpu'}", "--set", "augment.copies=0",
         "--set", "train.val_fraction=0.0",

@@ -17,7 +17,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", help="YAML with DiffusionTrainConfig values (default: built-in defaults = configs/diffusion.yaml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one config field, e.g. --set train.epochs=100 (repeatable)")
-    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint (same config)")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint (same config)")
+    mode.add_argument("--overwrite", action="store_true",
+                      help="start a fresh run even if OUT already holds a policy or checkpoint, replacing it "
+                           "(without --resume or --overwrite such an OUT is refused)")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice; on a shared CPU, 1 is often fastest)")
     p.set_defaults(func=run)
 
@@ -30,4 +34,5 @@ def run(args: argparse.Namespace) -> int:
         torch.set_num_threads(max(1, args.threads))
     from softact.policy.cli import run_train
 
-    return run_train(data=args.data, out=args.out, config=args.config, overrides=args.overrides, resume=args.resume)
+    return run_train(data=args.data, out=args.out, config=args.config, overrides=args.overrides, resume=args.resume,
+                     overwrite=args.overwrite)

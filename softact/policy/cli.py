@@ -72,12 +72,19 @@ def load_episodes(paths: Sequence[str | Path]) -> tuple[list[Path], list[Episode
     return files, [load_episode(f) for f in files]
 
 
-def run_train(*, data: Sequence[str], out: str, config: str | None, overrides: Sequence[str], resume: bool) -> int:
-    """Load the config and data, augment, train; print where the policy went."""
+def run_train(*, data: Sequence[str], out: str, config: str | None, overrides: Sequence[str], resume: bool,
+              overwrite: bool = False) -> int:
+    """Load the config and data, augment, train; print where the policy went.
+
+    Raises:
+        InputError: Among others, an ``out`` that already holds a policy or checkpoint while
+            neither ``resume`` nor ``overwrite`` is set (checked before the data are read).
+    """
     from softact.policy.augment import augment_episodes
-    from softact.policy.train import train
+    from softact.policy.train import check_run_dir, train
 
     run_dir = Path(out)
+    check_run_dir(run_dir, resume=resume, overwrite=overwrite)
     if resume and config is None and (run_dir / "train_config.json").is_file():
         import json
 
@@ -90,7 +97,7 @@ def run_train(*, data: Sequence[str], out: str, config: str | None, overrides: S
     files, episodes = load_episodes(data)
     extra = augment_episodes(episodes, cfg.augment)
     log.info("%d episodes from %d files (+%d augmented)", len(episodes), len(files), len(extra))
-    result = train(cfg, episodes + extra, run_dir, resume=resume, data_files=[str(f) for f in files])
+    result = train(cfg, episodes + extra, run_dir, resume=resume, overwrite=overwrite, data_files=[str(f) for f in files])
     print(f"trained {result.epochs} epochs ({result.steps} steps); final loss "
           f"{result.train_loss[-1] if result.train_loss else float('nan'):.4f}")
     if result.val_loss:

@@ -209,9 +209,35 @@ def plot_losses(path: Path, train_loss: Sequence[float], val_loss: Sequence[tupl
     plt.close(fig)
 
 
+RUN_MARKERS = ("config.json", "model.safetensors", "checkpoint")
+"""Entries of a run directory that mean it already holds a trained policy or a resumable checkpoint."""
+
+
+def check_run_dir(out_dir: str | os.PathLike[str], *, resume: bool, overwrite: bool) -> None:
+    """Refuse to start a fresh run over a directory that already holds a policy or checkpoint.
+
+    Args:
+        out_dir: Run directory.
+        resume: The run continues ``out_dir/checkpoint`` (then existing files are expected).
+        overwrite: Replace what is there (the new run rewrites the policy, checkpoint and logs).
+
+    Raises:
+        InputError: ``out_dir`` holds any of :data:`RUN_MARKERS` and neither ``resume`` nor
+            ``overwrite`` is set.
+    """
+    out = Path(out_dir)
+    if resume or overwrite:
+        return
+    found = [name for name in RUN_MARKERS if (out / name).exists()]
+    if found:
+        raise InputError(f"--out {out}: already holds a trained policy or checkpoint ({', '.join(found)}); "
+                         "pass --resume to continue that run, --overwrite to replace it, or choose another --out")
+
+
 def train(
     config: DiffusionTrainConfig, episodes: Sequence[Episode], out_dir: str | os.PathLike[str], *,
-    resume: bool = False, data_files: Sequence[str] = (), progress: bool = True, backend: str | None = None,
+    resume: bool = False, overwrite: bool = False, data_files: Sequence[str] = (), progress: bool = True,
+    backend: str | None = None,
 ) -> TrainResult:
     """Train a diffusion policy on ``episodes`` and write the run directory.
 
@@ -220,13 +246,17 @@ def train(
         episodes: Episodes (already augmented, if augmentation is wanted); split episode-wise here.
         out_dir: Run directory.
         resume: Continue from ``out_dir/checkpoint`` (the LR schedule, EMA, optimiser and RNG continue).
+        overwrite: Start afresh even if ``out_dir`` already holds a policy or checkpoint (without it,
+            and without ``resume``, such a directory is refused: :func:`check_run_dir`).
         data_files: Source files, recorded in ``train_config.json``.
         progress: Show a tqdm bar (rank 0 only).
         backend: Force the DDP backend (e.g. 'gloo'); default NCCL on CUDA, gloo on CPU.
 
     Raises:
-        InputError: Bad data, device or an incompatible checkpoint on resume.
+        InputError: Bad data, device, an incompatible checkpoint on resume, or an ``out_dir`` that
+            already holds a policy while neither ``resume`` nor ``overwrite`` is set.
     """
+    check_run_dir(out_dir, resume=resume, overwrite=overwrite)
     from diffusers.optimization import get_cosine_schedule_with_warmup
     from diffusers.training_utils import EMAModel
     from tqdm import tqdm

@@ -239,5 +239,8 @@ def test_cli_train_then_eval_and_baselines(tmp_path: Path, capsys: pytest.Captur
     assert "not a policy checkpoint" in capsys.readouterr().err
     assert main(["eval", "--policy", str(run), "--task", "no-such-task", "--no-animation"]) == 2
     assert "no episode has this task" in capsys.readouterr().err
-    assert main(["train-diffusion", "--data", str(tmp_path / "missing"), "--out", str(run)]) == 2
+    assert main(["train-diffusion", "--data", str(tmp_path / "data"), "--out", str(run), "--config", str(cfg)]) == 2
+    assert "already holds a trained policy" in capsys.readouterr().err  # no silent overwrite of the trained run
+    assert main(["train-diffusion", "--data", str(tmp_path / "missing"), "--out", str(run), "--overwrite"]) == 2
+    assert "no such file or folder" in capsys.readouterr().err
     assert load_episode(tiny).task == "tiny"

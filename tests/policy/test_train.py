@@ -51,6 +51,20 @@ def test_resume_continues_lr_schedule_and_weights(tmp_path: Path) -> None:
     assert max(full.lr) == pytest.approx(1e-4)
 
 
+def test_fresh_run_refuses_to_overwrite_a_policy(tmp_path: Path) -> None:
+    """A second fresh run into a folder holding a policy is refused (model untouched) unless overwrite=True."""
+    run = tmp_path / "r"
+    (run).mkdir()
+    (run / "stage.json").write_text("{}")  # a study stage folder: foreign files alone do not block a run
+    train(tiny_run(max_steps=3), episodes(2), run, progress=False)
+    before = (run / "model.safetensors").read_bytes()
+    with pytest.raises(InputError, match=r"already holds a trained policy or checkpoint \(config.json, model.safetensors, checkpoint\).*--overwrite"):
+        train(tiny_run(max_steps=1), episodes(2), run, progress=False)
+    assert (run / "model.safetensors").read_bytes() == before
+    again = train(tiny_run(max_steps=1), episodes(2), run, overwrite=True, progress=False)
+    assert again.steps == 1 and json.loads((run / "metrics.json").read_text())["steps"] == 1
+
+
 def test_resume_rejects_other_config(tmp_path: Path) -> None:
     """Resuming with a different schedule or policy is refused, naming the field."""
     train(tiny_run(max_steps=2), episodes(2), tmp_path / "r", progress=False)
