@@ -26,7 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sample with softact.policy.fast_sampler (FiLM step terms tabulated; one CUDA graph per batch size "
                         "on a GPU); 'gemm' runs every convolution as one matrix product (softact.policy.gemm_unet)")
     p.add_argument("--seed", type=int, default=0, help="seed of initial-state noise and sampling")
-    p.add_argument("--tolerance", type=float, default=0.005, help="success tolerance to the contact target, m (default 0.005)")
+    p.add_argument("--tolerance", type=float, default=0.005, help="success tolerance, m (default 0.005): a finger is on target when it is at most this much "
+                        "farther from its contact target than the retargeted trajectory itself was")
     p.add_argument("--hand", choices=("quasi-static", "sim"), default="quasi-static", help="hand model to run on")
     p.add_argument("--device", default="auto", help="torch device for the policy: auto, cpu, cuda")
     p.add_argument("--no-animation", action="store_true", help="skip rollout.gif")

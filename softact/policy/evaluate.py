@@ -57,7 +57,8 @@ class EvalConfig:
     init_noise: float = 0.002
     """Half-range of the uniform noise on the initial actuation (around the reference's first command), N·m."""
     success_tolerance: float = 0.005
-    """Largest fingertip-to-contact-target distance that counts as on target, m."""
+    """How much farther from its contact target than the retargeted trajectory itself a loaded finger
+    may be and still count as on target, m (the per-finger threshold is ``retargeted_miss + success_tolerance``)."""
     success_fraction: float = 0.9
     """Fraction of hold-phase frames that must be on target for a success."""
     sampler: str | None = None
@@ -277,6 +278,16 @@ def loaded_fingers(ep: Episode) -> np.ndarray:
     return np.flatnonzero(ep.finger_loads[ep.finger_mapping] > 0)
 
 
+def retargeted_miss(ep: Episode) -> np.ndarray:
+    """How far the retargeted trajectory itself stays from its contact targets, ``(T, N_f)``, m.
+
+    ``‖fingertip_actual − fingertip_target‖`` per frame and finger. A rollout's frame is on target
+    when every loaded finger is within this miss plus ``success_tolerance`` of its target (see the
+    module docstring), so ``retargeted_miss(ep) + tolerance`` is the per-finger success threshold.
+    """
+    return np.linalg.norm(ep.fingertip_actual - ep.fingertip_target, axis=-1)
+
+
 @dataclass
 class Rollout:
     """One evaluated rollout."""
@@ -298,7 +309,7 @@ class Rollout:
         # The retargeted solution itself misses targets the hand cannot reach (e.g. inside the object):
         # a frame is on target when every loaded finger is no more than the tolerance farther from
         # its target than the retargeted trajectory was.
-        achievable = np.linalg.norm(ep.fingertip_actual - ep.fingertip_target, axis=-1)
+        achievable = retargeted_miss(ep)
         on_target = np.all(err_tgt[:, fingers] - achievable[:, fingers] <= cfg.success_tolerance, axis=1)
         frac = float(on_target[hold].mean())
         absolute = np.all(err_tgt[:, fingers] <= cfg.success_tolerance, axis=1)
@@ -392,7 +403,8 @@ def write_report(out: Path, rollouts: Sequence[Rollout], metrics: dict[str, Any]
 
     write_json_atomic(out / "eval_config.json", {"eval": config_to_dict(cfg), **extra})
     write_json_atomic(out / "metrics.json", metrics)
-    plots.plot_tracking_errors(out / "tracking.png", rollouts, cfg.success_tolerance, metrics["controller"])
+    plots.plot_tracking_errors(out / "tracking.png", rollouts, cfg.success_tolerance, metrics["controller"],
+                               per_episode=metrics["per_episode"], success_fraction=cfg.success_fraction)
     plots.plot_rmse(out / "rmse.png", metrics["per_episode"], metrics["controller"])
     plots.plot_fingertips(out / "fingertips.png", rollouts[0], metrics["controller"])
     if animate:

@@ -26,27 +26,57 @@ def _save(fig: Any, path: Path) -> None:
     _plt().close(fig)
 
 
-def plot_tracking_errors(path: Path, rollouts: Sequence[Any], tolerance: float, label: str, max_rollouts: int = 4) -> None:
-    """Per-finger distance to the contact target over time (mm), hold phase shaded, tolerance dashed."""
-    from softact.policy.evaluate import hold_phase
+def plot_tracking_errors(path: Path, rollouts: Sequence[Any], tolerance: float, label: str, max_rollouts: int = 4, *,
+                         per_episode: Sequence[dict[str, Any]] | None = None, success_fraction: float | None = None) -> None:
+    """Per-finger distance to the contact target over time (mm) against the success criterion.
+
+    Solid: each finger's ``|tip − target|``. Dashed, in the finger's colour: its success
+    threshold, the retargeted trajectory's own miss plus ``tolerance``
+    (:func:`softact.policy.evaluate.retargeted_miss`), which is what success is judged against.
+    Dotted grey: the absolute ``tolerance`` (only for ``absolute_on_target_fraction``). Fingers
+    without Stage-1 load are drawn faint (not judged). The hold phase is shaded; with
+    ``per_episode`` metrics each title states the on-target fraction and the verdict.
+
+    Args:
+        path: Output PNG.
+        rollouts: Rollouts (the first ``max_rollouts`` are drawn).
+        tolerance: ``EvalConfig.success_tolerance``, m.
+        label: Controller name for the titles.
+        max_rollouts: Panels at most.
+        per_episode: The rollouts' metrics (same order), for the titles.
+        success_fraction: ``EvalConfig.success_fraction``, for the titles.
+    """
+    from softact.policy.evaluate import hold_phase, loaded_fingers, retargeted_miss
 
     plt = _plt()
     shown = list(rollouts[:max_rollouts])
-    fig, axes = plt.subplots(len(shown), 1, figsize=(7, 2.2 * len(shown)), squeeze=False, sharex=False)
-    for ax, r in zip(axes[:, 0], shown):
+    fig, axes = plt.subplots(len(shown), 1, figsize=(7.5, 2.5 * len(shown)), squeeze=False, sharex=False)
+    tol_mm = 1e3 * tolerance
+    for i, (ax, r) in enumerate(zip(axes[:, 0], shown)):
         ep = r.episode
         t = np.arange(ep.num_frames) / ep.fps
         err = 1e3 * np.linalg.norm(r.fingertips - ep.fingertip_target, axis=-1)
+        threshold = 1e3 * retargeted_miss(ep) + tol_mm
+        judged = set(loaded_fingers(ep).tolist())
         hold, _ = hold_phase(ep)
         if not hold.all():
             ax.fill_between(t, 0, 1, where=hold, transform=ax.get_xaxis_transform(), color="0.9", label="hold phase")
         for f in range(err.shape[1]):
-            ax.plot(t, err[:, f], label=f"finger {f}")
-        ax.axhline(1e3 * tolerance, ls="--", c="k", lw=0.8, label="tolerance")
+            alpha = 1.0 if f in judged else 0.35
+            ax.plot(t, err[:, f], color=f"C{f}", alpha=alpha, label=f"finger {f}" + ("" if f in judged else " (no load: not judged)"))
+            ax.plot(t, threshold[:, f], ls="--", color=f"C{f}", lw=0.9, alpha=alpha,
+                    label=f"success threshold per finger (dashed) = retargeted miss + {tol_mm:.1f} mm" if f == 0 else None)
+        ax.axhline(tol_mm, ls=":", c="0.4", lw=0.8, label=f"absolute tolerance {tol_mm:.1f} mm (not the success rule)")
         ax.set_ylabel("|tip − target| (mm)")
-        ax.set_title(f"{label}: {Path(ep.name).name} (seed {r.seed})", fontsize=9)
+        title = f"{label}: {Path(ep.name).name} (seed {r.seed})"
+        if per_episode is not None and i < len(per_episode):
+            m = per_episode[i]
+            need = f" (needs ≥ {success_fraction:.0%})" if success_fraction is not None else ""
+            title += (f" — {'success' if m['success'] else 'failure'}: on target {m['on_target_fraction']:.0%} of hold{need}, "
+                      f"within absolute tolerance {m['absolute_on_target_fraction']:.0%}")
+        ax.set_title(title, fontsize=8)
     axes[-1, 0].set_xlabel("time (s)")
-    axes[0, 0].legend(fontsize=7, ncol=3)
+    axes[0, 0].legend(fontsize=6.5, ncol=2)
     fig.tight_layout()
     _save(fig, path)
 

@@ -244,3 +244,27 @@ def test_cli_train_then_eval_and_baselines(tmp_path: Path, capsys: pytest.Captur
     assert main(["train-diffusion", "--data", str(tmp_path / "missing"), "--out", str(run), "--overwrite"]) == 2
     assert "no such file or folder" in capsys.readouterr().err
     assert load_episode(tiny).task == "tiny"
+
+
+def test_tracking_plot_draws_the_success_threshold(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """tracking.png draws the per-finger rule success uses (retargeted miss + tolerance), not only the absolute tolerance."""
+    from softact.policy import plots
+    from softact.policy.evaluate import Rollout
+
+    ep = episodes(1, frames=20)[0]
+    ep.finger_loads = None  # every finger judged
+    ep.fingertip_actual = ep.fingertip_target + np.array([0.006, 0.0, 0.0])  # the retargeted trajectory misses by 6 mm
+    r = Rollout(ep, ep.actuation.copy(), ep.fingertip_target + np.array([0.0, 0.010, 0.0]), seed=0)  # 10 mm off
+    cfg = EvalConfig(success_tolerance=0.005)
+    m = r.metrics(cfg)
+    assert m["success"] and m["absolute_on_target_fraction"] == 0.0  # relative rule passes, absolute fails
+    figs: list = []
+    monkeypatch.setattr(plots, "_save", lambda fig, path: figs.append(fig))
+    plots.plot_tracking_errors(tmp_path / "t.png", [r], cfg.success_tolerance, "policy", per_episode=[m],
+                               success_fraction=cfg.success_fraction)
+    ax = figs[0].axes[0]
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    thr = lines["success threshold per finger (dashed) = retargeted miss + 5.0 mm"]
+    np.testing.assert_allclose(thr.get_ydata(), 11.0, atol=1e-9)  # 6 mm miss + 5 mm tolerance
+    assert max(lines["finger 0"].get_ydata()) < 11.0 and "absolute tolerance 5.0 mm (not the success rule)" in lines
+    assert "success: on target 100% of hold (needs ≥ 90%)" in ax.get_title()
