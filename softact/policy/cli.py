@@ -175,9 +175,27 @@ def run_eval(*, policy_dir: str | None, data: Sequence[str], task: str | None, e
              "hand": hand_kind, "hand_config": config_to_dict(getattr(hand, "config", None)) if hasattr(hand, "config") else None,
              "sampler": None if policy is None else {"kind": type(policy.model.sampler).__name__, "steps": len(policy.model.sampler.timesteps)}}
     write_report(out_dir, rollouts, metrics, cfg, extra, animate=animate)
-    s = metrics["summary"]
-    print(f"{metrics['controller']}: {s['rollouts']} rollouts, success {s['success_rate']:.0%} "
-          f"(tolerance {1e3 * tolerance:.1f} mm), fingertip RMSE vs reference {1e3 * s['rmse_reference_mean']:.2f} mm "
-          f"(variance {1e6 * s['rmse_reference_var']:.3f} mm²), vs target {1e3 * s['rmse_target_mean']:.2f} mm")
+    for line in summary_lines(metrics, cfg):
+        print(line)
     print(f"wrote {out_dir}")
     return 0
+
+
+def summary_lines(metrics: dict[str, Any], cfg: Any) -> list[str]:
+    """The printed evaluation summary, saying what each RMSE is measured against.
+
+    Args:
+        metrics: :func:`softact.policy.evaluate.evaluate`'s metrics.
+        cfg: The :class:`~softact.policy.evaluate.EvalConfig` used (tolerance, success fraction).
+    """
+    s = metrics["summary"]
+    var_text = f"variance {1e6 * s['rmse_reference_var']:.3f} mm²"
+    return [
+        f"{metrics['controller']}: {s['rollouts']} rollouts, success {s['success_rate']:.0%} (on target: every loaded finger "
+        f"at most {1e3 * cfg.success_tolerance:.1f} mm farther from its contact target than the retargeted trajectory, "
+        f"on >= {cfg.success_fraction:.0%} of hold frames)",
+        f"  fingertip RMSE vs demo reference (fingertip_reference: mapped human fingertips, before Stage 2 refinement): "
+        f"{1e3 * s['rmse_reference_mean']:.2f} mm ({var_text})",
+        f"  fingertip RMSE vs contact target (fingertip_target: Stage 2 refined targets that were tracked): "
+        f"{1e3 * s['rmse_target_mean']:.2f} mm",
+    ]

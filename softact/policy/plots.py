@@ -82,32 +82,34 @@ def plot_tracking_errors(path: Path, rollouts: Sequence[Any], tolerance: float, 
 
 
 def plot_rmse(path: Path, per_episode: Sequence[dict[str, Any]], label: str) -> None:
-    """RMSE against the reference and the target for every rollout (mm), successes marked."""
+    """RMSE against the demo reference (``fingertip_reference``) and the contact target for every rollout (mm), successes marked."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(max(4, 0.35 * len(per_episode) + 2), 3.5))
+    fig, ax = plt.subplots(figsize=(max(6.5, 0.35 * len(per_episode) + 2), 4.2))
     x = np.arange(len(per_episode))
     ref = [1e3 * m["rmse_reference"] for m in per_episode]
     tgt = [1e3 * m["rmse_target"] for m in per_episode]
-    ax.bar(x - 0.2, ref, 0.4, label="vs reference")
-    ax.bar(x + 0.2, tgt, 0.4, label="vs target")
+    ax.bar(x - 0.2, ref, 0.4, label="vs demo reference (mapped human fingertips, before Stage 2 refinement)")
+    ax.bar(x + 0.2, tgt, 0.4, label="vs contact target (Stage 2 refined, tracked)")
     for i, m in enumerate(per_episode):
         ax.text(i, max(ref[i], tgt[i]), "✓" if m["success"] else "✗", ha="center", va="bottom", fontsize=8)
+    ax.set_xticks(x)
     ax.set_xlabel("rollout")
     ax.set_ylabel("fingertip RMSE (mm)")
     ax.set_title(f"{label}: success {np.mean([m['success'] for m in per_episode]):.0%}")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2))
     fig.tight_layout()
     _save(fig, path)
 
 
 def plot_fingertips(path: Path, r: Any, label: str) -> None:
-    """3-D fingertip paths of one rollout against the reference and target (EE frame, mm)."""
+    """3-D fingertip paths of one rollout against the demo reference (unrefined) and the contact target (EE frame, mm)."""
     plt = _plt()
     fig = plt.figure(figsize=(5.5, 5))
     ax = fig.add_subplot(projection="3d")
     ep = r.episode
     for f in range(ep.num_fingers):
-        for arr, style, name in ((ep.fingertip_reference, ":", "reference"), (ep.fingertip_target, "--", "target"), (r.fingertips, "-", label)):
+        for arr, style, name in ((ep.fingertip_reference, ":", "demo reference (mapped, unrefined)"), (ep.fingertip_target, "--", "contact target (refined)"),
+                                 (r.fingertips, "-", label)):
             p = 1e3 * arr[:, f]
             ax.plot(p[:, 0], p[:, 1], p[:, 2], style, color=f"C{f}", label=f"{name}" if f == 0 else None)
     ax.set_xlabel("x (mm)")

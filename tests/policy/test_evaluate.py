@@ -268,3 +268,16 @@ def test_tracking_plot_draws_the_success_threshold(tmp_path: Path, monkeypatch: 
     np.testing.assert_allclose(thr.get_ydata(), 11.0, atol=1e-9)  # 6 mm miss + 5 mm tolerance
     assert max(lines["finger 0"].get_ydata()) < 11.0 and "absolute tolerance 5.0 mm (not the success rule)" in lines
     assert "success: on target 100% of hold (needs ≥ 90%)" in ax.get_title()
+
+
+def test_summary_says_what_the_reference_is() -> None:
+    """The printed RMSEs name their references: the unrefined demo fingertips and the refined contact targets."""
+    from softact.policy.cli import summary_lines
+
+    summary = {"rollouts": 2, "success_rate": 1.0, "rmse_reference_mean": 0.01224, "rmse_reference_var": 1.43e-7,
+               "rmse_target_mean": 0.00581}
+    lines = summary_lines({"controller": "replay", "summary": summary}, EvalConfig(success_tolerance=0.004))
+    text = "\n".join(lines)
+    assert "RMSE vs demo reference (fingertip_reference: mapped human fingertips, before Stage 2 refinement): 12.24 mm" in text
+    assert "RMSE vs contact target (fingertip_target: Stage 2 refined targets that were tracked): 5.81 mm" in text
+    assert "at most 4.0 mm farther from its contact target than the retargeted trajectory" in text
