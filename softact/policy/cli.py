@@ -189,9 +189,10 @@ def summary_lines(metrics: dict[str, Any], cfg: Any) -> list[str]:
         cfg: The :class:`~softact.policy.evaluate.EvalConfig` used (tolerance, success fraction).
     """
     s = metrics["summary"]
-    var_text = f"variance {1e6 * s['rmse_reference_var']:.3f} mm²"
+    var = s["rmse_reference_var"]
+    var_text = f"variance {1e6 * var:.3f} mm², ddof 1" if var is not None else "variance n/a with 1 rollout"
     return [
-        f"{metrics['controller']}: {s['rollouts']} rollouts, success {s['success_rate']:.0%} (on target: every loaded finger "
+        f"{metrics['controller']}: {s['rollouts']} rollout{'s' if s['rollouts'] != 1 else ''}, success {s['success_rate']:.0%} (on target: every loaded finger "
         f"at most {1e3 * cfg.success_tolerance:.1f} mm farther from its contact target than the retargeted trajectory, "
         f"on >= {cfg.success_fraction:.0%} of hold frames)",
         f"  fingertip RMSE vs demo reference (fingertip_reference: mapped human fingertips, before Stage 2 refinement): "

@@ -349,14 +349,21 @@ def rollout(controller: Controller, plant: HandPlant, episodes: Sequence[Episode
 
 
 def summarize(per_episode: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Success rate, mean and variance (ddof=1 when > 1 rollout) of the RMSEs over rollouts."""
+    """Success rate, mean and sample variance / standard deviation (ddof 1) of the RMSEs over rollouts, m and m².
+
+    With a single rollout the sample variance is undefined: ``rmse_*_var`` and ``rmse_reference_std``
+    are None (``null`` in ``metrics.json``, which stays valid JSON), not 0.
+    """
     r = np.array([m["rmse_reference"] for m in per_episode])
     g = np.array([m["rmse_target"] for m in per_episode])
-    ddof = 1 if len(r) > 1 else 0
+
+    def spread(x: np.ndarray, fn: Callable[..., Any]) -> float | None:
+        return float(fn(x, ddof=1)) if len(x) > 1 else None
+
     return {
         "rollouts": len(per_episode), "success_rate": float(np.mean([m["success"] for m in per_episode])),
-        "rmse_reference_mean": float(r.mean()), "rmse_reference_var": float(r.var(ddof=ddof)), "rmse_reference_std": float(r.std(ddof=ddof)),
-        "rmse_target_mean": float(g.mean()), "rmse_target_var": float(g.var(ddof=ddof)),
+        "rmse_reference_mean": float(r.mean()), "rmse_reference_var": spread(r, np.var), "rmse_reference_std": spread(r, np.std),
+        "rmse_target_mean": float(g.mean()), "rmse_target_var": spread(g, np.var),
         "on_target_fraction_mean": float(np.mean([m["on_target_fraction"] for m in per_episode])),
     }
 

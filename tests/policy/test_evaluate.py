@@ -281,3 +281,16 @@ def test_summary_says_what_the_reference_is() -> None:
     assert "RMSE vs demo reference (fingertip_reference: mapped human fingertips, before Stage 2 refinement): 12.24 mm" in text
     assert "RMSE vs contact target (fingertip_target: Stage 2 refined targets that were tracked): 5.81 mm" in text
     assert "at most 4.0 mm farther from its contact target than the retargeted trajectory" in text
+
+
+def test_one_rollout_has_no_variance(tmp_path: Path) -> None:
+    """With one rollout the ddof-1 variance is undefined: null in valid metrics.json and 'n/a' when printed, not 0."""
+    from softact.fileio import write_json_atomic
+    from softact.policy.cli import summary_lines
+    from softact.policy.evaluate import summarize
+
+    s = summarize([{"rmse_reference": 0.012, "rmse_target": 0.006, "success": True, "on_target_fraction": 1.0}])
+    assert s["rmse_reference_var"] is None and s["rmse_reference_std"] is None and s["rmse_target_var"] is None
+    path = write_json_atomic(tmp_path / "m.json", {"summary": s})
+    assert json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"invalid JSON constant {c}"))["summary"]["rmse_reference_var"] is None
+    assert "variance n/a with 1 rollout" in "\n".join(summary_lines({"controller": "policy", "summary": s}, EvalConfig()))
