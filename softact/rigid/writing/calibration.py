@@ -376,7 +376,12 @@ def load_calibration(path: str | os.PathLike[str]) -> TaxelCalibration:
 def synthetic_calibration_data(
     rng: np.random.Generator, a: float, b: float, c: float, *, n: int = 60, noise: float = 0.005, outliers: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Presses of one taxel with known parameters: forces uniform on 0–2.5 N, voltage from the curve.
+    """Presses of one taxel with known parameters: force readings on 0–2.5 N, voltage from the curve.
+
+    The protocol presses up to the 2.5 N calibrated range as the reference sensor reads it, so
+    every returned force reading lies in [0, 2.5] N: a press whose noisy reading would exceed
+    full scale is pressed again (its true force and noise drawn anew), as an operator stopping at
+    the range would do. The true forces are otherwise uniform on 0–2.5 N.
 
     Args:
         rng: Generator.
@@ -389,8 +394,13 @@ def synthetic_calibration_data(
         ``(voltage counts (n,), force N (n,))``.
     """
     f_true = rng.uniform(0.0, 1.0, n)
-    v = np.round(inverse_curve(f_true, a, b, c) * VOLTAGE_FULL_SCALE)
     f_meas = np.clip(f_true + noise * rng.standard_normal(n), 0.0, None)
+    over = np.flatnonzero(f_meas > 1.0)
+    while over.size:  # re-press the readings above full scale (terminates: P(over) < 1/2 per try)
+        f_true[over] = rng.uniform(0.0, 1.0, over.size)
+        f_meas[over] = np.clip(f_true[over] + noise * rng.standard_normal(over.size), 0.0, None)
+        over = over[f_meas[over] > 1.0]
+    v = np.round(inverse_curve(f_true, a, b, c) * VOLTAGE_FULL_SCALE)
     if outliers:
         idx = rng.choice(np.flatnonzero(v > 0), size=outliers, replace=False)
         f_meas[idx] *= rng.uniform(0.2, 0.6, outliers)

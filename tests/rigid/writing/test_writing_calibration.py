@@ -61,6 +61,26 @@ def test_csv_errors_name_file_column_and_row(tmp_path: Path) -> None:
         read_calibration_csv(few)
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_synth_data_calibrates_without_range_warning(tmp_path: Path, seed: int, caplog: pytest.LogCaptureFixture) -> None:
+    """The CSV of `writing synth-data` stays within the 2.5 N calibrated range: read_calibration_csv does not warn."""
+    from softact.rigid.writing.synthetic import write_synthetic_data
+
+    write_synthetic_data(tmp_path, seed=seed)
+    with caplog.at_level("WARNING", logger="softact"):
+        data = read_calibration_csv(tmp_path / "calibration.csv")
+    assert not [r for r in caplog.records if "calibrated range" in r.getMessage()]
+    forces = np.concatenate([f for _, f in data.values()])
+    assert forces.max() <= 2.5 and forces.max() > 2.4  # the presses still reach the top of the range
+
+
+def test_synthetic_presses_stay_in_range(rng: np.random.Generator) -> None:
+    """With large reading noise every synthetic force reading still lies in [0, 2.5] N and the presses span it."""
+    v, f = synthetic_calibration_data(rng, 0.1, 1.08, 0.16, n=2000, noise=0.05)
+    assert f.min() >= 0.0 and f.max() <= 2.5
+    assert np.quantile(f, 0.95) > 2.3 and v.shape == f.shape
+
+
 def test_calibration_file_roundtrip(tmp_path: Path, rng: np.random.Generator) -> None:
     """A saved calibration loads back with the same parameters."""
     v, f = synthetic_calibration_data(rng, 0.2, 0.9, 0.05, n=40)
