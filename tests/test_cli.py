@@ -21,3 +21,20 @@ def test_help_lists_retarget() -> None:
     """`softact --help` shows the retarget subcommand."""
     proc = subprocess.run([sys.executable, "-m", "softact.cli", "--help"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "retarget" in proc.stdout
+
+
+def test_train_diffusion_help_lists_set_keys_with_true_defaults() -> None:
+    """`train-diffusion --help` lists the useful --set keys (max_steps included) with TrainConfig's actual defaults."""
+    import re
+
+    from softact.commands.train_diffusion import EPILOG
+    from softact.policy.config import TrainConfig
+
+    proc = subprocess.run([sys.executable, "-m", "softact.cli", "train-diffusion", "--help"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "train.max_steps=N" in proc.stdout and "--overwrite" in proc.stdout
+    defaults = TrainConfig()
+    for key in ("epochs", "max_steps", "batch_size", "device", "seed"):
+        block = re.search(rf"train\.{key}=\S+(.*?)(?=\n  train\.|\ne\.g\.)", EPILOG, re.S)
+        assert block, key
+        want = "none" if getattr(defaults, key) is None else str(getattr(defaults, key))
+        assert f"(default {want}" in block.group(1), (key, block.group(1))

@@ -4,6 +4,17 @@ from __future__ import annotations
 
 import argparse
 
+EPILOG = """\
+useful --set keys (defaults are the built-in ones = configs/diffusion.yaml; a --config file may change them):
+  train.epochs=N       passes over the training windows (default 3000)
+  train.max_steps=N    stop after N optimiser steps in total, also mid-epoch (default none: run all
+                       epochs); the LR schedule still spans train.epochs unless train.schedule_steps is set
+  train.batch_size=N   global batch, windows per optimiser step, split across DDP processes (default 256)
+  train.device=NAME    auto (CUDA when present, else CPU), cpu, cuda or cuda:N (default auto)
+  train.seed=N         seed of the split, initialisation, window order and diffusion noise (default 0)
+e.g. a quick smoke run: --set train.max_steps=20 --set train.device=cpu
+all keys: DiffusionTrainConfig in softact/policy/config.py, docs/policy.md"""
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``train-diffusion`` subcommand."""
@@ -11,6 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "train-diffusion", help="train a diffusion policy on softact-retarget/1 files",
         description="Train a ConditionalUnet1D DDPM policy (windows of 16, 2 observation and 8 action steps). "
         "Runs on CUDA when present, else CPU; under torchrun it uses DistributedDataParallel.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--data", nargs="+", required=True, metavar="PATH", help="softact-retarget/1 .npz files or folders of them")
     p.add_argument("--out", required=True, help="run directory, e.g. policies/NAME (the trained policy is written here)")
