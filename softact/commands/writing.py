@@ -41,6 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--trials", type=int, default=5, help="parallel trials")
     e.add_argument("--seed", type=int, default=0, help="environment seed")
     e.add_argument("--json", action="store_true", help="print metrics as JSON")
+    e.add_argument("--out", default=None, metavar="DIR",
+                   help="also write metrics.json (per-trial and summary metrics) and config.json (config and arguments) here")
     e.set_defaults(func=_eval)
 
     a = sub.add_parser("ablation", help="Raw SP vs Compliant SP vs full method (appendix D)")
@@ -114,11 +116,26 @@ def _eval(args: argparse.Namespace) -> int:
     agent = load_policy(args.run_dir, cfg)
     r = rollout(cfg.env, agent, shape=args.shape, trials=args.trials, seed=args.seed)
     m = r.metrics()
+    if args.out:
+        from pathlib import Path
+
+        from softact.config import config_to_dict
+        from softact.fileio import write_json_atomic
+
+        out = Path(args.out)
+        write_json_atomic(out / "config.json", {
+            "command": "writing eval", "config_file": args.config, "overrides": list(args.overrides),
+            "run_dir": args.run_dir, "shape": args.shape, "trials": args.trials, "seed": args.seed,
+            "config": config_to_dict(cfg),
+        })
+        write_json_atomic(out / "metrics.json", m)
     if args.json:
         print(json.dumps(m, indent=2))
     else:
         for k, v in m["summary"].items():
             print(f"{k:32s} {v:10.4f}")
+    if args.out:
+        print(f"wrote {Path(args.out) / 'metrics.json'} and {Path(args.out) / 'config.json'}", file=sys.stderr)
     return 0
 
 

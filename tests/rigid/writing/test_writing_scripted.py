@@ -125,6 +125,22 @@ def test_cli_eval_accepts_the_scripted_policy(capsys: pytest.CaptureFixture[str]
     assert m["summary"]["steps_alive"] == 4
 
 
+def test_cli_eval_out_writes_metrics_and_config(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`softact writing eval --out DIR` writes metrics.json (as --json prints) and config.json (config and arguments)."""
+    out = tmp_path / "ev"
+    rc = main(["writing", "eval", "--run-dir", "scripted", "--trials", "1", "--seed", "3", "--shape", "line", "--json",
+               "--out", str(out), "--set", "env.num_envs=1", "--set", "ppo.num_envs=1", "--set", "ppo.num_minibatches=1",
+               "--set", "env.episode_steps=4", "--set", "env.sim.settle_time=0.02"])
+    assert rc == 0
+    printed = json.loads(capsys.readouterr().out)
+    written = json.loads((out / "metrics.json").read_text())
+    assert json.dumps(written, sort_keys=True) == json.dumps(printed, sort_keys=True)  # NaN-safe equality
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["shape"] == "line" and cfg["trials"] == 1 and cfg["seed"] == 3 and cfg["run_dir"] == "scripted"
+    assert cfg["config"]["env"]["episode_steps"] == 4 and "env.episode_steps=4" in cfg["overrides"]
+    assert sorted(p.name for p in out.iterdir()) == ["config.json", "metrics.json"]  # no temporary files left
+
+
 def test_grip_term_acts_only_with_the_tip_on_the_paper() -> None:
     """The grip term squeezes (inward radial pad motion) only where the observed tip-force estimate shows contact; in the air the action is the pure tilt."""
     cfg = ScriptedConfig(grip_force=3.0, grip_gain=2e-4)
