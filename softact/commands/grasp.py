@@ -12,6 +12,7 @@ Subcommands:
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -52,7 +53,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ho.add_argument("--friction", type=float, default=1.0, help="Coulomb friction coefficient of the pads")
     ho.add_argument("--dt", type=float, default=None, help="Newton substep, s (default: the NewtonSimConfig default)")
     ho.add_argument("--no-pads", action="store_true", help="fingertip spheres rigid on the distal links (no soft pads)")
-    ho.add_argument("--out", default=None, help="also write result.json and config.json into this folder")
+    ho.add_argument("--out", default=None, help="also write result.json (SI: m, m/s; see docs/grasp.md) and config.json into this folder")
+    ho.add_argument("--json", action="store_true", help="print the result as JSON in SI units (m, m/s) instead of the table in mm")
     ho.set_defaults(func=_hold)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -89,8 +91,39 @@ def _eval(args: argparse.Namespace) -> int:
     out = Path(args.out)
     write_json_atomic(out / "config.json", {"study": config_to_dict(cfg), "object": args.object, "model": args.model, "phase": args.phase, "plain": args.plain, "corrupt_finger": args.corrupt_finger, "seed": args.seed})
     write_json_atomic(out / "metrics.json", metrics)
-    print("\n".join(f"{k:>24s}  {v:.3f}" for k, v in metrics.items()))
+    print(format_metrics(metrics))
+    print(f"wrote {out / 'metrics.json'} (units as above) and {out / 'config.json'}", file=sys.stderr)
     return 0
+
+
+def format_metrics(metrics: dict[str, float]) -> str:
+    """Human-readable lines of ``grasp eval`` metrics: name, value, unit and meaning (``METRIC_UNITS``)."""
+    from softact.rigid.grasp.metrics import METRIC_UNITS
+
+    lines = []
+    for key, value in metrics.items():
+        unit, meaning = METRIC_UNITS.get(key, ("", ""))
+        if key == "dropped":
+            lines.append(f"{key:>22s}  {'yes' if value else 'no':>8s}  {'':12s}  {meaning}")
+        elif key == "time_in_fc":
+            lines.append(f"{key:>22s}  {value:8.1f}  {unit:12s}  {meaning}")
+        else:
+            lines.append(f"{key:>22s}  {value:8.3f}  {unit:12s}  {meaning}")
+    return "\n".join(lines)
+
+
+def format_hold(result: dict, *, friction: float, tolerance: float) -> str:
+    """Human-readable lines of a :class:`~softact.rigid.grasp.hold.HoldResult` (SI dict) in mm, mm/s and sensor units."""
+    s = ", ".join(f"{v:.1f}" for v in result["s_loaded"])
+    rows = [
+        ("sag", f"{result['sag'] * 1e3:.2f} mm", "downward displacement during the load (negative: upward)"),
+        ("creep rate", f"{result['creep_rate'] * 1e3:.2f} mm/s", "downward speed over the last half of the load"),
+        ("drift", f"{result['drift'] * 1e3:.2f} mm", "largest distance from where the object was when loaded"),
+        ("mean s", f"{s}", "fingertip pressures (thumb, index, middle), sensor units"),
+        ("dropped", "yes" if result["dropped"] else "no", "reported by the simulator"),
+        ("held", "yes" if result["held"] else "no", f"sag below {tolerance * 1e3:g} mm and not dropped (μ = {friction:g})"),
+    ]
+    return "\n".join(f"{name:>11s}  {value:>18s}  {meaning}" for name, value, meaning in rows)
 
 
 def _study(args: argparse.Namespace) -> int:
@@ -108,6 +141,7 @@ def _study(args: argparse.Namespace) -> int:
 
 def _hold(args: argparse.Namespace) -> int:
     import dataclasses
+    import inspect
     import json
     from pathlib import Path
 
@@ -134,9 +168,14 @@ def _hold(args: argparse.Namespace) -> int:
         sim = NewtonGraspSim(sim_cfg, newton_config=ncfg)
     else:
         raise InputError(f"--solver: expected numpy or one of {SOLVERS}, got {args.solver!r}")
-    result = dataclasses.asdict(hold_trial(sim, obj))
+    tolerance = inspect.signature(hold_trial).parameters["tolerance"].default
+    result = dataclasses.asdict(hold_trial(sim, obj, tolerance=tolerance))
     if args.out:
         write_json_atomic(Path(args.out) / "config.json", config)
         write_json_atomic(Path(args.out) / "result.json", result)
-    print(json.dumps(result))
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"hold trial: {args.object}, solver {args.solver}, μ = {args.friction:g}")
+        print(format_hold(result, friction=args.friction, tolerance=tolerance))
     return 0

@@ -47,11 +47,40 @@ def test_grasp_eval_bad_inputs(tmp_path: Path, capsys) -> None:
 
 
 def test_grasp_hold_reports_held_and_slipping(tmp_path: Path, capsys) -> None:
-    """`softact grasp hold` on the NumPy stand-in: the box is held with μ = 1, falls with μ = 0; a bad solver exits 2."""
-    assert main(["grasp", "hold", "--solver", "numpy", "--object", "box", "--out", str(tmp_path / "h1")]) == 0
+    """`softact grasp hold --json` on the NumPy stand-in: the box is held with μ = 1, falls with μ = 0; a bad solver exits 2."""
+    assert main(["grasp", "hold", "--solver", "numpy", "--object", "box", "--json", "--out", str(tmp_path / "h1")]) == 0
     held = json.loads(capsys.readouterr().out)
     assert held["held"] and json.loads((tmp_path / "h1" / "result.json").read_text()) == held
-    assert main(["grasp", "hold", "--solver", "numpy", "--object", "box", "--friction", "0"]) == 0
+    assert main(["grasp", "hold", "--solver", "numpy", "--object", "box", "--friction", "0", "--json"]) == 0
     assert not json.loads(capsys.readouterr().out)["held"]
     assert main(["grasp", "hold", "--solver", "bullet"]) == 2
     assert "bullet" in capsys.readouterr().err
+
+
+def test_grasp_hold_table_carries_units(tmp_path: Path, capsys) -> None:
+    """The default `grasp hold` printout gives sag, creep and drift in mm and mm/s, equal to result.json's SI values."""
+    assert main(["grasp", "hold", "--solver", "numpy", "--object", "box", "--out", str(tmp_path / "h")]) == 0
+    text = capsys.readouterr().out
+    res = json.loads((tmp_path / "h" / "result.json").read_text())
+    assert f"{res['sag'] * 1e3:.2f} mm" in text and f"{res['creep_rate'] * 1e3:.2f} mm/s" in text
+    assert f"{res['drift'] * 1e3:.2f} mm" in text and "sensor units" in text
+    assert "held" in text and "yes" in text
+    assert "{" not in text  # a table, not raw JSON
+
+
+def test_grasp_eval_printout_carries_units(tmp_path: Path, capsys) -> None:
+    """`grasp eval` prints every metric with its unit (deg, %, sensor units, deg/s), metrics.json keeps the plain keys."""
+    from softact.rigid.grasp.metrics import METRIC_UNITS
+
+    out = tmp_path / "ev"
+    assert main(["grasp", "eval", "--object", "box", "--phase", "Omega0", "--out", str(out),
+                 "learning.simulator=numpy", "learning.demo_duration=0.5", "learning.eval_duration=0.5",
+                 "learning.pre_grasp_duration=0.3"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics) <= set(METRIC_UNITS)
+    by_key = {line.split()[0]: line for line in lines}
+    assert set(by_key) == set(metrics)
+    for key in ("rom_thumb_opposition", "rom_thumb", "rom_index", "rom_middle"):
+        assert f"{metrics[key]:.3f}  deg " in by_key[key]
+    assert " % " in by_key["time_in_fc"] and "deg/s" in by_key["shakiness"] and "sensor units" in by_key["contact_error"]
