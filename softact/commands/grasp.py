@@ -96,10 +96,22 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
-def format_metrics(metrics: dict[str, float]) -> str:
-    """Human-readable lines of ``grasp eval`` metrics: name, value, unit and meaning (``METRIC_UNITS``)."""
-    from softact.rigid.grasp.metrics import METRIC_UNITS
+METRIC_UNITS = {
+    "rom_thumb_opposition": ("deg", "range of motion of the thumb opposition joint"),
+    **{f"rom_{g}": ("deg", f"range of motion, {g}: sum of its two flexion joints' ranges") for g in ("thumb", "index", "middle")},
+    "time_in_fc": ("%", "time in force closure (all samples)"),
+    "contact_error": ("sensor units", "mean ‖s − ŝ‖₁ over the fingertips"),
+    "shakiness": ("deg/s", "mean |θ̇| − |θ̇ smoothed over 0.4 s|"),
+    "kept": ("fraction", "samples within the model (λ ≥ exp(−½β²))"),
+    "dropped": ("0/1", "whether the object was dropped (1 in the JSON)"),
+}
+"""Unit and meaning of each key of :func:`~softact.rigid.grasp.learning.trace_metrics` (the keys of
+``grasp eval``'s ``metrics.json``, whose values are in these units: the paper's, not SI). Kept here,
+not in the library, so the grasp study's code digest (and its stored units) is unaffected."""
 
+
+def format_metrics(metrics: dict[str, float]) -> str:
+    """Human-readable lines of ``grasp eval`` metrics: name, value, unit and meaning (:data:`METRIC_UNITS`)."""
     lines = []
     for key, value in metrics.items():
         unit, meaning = METRIC_UNITS.get(key, ("", ""))

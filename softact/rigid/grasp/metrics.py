@@ -15,18 +15,6 @@ from softact.rigid.grasp.hand import FLEX_JOINTS
 GROUPS = ("thumb_opposition", "thumb", "index", "middle")
 """Range-of-motion groups: the opposition joint, then each digit's two flexion joints summed."""
 
-METRIC_UNITS = {
-    "rom_thumb_opposition": ("deg", "range of motion of the thumb opposition joint"),
-    **{f"rom_{g}": ("deg", f"range of motion, {g}: sum of its two flexion joints' ranges") for g in GROUPS[1:]},
-    "time_in_fc": ("%", "time in force closure (all samples)"),
-    "contact_error": ("sensor units", "mean ‖s − ŝ‖₁ over the fingertips"),
-    "shakiness": ("deg/s", "mean |θ̇| − |θ̇ smoothed over 0.4 s|"),
-    "kept": ("fraction", "samples within the model (λ ≥ exp(−½β²))"),
-    "dropped": ("0/1", "whether the object was dropped (1 in the JSON)"),
-}
-"""Unit and meaning of each key of :func:`~softact.rigid.grasp.learning.trace_metrics` (the keys of
-``grasp eval``'s ``metrics.json``, whose values are in these units: the paper's, not SI)."""
-
 
 def within_model(lam: np.ndarray, beta: float = 2.0) -> np.ndarray:
     """Samples whose blend factor λ (Eq. 8) is at least ``exp(-½ β²)``: the pose is within β

@@ -70,7 +70,7 @@ def test_grasp_hold_table_carries_units(tmp_path: Path, capsys) -> None:
 
 def test_grasp_eval_printout_carries_units(tmp_path: Path, capsys) -> None:
     """`grasp eval` prints every metric with its unit (deg, %, sensor units, deg/s), metrics.json keeps the plain keys."""
-    from softact.rigid.grasp.metrics import METRIC_UNITS
+    from softact.commands.grasp import METRIC_UNITS
 
     out = tmp_path / "ev"
     assert main(["grasp", "eval", "--object", "box", "--phase", "Omega0", "--out", str(out),
