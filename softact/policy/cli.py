@@ -98,8 +98,10 @@ def run_train(*, data: Sequence[str], out: str, config: str | None, overrides: S
     extra = augment_episodes(episodes, cfg.augment)
     log.info("%d episodes from %d files (+%d augmented)", len(episodes), len(files), len(extra))
     result = train(cfg, episodes + extra, run_dir, resume=resume, overwrite=overwrite, data_files=[str(f) for f in files])
-    print(f"trained {result.epochs} epochs ({result.steps} steps); final loss "
-          f"{result.train_loss[-1] if result.train_loss else float('nan'):.4f}")
+    losses = [f"final epoch loss {result.train_loss[-1]:.4f}"] if result.train_loss else []
+    if result.partial_loss is not None:
+        losses.append(f"loss {result.partial_loss:.4f} over the {result.partial_steps} steps of the epoch max_steps cut short")
+    print(f"trained {result.epochs} epochs ({result.steps} steps); " + ("; ".join(losses) or "no loss recorded"))
     if result.val_loss:
         print(f"validation loss (EMA) {result.val_loss[-1][1]:.4f} at epoch {result.val_loss[-1][0]}")
     print(f"wrote {run_dir} (config.json, model.safetensors, normalizer.safetensors, metrics.json, loss.png)")

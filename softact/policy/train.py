@@ -143,6 +143,11 @@ class TrainResult:
     """Epochs completed."""
     train_loss: list[float] = field(default_factory=list)
     """Mean training loss of each completed epoch."""
+    partial_loss: float | None = None
+    """Mean training loss of the steps of the epoch a step budget (``max_steps``) cut short; None when
+    the run ended on an epoch boundary."""
+    partial_steps: int = 0
+    """Steps of that unfinished epoch done so far (with those of the run it resumed)."""
     val_loss: list[tuple[int, float]] = field(default_factory=list)
     """``(epoch, loss)`` of each validation (EMA weights)."""
     lr: list[float] = field(default_factory=list)
@@ -375,6 +380,9 @@ def train(
             break
     bar.close()
     wall = time.perf_counter() - t0
+    if pending:
+        result.partial_loss = _global_mean(float(np.mean(pending)), info)
+        result.partial_steps = len(pending)
     if info.is_main:
         _save_state(out, config, facts, policy, optimizer, scheduler, ema, noise_gen, result, epoch, batch_in_epoch,
                     partial=pending)
@@ -383,6 +391,7 @@ def train(
         write_json_atomic(out / "metrics.json", {
             "epochs_completed": result.epochs, "steps": result.steps, "train_loss_per_epoch": result.train_loss,
             "val_loss": [list(x) for x in result.val_loss], "final_train_loss": result.train_loss[-1] if result.train_loss else None,
+            "partial_epoch_loss": result.partial_loss, "partial_epoch_steps": result.partial_steps,
             "final_val_loss": result.val_loss[-1][1] if result.val_loss else None, "wall_time_s": wall,
             "samples_per_s": samples / wall if wall > 0 else None, "device": str(device), "world_size": info.world_size,
             "num_parameters": sum(p.numel() for p in params),

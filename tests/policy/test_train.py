@@ -35,13 +35,16 @@ def test_train_writes_run_directory(tmp_path: Path) -> None:
 
 
 def test_resume_continues_lr_schedule_and_weights(tmp_path: Path) -> None:
-    """Stopping mid-epoch and resuming gives the same LR sequence and final weights as one run."""
+    """Stopping mid-epoch records the partial epoch's loss; resuming gives the same LR sequence and final weights as one run."""
     eps = episodes(3)
     full = train(tiny_run(), eps, tmp_path / "full", progress=False)
     part = train(tiny_run(max_steps=5), eps, tmp_path / "part", progress=False)
     assert part.steps == 5 and part.lr == full.lr[:5]
+    per_epoch = full.steps // full.epochs
+    assert part.partial_steps == 5 - per_epoch * part.epochs > 0 and np.isfinite(part.partial_loss)
+    assert json.loads((tmp_path / "part" / "metrics.json").read_text())["partial_epoch_loss"] == part.partial_loss
     rest = train(tiny_run(), eps, tmp_path / "part", resume=True, progress=False)
-    assert rest.steps == full.steps
+    assert rest.steps == full.steps and rest.partial_loss is None and full.partial_loss is None
     assert rest.lr == full.lr[5:]
     assert rest.train_loss == pytest.approx(full.train_loss, rel=1e-6)
     a = DiffusionPolicy.from_pretrained(tmp_path / "full").model.state_dict()
