@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from softact.errors import InputError
+from softact.retarget.result import check_frame_counts, hand_sizes
 
 RETARGET_FORMAT = "softact-retarget/1"
 POSE_FEATURE_DIM = 9
@@ -95,31 +96,6 @@ _FRAME_KEYS = ("actuation", "fingertip_actual", "fingertip_reference", "fingerti
 """Per-frame keys an episode reads (first axis T)."""
 
 
-def _check_frame_counts(arrays: dict[str, Any], source: str) -> None:
-    """Raise naming every per-frame key and its frame count when they disagree (the majority T is the likely good one)."""
-    counts = {k: int(np.shape(arrays[k])[0]) for k in _FRAME_KEYS if k in arrays and np.ndim(arrays[k]) >= 1}
-    if len(set(counts.values())) <= 1:
-        return
-    values = list(counts.values())
-    majority = max(sorted(set(values)), key=values.count)
-    odd = [k for k, c in counts.items() if c != majority]
-    listing = ", ".join(f"{k} {c}" for k, c in counts.items())
-    raise InputError(f"{source}: frame counts differ: {listing}; every per-frame key needs the same T "
-                     f"(most keys have T={majority}; differing: {', '.join(odd)})")
-
-
-def _hand_sizes(hand: dict[str, Any], source: str) -> dict[str, int]:
-    """``N_f`` and ``A`` recorded in the file's ``hand`` JSON (``num_fingers``, ``actuation_dim``), where present."""
-    sizes: dict[str, int] = {}
-    for field, symbol in (("num_fingers", "N_f"), ("actuation_dim", "A")):
-        if field in hand:
-            value = hand[field]
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                _fail(source, "hand", f"field '{field}': expected a positive integer, got {value!r}")
-            sizes[symbol] = value
-    return sizes
-
-
 def _float_array(arrays: dict[str, np.ndarray], key: str, shape: tuple[int | str, ...], sizes: dict[str, int], source: str,
                  origin: dict[str, str] | None = None) -> np.ndarray:
     if key not in arrays:
@@ -174,8 +150,9 @@ def episode_from_arrays(arrays: dict[str, Any], source: str) -> Episode:
             _fail(source, "hand", f"expected a JSON string of the hand config ({exc})")
         if not isinstance(hand, dict):
             _fail(source, "hand", "expected a JSON object of hand config fields")
-    _check_frame_counts(arrays, source)
-    n: dict[str, int] = _hand_sizes(hand, source) if hand is not None else {}
+    check_frame_counts(arrays, _FRAME_KEYS, source)
+    n: dict[str, int] = ({"N_f" if k == "N" else k: v for k, v in hand_sizes(hand, source).items()}
+                         if hand is not None else {})
     origin = {k: v for k, v in (("N_f", "num_fingers of the file's hand"), ("A", "actuation_dim of the file's hand")) if k in n}
     act = _float_array(arrays, "actuation", ("T", "N_f", "A"), n, source, origin)
     if n["T"] < 1:
