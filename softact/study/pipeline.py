@@ -485,7 +485,8 @@ class Pipeline:
             if resume:
                 recover_staged(folder / "checkpoint")  # a crash mid checkpoint swap leaves the previous one aside
             resume = resume and (folder / "checkpoint").is_dir()
-            result = train(tcfg, eps, folder, resume=resume, data_files=files, progress=True)
+            # The stage owns its folder: without a checkpoint to continue, whatever a crashed run left is replaced.
+            result = train(tcfg, eps, folder, resume=resume, overwrite=not resume, data_files=files, progress=True)
             return {"epochs": result.epochs, "steps": result.steps,
                     "final_loss": result.train_loss[-1] if result.train_loss else None}
 

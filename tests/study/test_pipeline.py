@@ -166,14 +166,15 @@ def test_replay_stages_resume_after_interruption(pinch: Path, tmp_path: Path, mo
 
 @pytest.mark.slow
 def test_pipeline_end_to_end_resume_and_redo(pinch: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Interrupted in training, a rerun does not redo retarget/replay/dataset; a second rerun runs nothing; a contact change redoes replay, train (its observations) and eval only."""
+    """Interrupted in training (leaving a policy file, no checkpoint), a rerun trains afresh without redoing retarget/replay/dataset; a second rerun runs nothing; a contact change redoes replay, train (its observations) and eval only."""
     cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", TINY)
     out = tmp_path / "run"
     import softact.policy.train as train_module
 
     real_train = train_module.train
 
-    def interrupted(*args: object, **kwargs: object) -> None:
+    def interrupted(config: object, episodes: object, out_dir: Path, **kwargs: object) -> None:
+        (Path(out_dir) / "config.json").write_text("{}")  # crashed after writing a policy file, before any checkpoint
         raise KeyboardInterrupt
 
     monkeypatch.setattr(train_module, "train", interrupted)
