@@ -106,8 +106,8 @@ METRIC_UNITS = {
     "dropped": ("0/1", "whether the object was dropped (1 in the JSON)"),
 }
 """Unit and meaning of each key of :func:`~softact.rigid.grasp.learning.trace_metrics` (the keys of
-``grasp eval``'s ``metrics.json``, whose values are in these units: the paper's, not SI). Kept here,
-not in the library, so the grasp study's code digest (and its stored units) is unaffected."""
+``grasp eval``'s ``metrics.json``, whose values are in these units: the paper's, not SI). Only the
+printout uses it; the library returns plain numbers (units in docs/grasp.md)."""
 
 
 def format_metrics(metrics: dict[str, float]) -> str:
