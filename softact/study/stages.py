@@ -104,26 +104,28 @@ def _imported_modules(tree: ast.AST, module: str, is_package: bool) -> set[str]:
 def _digest_cached(modules: tuple[str, ...], shallow: tuple[str, ...], package: str, root: str,
                    stamp: str) -> tuple[str, tuple[str, ...]]:
     package_root = Path(root)
+
+    def parse(path: Path) -> ast.Module:
+        return ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+
     todo = list(modules)
-    seen: dict[str, Path] = {m: p for m in shallow if (p := _module_file(m, package_root, package)) is not None}
+    trees: dict[str, ast.Module] = {m: parse(f) for m in shallow if (f := _module_file(m, package_root, package)) is not None}
     while todo:
         name = todo.pop()
         parts = name.split(".")
         for i in range(1, len(parts) + 1):  # importing a.b.c runs a/__init__ and a/b/__init__ first
             sub = ".".join(parts[:i])
-            if sub in seen:
+            if sub in trees:
                 continue
             path = _module_file(sub, package_root, package)
             if path is None:
                 continue
-            seen[sub] = path
-            tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-            todo.extend(_imported_modules(tree, sub, path.name == "__init__.py"))
+            trees[sub] = parse(path)
+            todo.extend(_imported_modules(trees[sub], sub, path.name == "__init__.py"))
     h = hashlib.sha256()
-    for name in sorted(seen):
-        tree = _strip_docstrings(ast.parse(seen[name].read_text(encoding="utf-8"), filename=str(seen[name])))
-        h.update(name.encode("utf-8") + b"\0" + ast.dump(tree).encode("utf-8") + b"\0")
-    return h.hexdigest()[:16], tuple(sorted(seen))
+    for name in sorted(trees):
+        h.update(name.encode("utf-8") + b"\0" + ast.dump(_strip_docstrings(trees[name])).encode("utf-8") + b"\0")
+    return h.hexdigest()[:16], tuple(sorted(trees))
 
 
 def code_modules(modules: Sequence[str], *, shallow: Sequence[str] = (), package: str = "softact") -> list[str]:
