@@ -153,13 +153,12 @@ def _study(args: argparse.Namespace) -> int:
 
 def _hold(args: argparse.Namespace) -> int:
     import dataclasses
-    import inspect
     import json
     from pathlib import Path
 
     from softact.errors import InputError
     from softact.fileio import write_json_atomic
-    from softact.rigid.grasp.hold import hold_trial
+    from softact.rigid.grasp.hold import HOLD_TOLERANCE, hold_trial
     from softact.rigid.grasp.newton_sim import SOLVERS, NewtonSimConfig
     from softact.rigid.grasp.objects import get_object
     from softact.rigid.grasp.sim import PenaltyGraspSim, SimConfig
@@ -180,7 +179,7 @@ def _hold(args: argparse.Namespace) -> int:
         sim = NewtonGraspSim(sim_cfg, newton_config=ncfg)
     else:
         raise InputError(f"--solver: expected numpy or one of {SOLVERS}, got {args.solver!r}")
-    tolerance = inspect.signature(hold_trial).parameters["tolerance"].default
+    tolerance = HOLD_TOLERANCE
     result = dataclasses.asdict(hold_trial(sim, obj, tolerance=tolerance))
     if args.out:
         write_json_atomic(Path(args.out) / "config.json", config)

@@ -22,6 +22,11 @@ from softact.config import require
 from softact.hands.spine_kernels import batch_tips, batch_tips_jacobians
 
 
+MAX_HAND_LENGTH = 0.5
+"""Upper bound on the spine hand's lengths (``base_radius``, ``capsule_length``, ``tip_offset``), m:
+more than half a metre is larger than any hand, so such a value was almost surely given in mm."""
+
+
 @dataclass(kw_only=True, frozen=True)
 class SpineHandConfig:
     """Geometry and stiffness of the quasi-static spine hand."""
@@ -48,6 +53,10 @@ class SpineHandConfig:
             require(getattr(self, name) >= 0, name, f"must be >= 0 m, got {getattr(self, name)}")
         for name in ("capsule_length", "joint_stiffness", "torque_limit"):
             require(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
+        for name in ("base_radius", "capsule_length", "tip_offset"):
+            value = getattr(self, name)
+            require(value <= MAX_HAND_LENGTH, name,
+                    f"must be <= {MAX_HAND_LENGTH} m (a hand-scale length in metres; mm given?), got {value}")
 
 
 @dataclass(frozen=True, eq=False)

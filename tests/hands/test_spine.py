@@ -58,3 +58,11 @@ def test_bad_inputs() -> None:
         hand.fingertip_positions(np.zeros((3, 5)))
     with pytest.raises(ConfigError, match="torque_limit"):
         SpineHandConfig(torque_limit=0.0)
+
+
+@pytest.mark.parametrize("field", ["base_radius", "capsule_length", "tip_offset"])
+def test_lengths_given_in_mm_are_refused(field: str) -> None:
+    """A hand length above half a metre (mm given for m) is refused, naming the field and the unit."""
+    with pytest.raises(ConfigError, match=rf"{field}.*<= 0.5 m .*mm given\?"):
+        SpineHandConfig(**{field: 10.0})
+    SpineHandConfig(**{field: 0.5})

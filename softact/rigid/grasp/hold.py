@@ -47,9 +47,13 @@ class HoldResult:
     """``sag`` below ``tolerance`` and the object not dropped."""
 
 
+HOLD_TOLERANCE = 0.005
+"""Default largest sag of a held object, m (:func:`hold_trial`'s ``tolerance``)."""
+
+
 def hold_trial(
     sim: GraspSimulator, obj: GraspObject, *, squeeze: float = 0.010, settle: float = 1.0, hold: float = 1.5,
-    sweep_force: float = 0.3, sweep_hz: float = 1.0, tolerance: float = 0.005, seed: int = 0,
+    sweep_force: float = 0.3, sweep_hz: float = 1.0, tolerance: float = HOLD_TOLERANCE, seed: int = 0,
 ) -> HoldResult:
     """Squeeze ``obj``, then load it with its weight and a sweep; report how far it moved.
 
