@@ -2,7 +2,8 @@
 
 All trajectories are replayed at once, one world each, in one model (``softact.sim``): the
 FEM hand with the spine geometry, stiffness and limits of the quasi-static hand they were
-retargeted for (the same mapping as ``softact eval --hand sim``). Per world:
+retargeted for (the same mapping as ``softact eval --hand sim``), or with the joint stiffness
+``joint_stiffness`` when the planning hand is a calibrated surrogate of the FEM finger. Per world:
 
 1. the EE is placed at the first frame's pose, the first frame's actuation applied, and the hand
    settled (kinetic damping, at most ``settle_time``);
@@ -62,6 +63,11 @@ class FemReplayConfig:
     """FEM tet-grid edge length, m (None = the simulator's default 5.3 mm; 8 mm for CPU smoke runs)."""
     substeps: int | None = None
     """VBD substeps per 1 ms step (None = the simulator's validated default)."""
+    joint_stiffness: float | None = None
+    """Rotational stiffness of the FEM spine's joints, N·m/rad (None = the retargeting hand's). Set it to the
+    physical 0.2 when the trajectories were planned on a quasi-static hand calibrated to the FEM finger
+    (``configs/hand_fem_calibrated.yaml``: a stiffer planning model that bends as little as the soft body lets
+    the FEM finger bend), so the replay keeps the physical springs."""
     workers: int = 1
     """Processes the worlds are split across on the CPU (Warp's CPU kernels run on one thread, so up to one per
     core; each worker builds its own model of its share of the worlds). Must be 1 on a GPU."""
@@ -74,6 +80,8 @@ class FemReplayConfig:
         require(self.seeds is None or self.seeds >= 1, "fem.seeds", f"must be >= 1, got {self.seeds}")
         require(self.cell is None or self.cell > 0, "fem.cell", f"must be > 0 m, got {self.cell}")
         require(self.substeps is None or self.substeps >= 1, "fem.substeps", f"must be >= 1, got {self.substeps}")
+        require(self.joint_stiffness is None or self.joint_stiffness > 0, "fem.joint_stiffness",
+                f"must be > 0 N·m/rad, got {self.joint_stiffness}")
         require(self.workers >= 1, "fem.workers", f"must be >= 1, got {self.workers}")
         require(self.workers == 1 or not self.device.startswith("cuda"), "fem.workers",
                 f"splits the worlds across CPU processes; use 1 with device {self.device!r}")
@@ -95,7 +103,8 @@ def fem_hand_config(hand: dict[str, Any], cfg: FemReplayConfig) -> Any:
         raise InputError(f"hand: the FEM replay rebuilds spine hands only, got model {model!r}")
     spine = config_from_dict(SpineHandConfig, {k: v for k, v in hand.items() if k in fields}, source="hand")
     finger = FingerConfig(num_capsules=spine.num_capsules, capsule_length=spine.capsule_length, tip_offset=spine.tip_offset,
-                          joint_stiffness=spine.joint_stiffness, torque_limit=spine.torque_limit)
+                          joint_stiffness=spine.joint_stiffness if cfg.joint_stiffness is None else cfg.joint_stiffness,
+                          torque_limit=spine.torque_limit)
     if cfg.cell is not None:
         finger = dataclasses.replace(finger, cell=cfg.cell)
     solver = SolverConfig() if cfg.substeps is None else SolverConfig(substeps=cfg.substeps)
@@ -259,5 +268,5 @@ def _replay_share(actuation: list[np.ndarray], ee_pose: list[np.ndarray], fps: f
             "diverged_at_frame": {int(k): int(diverged_at[k]) for k in diverged if diverged_at[k] >= 0}, "checked_after_settle": True,
             "build_s": build_s, "replay_s": run_s, "ms_per_step": 1e3 * run_s / max(steps, 1),
             "config": {"cell": hcfg.finger.cell, "substeps": hcfg.solver.substeps, "gravity": list(hcfg.gravity),
-                       "follow_ee": cfg.follow_ee}}
+                       "follow_ee": cfg.follow_ee, "joint_stiffness": hcfg.finger.joint_stiffness}}
     return [tips[k, :n] for k, n in enumerate(lengths)], info

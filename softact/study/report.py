@@ -273,6 +273,15 @@ def _table_fem(fem: Sequence[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def _fem_planning_note(planning_k: float, fem_k: float | None) -> str:
+    """The FEM paragraph's last clause: what the methods planned on, given the planning and FEM joint stiffnesses (N·m/rad)."""
+    if fem_k is None or abs(fem_k - planning_k) <= 1e-12 * planning_k:
+        return "which no retargeting method here corrects, since all of them plan on the quasi-static hand."
+    return (f"which calibration corrects in part: every method plans on a quasi-static hand of {planning_k:g} N·m/rad joints "
+            f"(fitted to the FEM finger, `softact validate-sim stiffness`), while the FEM hand keeps its physical "
+            f"{fem_k:g} N·m/rad springs (`fem.joint_stiffness`), so the last column is the mismatch the calibration leaves.")
+
+
 def _task_lines(pipe: Pipeline) -> list[str]:
     from softact.study.contact import LOAD_AXIAL_TORQUE, LOAD_CARRIED
 
@@ -476,7 +485,7 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                    "fingertips and the quasi-static hand's under the same actuation, both in free space — the model "
                    "mismatch itself (the soft body stiffens the spine: the finger bends about 0.8× as far as the spine "
                    "alone under the same torque; its weight and the spine's 0.1 s lag add less, see docs/simulation.md), "
-                   "which no retargeting method here corrects, since all of them plan on the quasi-static hand.")
+                   + _fem_planning_note(pipe.cfg.retarget.hand.joint_stiffness, fc.get("joint_stiffness")))
         div = facts.get("fem_diverged", [])
         if div:
             by: dict[tuple[str, str], list[int]] = {}

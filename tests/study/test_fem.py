@@ -15,7 +15,7 @@ from softact.study.fem import FemReplayConfig, fem_hand_config, replay_fem
 
 
 def test_fem_hand_mirrors_the_spine_hand() -> None:
-    """The FEM hand takes the spine's geometry, stiffness and limits; gravity and cell follow the replay config."""
+    """The FEM hand takes the spine's geometry, stiffness and limits; gravity, cell and a physical stiffness follow the replay config."""
     spine = SpineHandConfig(num_fingers=4, base_radius=0.025, capsule_length=0.011, joint_stiffness=0.25, torque_limit=0.04)
     desc = hand_description(QuasiStaticSpineHand(spine))
     h = fem_hand_config(desc, FemReplayConfig(gravity=False, cell=0.008, substeps=3))
@@ -23,6 +23,10 @@ def test_fem_hand_mirrors_the_spine_hand() -> None:
     assert (h.finger.capsule_length, h.finger.joint_stiffness, h.finger.torque_limit, h.finger.cell) == (0.011, 0.25, 0.04, 0.008)
     assert h.gravity == (0.0, 0.0, 0.0) and h.solver.substeps == 3 and h.ground is False and h.objects == ()
     assert fem_hand_config(desc, FemReplayConfig()).gravity == (0.0, 0.0, -9.81)
+    physical = fem_hand_config(desc, FemReplayConfig(joint_stiffness=0.2))  # planned on a calibrated surrogate
+    assert (physical.finger.joint_stiffness, physical.finger.capsule_length, physical.finger.torque_limit) == (0.2, 0.011, 0.04)
+    with pytest.raises(ValueError, match="fem.joint_stiffness"):
+        FemReplayConfig(joint_stiffness=0.0)
     with pytest.raises(InputError, match="spine"):
         fem_hand_config({**desc, "model": "SimSoftHand"}, FemReplayConfig())
     with pytest.raises(InputError, match="trajectory 0"):

@@ -214,8 +214,9 @@ def test_pipeline_command_errors(pinch: Path, tmp_path: Path, capsys: pytest.Cap
 
 @pytest.mark.slow
 def test_pipeline_fem_stage_on_cpu(pinch: Path, tmp_path: Path) -> None:
-    """With replay = fem each seed's trajectories are replayed as the worlds of one model; the report gets the FEM table."""
-    over = TINY + ["replay=fem", "fem.device=cpu", "fem.max_frames=2", "fem.settle_time=0.01", "fem.cell=0.008"]
+    """With replay = fem each seed's trajectories are replayed as the worlds of one model (physical springs under a calibrated planning hand); the report gets the FEM table."""
+    over = TINY + ["replay=fem", "fem.device=cpu", "fem.max_frames=2", "fem.settle_time=0.01", "fem.cell=0.008",
+                   "retarget.hand.joint_stiffness=0.25", "fem.joint_stiffness=0.2"]
     cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", over)
     out = tmp_path / "run"
     res = Pipeline([pinch], cfg, out).run(("retarget", "replay", "fem", "report"))
@@ -223,7 +224,9 @@ def test_pipeline_fem_stage_on_cpu(pinch: Path, tmp_path: Path) -> None:
     fem = [json.loads((out / "fem" / f"seed{s}" / "metrics.json").read_text()) for s in (0, 1)]
     assert all(f["info"]["worlds"] == 2 and f["info"]["frames"] == 2 and len(f["rows"]) == 2 for f in fem)
     assert all(np.isfinite(r["tracking_rmse"]) and r["frames"] == 2 for f in fem for r in f["rows"])
-    assert "FEM tracking RMSE" in (out / "report" / "results.md").read_text()
+    assert all(f["info"]["config"]["joint_stiffness"] == pytest.approx(0.2) for f in fem)
+    text = (out / "report" / "results.md").read_text()
+    assert "FEM tracking RMSE" in text and "0.25 N·m/rad joints" in text and "physical 0.2 N·m/rad springs" in text
 
 
 def test_fem_seeds_replays_only_the_first_seeds(pinch: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
