@@ -239,7 +239,7 @@ class WritingVecEnv:
             ``(obs (E, 29), reward (E,), terminated (E,), truncated (E,), info)``; ``info`` holds
             ``terms`` (reward terms), ``drop_penalty`` (``(E,)``, the unplayed steps charged
             to a dropped pen, included in ``reward``), ``final_obs`` (``(E, 29)``, valid where an
-            episode ended) and ``record`` (a :class:`StepRecord` of this step before any reset).
+            episode ended; non-finite entries of terminated scenes are set to 0) and ``record`` (a :class:`StepRecord` of this step before any reset).
         """
         cfg, sim = self.cfg, self.sim
         E = self.num_envs
@@ -288,7 +288,11 @@ class WritingVecEnv:
         self.last = StepRecord(tip_true=truth.tip.copy(), tip_force_true=truth.tip_force.copy(), axis_true=truth.pen_axis.copy(), estimate=est,
                                target=tg.copy(), wrist=s.wrist.copy(), frame=frame, terms=terms)
         obs = self._obs()
-        info: dict[str, Any] = {"terms": terms, "drop_penalty": drop_penalty, "record": self.last, "final_obs": obs.copy()}
+        final_obs = obs.copy()
+        # A terminated scene is not bootstrapped from, but its final observation may be non-finite
+        # (a diverged state); zero those entries so no consumer multiplies NaN by a 0 mask.
+        final_obs[terminated] = np.nan_to_num(final_obs[terminated], nan=0.0, posinf=0.0, neginf=0.0)
+        info: dict[str, Any] = {"terms": terms, "drop_penalty": drop_penalty, "record": self.last, "final_obs": final_obs}
         done = terminated | truncated
         if bad.any():
             log.warning("resetting %d scene(s) with a non-finite state", int(bad.sum()))

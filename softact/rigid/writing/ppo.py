@@ -242,6 +242,30 @@ class TrainResult:
     history: list[dict[str, float]]
 
 
+def _bootstrap_values(agent: Agent, final_obs: np.ndarray, term: np.ndarray, trunc: np.ndarray, dev: torch.device) -> np.ndarray:
+    """Value of the final observation where an episode was truncated (and not terminated), else 0.
+
+    Only truncated rows are read: a terminated scene's final observation may be non-finite (a
+    diverged simulation), and ``v·0`` would still be NaN, so the other rows are zeroed before the
+    value call and masked with ``np.where`` after it.
+
+    Args:
+        agent: The value network. final_obs: ``(E, obs_dim)`` final observations (``info["final_obs"]``).
+        term, trunc: ``(E,)`` bool flags of the step. dev: Torch device of ``agent``.
+
+    Returns:
+        ``(E,)`` values (0 where no bootstrap applies), in reward units; float32 as the network
+        gives them (the caller's ``γ·v`` then rounds as before this helper existed).
+    """
+    boot = np.asarray(trunc, bool) & ~np.asarray(term, bool)
+    if not boot.any():
+        return np.zeros(boot.shape)
+    fo = np.where(boot[:, None], np.asarray(final_obs, np.float32), np.float32(0.0))
+    with torch.no_grad():
+        v_final = agent.value(torch.as_tensor(fo, device=dev)).cpu().numpy()
+    return np.where(boot, v_final, np.float32(0.0))
+
+
 def _save_checkpoint(path: Path, agent: Agent, opt: torch.optim.Optimizer, update: int, global_step: int, history: list[dict[str, float]]) -> None:
     state = {
         "agent": agent.state_dict(), "optimizer": opt.state_dict(), "update": update, "global_step": global_step, "history": history,
@@ -355,11 +379,7 @@ def train(
             reward = np.asarray(reward, np.float64)
             ep_ret += reward
             ep_len += 1
-            if np.any(trunc):
-                # Bootstrap truncated episodes from the value of their final observation.
-                with torch.no_grad():
-                    v_final = agent.value(torch.as_tensor(info["final_obs"], device=dev)).cpu().numpy()
-                reward = reward + cfg.gamma * v_final * (trunc & ~term)
+            reward = reward + cfg.gamma * _bootstrap_values(agent, info["final_obs"], term, trunc, dev)
             done = np.logical_or(term, trunc)
             for i in np.flatnonzero(done):
                 finished.append(float(ep_ret[i]))

@@ -243,10 +243,12 @@ class TactileProcessor:
         active = f > self.cfg.threshold
         count = active.sum(axis=-1)
         in_contact = count > 0
-        w = active.astype(float)
-        mean_pos = (w[..., None] * taxel_pos).sum(axis=-2) / np.maximum(count, 1)[..., None]
+        # Inactive taxels contribute exact zeros (np.where, not a 0/1 weight: a non-finite reading
+        # of a diverged scene times 0 would still be NaN and poison the pad's sums).
+        fw = np.where(active, f, 0.0)
+        mean_pos = np.where(active[..., None], taxel_pos, 0.0).sum(axis=-2) / np.maximum(count, 1)[..., None]
         # A taxel's outward normal points into the touched object: the pad pushes along it.
-        force = ((f * w)[..., None] * taxel_normal).sum(axis=-2)
+        force = (fw[..., None] * taxel_normal).sum(axis=-2)
         age = np.where(in_contact, 0, self._age + 1)
         last = np.where(in_contact[..., None], mean_pos, self._last_pos)
         if mask is not None:
@@ -256,9 +258,8 @@ class TactileProcessor:
         self._age, self._last_pos = age, last
         valid = self._age <= self.cfg.hold_frames
         position = np.where(valid[..., None], self._last_pos, 0.0)
-        fw = f * w
         fsum = fw.sum(axis=-1)
-        cop = (fw[..., None] * taxel_pos).sum(axis=-2) / np.maximum(fsum, 1e-12)[..., None]
+        cop = (fw[..., None] * np.where(active[..., None], taxel_pos, 0.0)).sum(axis=-2) / np.maximum(fsum, 1e-12)[..., None]
         return TactileFrame(
             position=position,
             force=force,

@@ -210,3 +210,21 @@ def test_dropped_pen_is_charged_the_unplayed_steps() -> None:
     np.testing.assert_allclose(info["drop_penalty"], per_step * (40 - t), rtol=1e-6)
     np.testing.assert_allclose(r, total_reward(terms) + info["drop_penalty"], rtol=1e-5)
     assert info["drop_penalty"][0] < -10
+
+
+def test_diverged_scene_terminates_with_a_finite_final_obs() -> None:
+    """A scene whose state turns non-finite is terminated and its info['final_obs'] row holds no NaN or inf."""
+    cfg = WritingEnvConfig(num_envs=2, episode_steps=5, sim=SimConfig(settle_time=0.02))
+    env = WritingVecEnv(cfg)
+    env.reset(seed=0)
+    advance = env.sim.advance
+
+    def diverge(duration: float) -> None:
+        advance(duration)
+        env.sim.state.pen_c[0] = np.nan
+        env.sim.readings[0] = np.nan
+
+    env.sim.advance = diverge  # type: ignore[method-assign]
+    obs, r, term, trunc, info = env.step(np.zeros((2, 6)))
+    assert term[0] and not trunc[0]
+    assert np.isfinite(info["final_obs"]).all() and np.isfinite(obs).all() and np.isfinite(r).all()

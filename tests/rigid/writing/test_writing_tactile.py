@@ -202,3 +202,16 @@ def test_inconsistent_calibration_names_source_and_ids() -> None:
     with pytest.raises(InputError, match=r"cal\.json: 'b' must be finite and > 0; taxel ids \[4\]"):
         TaxelCalibration(taxels=np.array([2, 4]), a=np.ones(2), b=np.array([1.0, 0.0]), c=np.zeros(2), error_pct=np.zeros(2), source="cal.json")
     assert TactileProcessor(cfg, (1, 3), calibration=_calibration(np.array([3 * n - 1]), np.zeros(1))) is not None
+
+
+def test_nan_reading_of_an_inactive_taxel_leaves_the_pad_finite() -> None:
+    """A non-finite reading (a diverged scene) counts as inactive and contributes exact zeros, not NaN·0, to the pad sums."""
+    cfg = TactileConfig(force_resolution=0.0)
+    pos, nrm = taxel_layout(cfg)
+    r = np.zeros(128)
+    r[[5, 40]] = [0.3, 0.2]
+    r[9] = np.nan
+    fr = _frame(TactileProcessor(cfg, (1,)), r, pos, nrm)
+    assert fr.active[0].sum() == 2 and not fr.active[0, 9]
+    np.testing.assert_allclose(fr.force[0], 0.3 * nrm[5] + 0.2 * nrm[40])
+    assert np.isfinite(fr.magnitude).all() and np.isfinite(fr.pressure_centre).all() and np.isfinite(fr.position).all()
