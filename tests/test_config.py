@@ -85,3 +85,17 @@ def test_bad_yaml_file(tmp_path: Path) -> None:
         load_config(RetargetConfig, bad)
     with pytest.raises(ConfigError, match="cannot read"):
         load_config(RetargetConfig, tmp_path / "missing.yaml")
+
+
+def test_exponent_notation_floats_are_numbers(tmp_path: Path) -> None:
+    """Float fields accept exponent notation (``1e-5``, a string to YAML 1.1) from --set and from YAML files; bools and words stay errors."""
+    cfg = load_config(RetargetConfig, None, ["stage2.delta_max=1e-3", "hand.torque_limit=5E-2", "stage2.tolerance=1e-5"])
+    assert cfg.stage2.delta_max == 1e-3 and isinstance(cfg.stage2.delta_max, float)
+    assert cfg.hand.torque_limit == 5e-2
+    preset = tmp_path / "exp.yaml"
+    preset.write_text("stage2:\n  delta_max: 2e-3\n")
+    assert load_config(RetargetConfig, preset).stage2.delta_max == 2e-3
+    with pytest.raises(ConfigError, match=r"stage2\.delta_max: expected a number, got 'abc'"):
+        load_config(RetargetConfig, None, ["stage2.delta_max=abc"])
+    with pytest.raises(ConfigError, match=r"stage2\.delta_max: expected a number, got True"):
+        load_config(RetargetConfig, None, ["stage2.delta_max=true"])
