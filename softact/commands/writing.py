@@ -25,7 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     t = sub.add_parser("train", help="train the PPO finger policy")
     add_config(t)
     t.add_argument("--run-dir", required=True, help="output folder: config.json, checkpoint.pt, history.json, curve.png")
-    t.add_argument("--resume", action="store_true", help="continue from RUN_DIR/checkpoint.pt")
+    t.add_argument("--resume", action="store_true",
+                   help="continue from RUN_DIR/checkpoint.pt (must exist; config.json is merged, keeping e.g. a clone's bc section)")
     t.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     t.set_defaults(func=_train)
 

@@ -10,8 +10,9 @@ Any batched environment with ``num_envs``, ``reset(seed) -> (obs, info)`` and
 ``info["final_obs"]`` works: :class:`softact.rigid.writing.env.WritingVecEnv`, or a gymnasium
 task through :class:`GymVecAdapter`. Truncated episodes bootstrap from the value of the final
 observation. Checkpoints (``checkpoint.pt``) hold the networks, optimiser, RNG states, step
-counters and the learning curve, and are written atomically every ``checkpoint_every`` updates;
-``train(..., resume=True)`` continues from one (the environments restart from fresh episodes).
+counters and the learning curve (plain types and tensors, read with ``torch.load(weights_only=True)``),
+and are written atomically every ``checkpoint_every`` updates; ``train(..., resume=True)`` continues
+from one, which must exist (the environments restart from fresh episodes).
 """
 
 from __future__ import annotations
@@ -269,10 +270,66 @@ def _bootstrap_values(agent: Agent, final_obs: np.ndarray, term: np.ndarray, tru
 def _save_checkpoint(path: Path, agent: Agent, opt: torch.optim.Optimizer, update: int, global_step: int, history: list[dict[str, float]]) -> None:
     state = {
         "agent": agent.state_dict(), "optimizer": opt.state_dict(), "update": update, "global_step": global_step, "history": history,
-        "torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state(),
+        "torch_rng": torch.get_rng_state(), "numpy_rng": _numpy_rng_to_plain(np.random.get_state()),
     }
     with atomic_path(path) as tmp:
         torch.save(state, tmp)
+
+
+def _numpy_rng_to_plain(state: Any) -> dict[str, Any]:
+    """NumPy's legacy global RNG state as plain types (``torch.load(weights_only=True)`` reads them without allow-listing)."""
+    name, key, pos, has_gauss, cached = state
+    return {"bit_generator": str(name), "key": [int(k) for k in key], "pos": int(pos), "has_gauss": int(has_gauss), "cached_gaussian": float(cached)}
+
+
+def _numpy_rng_from_saved(saved: Any) -> tuple[Any, ...]:
+    """The ``np.random.set_state`` tuple of a checkpoint's ``numpy_rng``: the plain dict written now, or the legacy tuple."""
+    if isinstance(saved, dict):
+        return (saved["bit_generator"], np.asarray(saved["key"], dtype=np.uint32), int(saved["pos"]), int(saved["has_gauss"]), float(saved["cached_gaussian"]))
+    return tuple(saved)
+
+
+def _legacy_numpy_globals() -> list[Any]:
+    """Globals a checkpoint written before the plain RNG format needs: a ``uint32`` NumPy array (the MT19937 key).
+
+    These rebuild a numeric ndarray only (no object dtype, no arbitrary callables), so the
+    shipped ``policies/writing-*`` checkpoints load with ``weights_only=True``.
+    """
+    try:
+        from numpy._core.multiarray import _reconstruct
+    except ImportError:  # NumPy 1.x
+        from numpy.core.multiarray import _reconstruct  # type: ignore[no-redef]
+
+    return [_reconstruct, np.ndarray, np.dtype, type(np.dtype(np.uint32))]
+
+
+def _load_checkpoint(path: Path, dev: torch.device | str) -> Any:
+    """``torch.load`` of a checkpoint with ``weights_only=True`` (tensors, plain containers, legacy uint32 RNG keys)."""
+    with torch.serialization.safe_globals(_legacy_numpy_globals()):
+        return torch.load(path, map_location=dev, weights_only=True)
+
+
+def _write_run_config(path: Path, doc: dict[str, Any], *, merge: bool) -> None:
+    """Write ``config.json``; with ``merge`` keep the existing file's other top-level sections.
+
+    A resumed run (``train --resume``) replaces the sections it owns (``ppo`` and those of
+    ``extra_config``, e.g. ``env``) and keeps the rest, so a ``softact writing bc`` run dir keeps
+    its ``bc`` and ``scripted`` sections. An existing file that is not a JSON object is replaced
+    (logged).
+    """
+    if merge and path.exists():
+        import json
+
+        try:
+            old = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            log.warning("%s: not readable as JSON (%s); replacing it with this run's config", path, exc)
+            old = None
+        if isinstance(old, dict):
+            doc = {**old, **doc}
+        elif old is not None:
+            log.warning("%s: not a JSON object; replacing it with this run's config", path)
+    write_json_atomic(path, doc)
 
 
 def plot_curve(history: list[dict[str, float]], path: str | os.PathLike[str], title: str = "PPO") -> None:
@@ -317,9 +374,16 @@ def train(
         run_dir: Where ``config.json``, ``checkpoint.pt``, ``history.json`` and ``curve.png`` go
             (None: nothing is written).
         discrete: Categorical policy.
-        resume: Continue from ``run_dir/checkpoint.pt`` when present.
+        resume: Continue from ``run_dir/checkpoint.pt``, which must exist; it is loaded and
+            validated before anything is written, and ``config.json`` is then merged (this run's
+            ``ppo`` and ``extra_config`` sections replace those of the file, other sections such
+            as a behaviour clone's ``bc`` and ``scripted`` are kept).
         progress: Show a tqdm bar.
         extra_config: Recorded in ``config.json`` next to the PPO settings (e.g. the env config).
+
+    Raises:
+        InputError: ``resume`` without ``run_dir/checkpoint.pt`` (run dir and file named), or a
+            checkpoint that cannot be resumed (see :func:`_resume_from`).
     """
     from tqdm import tqdm
 
@@ -333,11 +397,17 @@ def train(
     start_update, global_step = 1, 0
     history: list[dict[str, float]] = []
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        write_json_atomic(out / "config.json", {"ppo": config_to_dict(cfg), **(extra_config or {})})
         ck = out / "checkpoint.pt"
-        if resume and ck.exists():
+        if resume:
+            # Load and validate the checkpoint before anything is written to the run dir.
+            if not ck.is_file():
+                from softact.errors import InputError
+
+                raise InputError(f"{out}: cannot resume: the run dir holds no checkpoint.pt ({ck} is missing); "
+                                 "train without --resume to start from scratch")
             start_update, global_step, history = _resume_from(ck, agent, opt, dev, obs_dim, act_dim, cfg)
+        out.mkdir(parents=True, exist_ok=True)
+        _write_run_config(out / "config.json", {"ppo": config_to_dict(cfg), **(extra_config or {})}, merge=resume)
 
     E, S = cfg.num_envs, cfg.num_steps
     obs_buf = torch.zeros((S, E, obs_dim), device=dev)
@@ -498,7 +568,7 @@ def _resume_from(ck: Path, agent: Agent, opt: torch.optim.Optimizer, dev: torch.
     from softact.errors import InputError
 
     try:
-        state = torch.load(ck, map_location=dev, weights_only=False)
+        state = _load_checkpoint(ck, dev)
     except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as exc:
         raise InputError(f"{ck}: cannot read PPO checkpoint to resume ({exc})") from exc
     if not isinstance(state, dict):
@@ -514,8 +584,8 @@ def _resume_from(ck: Path, agent: Agent, opt: torch.optim.Optimizer, dev: torch.
         raise InputError(f"{ck}: key 'optimizer': Adam state does not match this run's networks ({exc})") from exc
     try:
         torch.set_rng_state(state["torch_rng"])
-        np.random.set_state(state["numpy_rng"])
-    except (RuntimeError, TypeError, ValueError) as exc:
+        np.random.set_state(_numpy_rng_from_saved(state["numpy_rng"]))
+    except (RuntimeError, TypeError, ValueError, KeyError) as exc:
         raise InputError(f"{ck}: keys 'torch_rng'/'numpy_rng': not RNG states ({exc})") from exc
     log.info("resumed from %s at update %d (%d steps)", ck, state["update"], state["global_step"])
     return int(state["update"]) + 1, int(state["global_step"]), list(state["history"])
@@ -531,7 +601,7 @@ def load_agent(path: str | os.PathLike[str], obs_dim: int, act_dim: int, cfg: PP
 
     p = Path(path)
     try:
-        state = torch.load(p, map_location=cfg.device, weights_only=False)
+        state = _load_checkpoint(p, cfg.device)
     except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as exc:
         raise InputError(f"{p}: cannot read PPO checkpoint ({exc})") from exc
     agent = Agent(obs_dim, act_dim, discrete=discrete, hidden=cfg.hidden, shared_trunk=cfg.shared_trunk, init_log_std=cfg.init_log_std)

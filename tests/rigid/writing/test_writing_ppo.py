@@ -180,3 +180,75 @@ def test_resume_from_a_mismatched_checkpoint_is_an_input_error(tmp_path: Path) -
     _save_checkpoint(run / "checkpoint.pt", same, torch.optim.Adam(same.parameters(), lr=1e-3), 1, 16, [])
     with pytest.raises(InputError, match=r"key 'agent'.*shared_trunk=True"):
         train_writing(shared, run, resume=True, progress=False)
+
+
+def _bc_like_config(run: Path) -> dict[str, object]:
+    doc = {"bc": {"rounds": 3}, "scripted": {"gain": 1.0}, "ppo": {"seed": 99}, "env": {"num_envs": 2}}
+    (run / "config.json").write_text(json.dumps(doc), encoding="utf-8")
+    return doc
+
+
+def test_resume_validates_the_checkpoint_before_touching_config_and_merges_it(tmp_path: Path) -> None:
+    """A bad checkpoint leaves config.json untouched; a good resume keeps its bc/scripted sections and replaces ppo/env."""
+    import torch
+
+    from softact.errors import InputError
+    from softact.rigid.writing.env import ACT_DIM, OBS_DIM
+    from softact.rigid.writing.ppo import Agent, _save_checkpoint
+
+    run = tmp_path / "bc"
+    run.mkdir()
+    before = _bc_like_config(run)
+    (run / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(InputError, match=r"checkpoint\.pt: cannot read PPO checkpoint"):
+        train_writing(_tiny(16), run, resume=True, progress=False)
+    assert json.loads((run / "config.json").read_text()) == before
+    torch.manual_seed(0)
+    agent = Agent(OBS_DIM, ACT_DIM, hidden=32)
+    _save_checkpoint(run / "checkpoint.pt", agent, torch.optim.Adam(agent.parameters(), lr=1e-3), 0, 0, [])
+    train_writing(_tiny(16), run, resume=True, progress=False)
+    after = json.loads((run / "config.json").read_text())
+    assert after["bc"] == before["bc"] and after["scripted"] == before["scripted"]
+    assert after["ppo"]["seed"] == 0 and after["ppo"]["hidden"] == 32 and after["env"]["episode_steps"] == 6
+
+
+def test_resume_without_a_checkpoint_is_an_input_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--resume on a run dir without checkpoint.pt raises InputError naming the dir and the file, writing nothing."""
+    from softact.errors import InputError
+
+    run = tmp_path / "empty"
+    run.mkdir()
+    with pytest.raises(InputError, match=r"empty: cannot resume: .*no checkpoint\.pt"):
+        train_writing(_tiny(16), run, resume=True, progress=False)
+    assert list(run.iterdir()) == []
+    assert main(["writing", "train", "--run-dir", str(tmp_path / "none"), "--resume", "--no-progress", "--set", "env.num_envs=2",
+                 "--set", "ppo.num_envs=2", "--set", "ppo.num_steps=8", "--set", "ppo.num_minibatches=2"]) == 2
+    assert "checkpoint.pt" in capsys.readouterr().err and not (tmp_path / "none").exists()
+
+
+def test_checkpoints_load_with_weights_only(tmp_path: Path) -> None:
+    """New checkpoints hold only plain types and tensors (weights_only=True without allow-lists) and restore NumPy's RNG exactly."""
+    import torch
+
+    from softact.rigid.writing.env import ACT_DIM, OBS_DIM
+    from softact.rigid.writing.ppo import Agent, _numpy_rng_from_saved, _save_checkpoint
+
+    np.random.seed(5)
+    expect = np.random.get_state()
+    agent = Agent(OBS_DIM, ACT_DIM, hidden=16)
+    _save_checkpoint(tmp_path / "checkpoint.pt", agent, torch.optim.Adam(agent.parameters(), lr=1e-3), 0, 0, [])
+    state = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+    got = _numpy_rng_from_saved(state["numpy_rng"])
+    assert got[0] == expect[0] and np.array_equal(got[1], expect[1]) and got[2:] == expect[2:]
+
+
+@pytest.mark.parametrize("name", ["writing-bc", "writing-bc-newton", "writing-ppo-newton"])
+def test_shipped_policies_load_with_weights_only(name: str) -> None:
+    """The shipped policies/writing-* checkpoints (legacy NumPy RNG tuple) still load through the weights_only loader."""
+    from softact.rigid.writing.ppo import _load_checkpoint
+
+    path = Path(__file__).resolve().parents[3] / "policies" / name / "checkpoint.pt"
+    state = _load_checkpoint(path, "cpu")
+    cfg = WritingRunConfig()
+    agent = load_writing_agent(path.parent, cfg)
+    assert "numpy_rng" in state and all(np.isfinite(p.detach().numpy()).all() for p in agent.parameters())
