@@ -26,7 +26,7 @@ stage2:
   refine: true
   contact_decay: 50.0
   delta_max: 0.015
-  epsilon: 1.0e-09
+  epsilon: 0.05
   force_feedforward: 0.0
   force_component: normal
   pad_radius: 0.008

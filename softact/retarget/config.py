@@ -74,8 +74,14 @@ class Stage2Config:
     delta_max: float = 0.015
     """Bound on the fingertip adjustment ‖δ_i‖ in the robot EE frame, m. δ_i pulls robot finger
     i's mapped target toward the demonstrated contacts, both in world coordinates (unscaled)."""
-    epsilon: float = 1e-9
-    """ε in the denominator Σ_j w_ij + ε, N."""
+    epsilon: float = 0.05
+    """ε in the denominator Σ_j w_ij + ε, N: the contact weight at which the pull is half the way to the
+    weighted contact centre, since δ_i = Σw/(Σw + ε) · (weighted centre − s_i). With λ = 50/m a 1 N contact
+    pulls at half strength ln(1/0.05)/λ = 6 cm away on the hand (geodesic); a 1 N contact on another finger,
+    10–15 cm away through the palm, pulls by 1–12 % of the way, so a finger without contacts of its own stays
+    (nearly) on its reference. A vanishing ε (1e-9, the value before 2026-12-22) makes δ the full weighted mean
+    whatever the distance: λ then only mixes the contacts, and every finger is pulled δ_max toward the
+    others' contacts on frames where its human finger touches nothing."""
     force_feedforward: float = 0.0
     """Gain g of the contact-force feed-forward ``τ_i += g J_θ,i(θ)ᵀ F_i(t)`` (dimensionless; 0 = none):
     ``F_i`` is the demonstrated force the human finger π(i) applies to the object (split among the
