@@ -38,3 +38,15 @@ def test_train_diffusion_help_lists_set_keys_with_true_defaults() -> None:
         assert block, key
         want = "none" if getattr(defaults, key) is None else str(getattr(defaults, key))
         assert f"(default {want}" in block.group(1), (key, block.group(1))
+
+
+def test_sim_config_errors_exit_2_with_a_message(tmp_path, capsys) -> None:
+    """`softact simulate --set hand.finger.length=88` (mm for m) and a 5.3 m cell exit 2 naming the field, no traceback, no output folder."""
+    from softact.cli import main
+
+    for override, field in (("hand.finger.length=88", "hand.finger.length"), ("hand.finger.cell=5.3", "hand.finger.cell")):
+        out = tmp_path / field
+        assert main(["simulate", "--scene", "curl", "--set", override, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert f"{field}: must be <= 0.5 m" in err and "mm given?" in err and "Traceback" not in err
+        assert not out.exists()

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from softact.errors import ConfigError, InputError
 from softact.sim.config import FingerConfig, HandSimConfig, MaterialConfig, ObjectConfig
 from softact.sim.mesh import TetMesh, rounded_cylinder_mesh
 
@@ -159,18 +160,31 @@ def add_hand(builder, cfg: HandSimConfig) -> WorldLayout:  # builder: newton.Mod
     """Add one hand (and the scene's objects) to ``builder``; returns the world-relative layout.
 
     The caller must have started a fresh world builder (one world = one call).
-    """
-    import newton
-    import warp as wp
 
+    Raises:
+        ConfigError: A finger whose FEM body fixes no node or leaves a spine capsule uncoupled.
+        InputError: An unusable finger mesh file.
+    """
     fc = cfg.finger
     mat = cfg.material
     sc = cfg.solver
+    # Mesh and coupling first: a bad finger fails before Warp and Newton start.
     mesh = finger_mesh(fc)
     masses = mesh.node_masses(mat.density)
     fixed_mask = mesh.vertices[:, 2] < fc.fixed_base_height
     if fc.soft_body and not fixed_mask.any():
-        raise ValueError(f"finger.fixed_base_height={fc.fixed_base_height} m fixes no FEM node (lowest node at z=0)")
+        raise ConfigError(f"finger.fixed_base_height={fc.fixed_base_height} m fixes no FEM node (lowest node at z=0)")
+    nodes_c, caps_c = _coupling(mesh, fc, ~fixed_mask)
+    if fc.soft_body:
+        loose = sorted(set(range(1, fc.num_capsules)) - set(caps_c.tolist()))
+        if loose:
+            raise ConfigError(f"finger: spine capsule(s) {loose} have no FEM node within coupling_radius="
+                              f"{fc.coupling_radius} m (mesh {fc.mesh or 'built-in'}, cell {fc.cell} m); "
+                              "use a smaller finger.cell or a larger finger.coupling_radius")
+
+    import newton
+    import warp as wp
+
     base_pos, frames = finger_frames(cfg.num_fingers, cfg.base_radius)
     ee_r = quat_to_matrix(np.array(cfg.ee_quaternion))
     ee_p = np.array(cfg.ee_position, dtype=float)
@@ -180,13 +194,6 @@ def add_hand(builder, cfg: HandSimConfig) -> WorldLayout:  # builder: newton.Mod
         gap=sc.rigid_gap, has_particle_collision=False,
     )
     finger_particles, fixed_particles, fixed_local, spine_bodies, base_local, jt_index = [], [], [], [], [], []
-    nodes_c, caps_c = _coupling(mesh, fc, ~fixed_mask)
-    if fc.soft_body:
-        loose = sorted(set(range(1, fc.num_capsules)) - set(caps_c.tolist()))
-        if loose:
-            raise ValueError(f"finger: spine capsule(s) {loose} have no FEM node within coupling_radius="
-                             f"{fc.coupling_radius} m (mesh {fc.mesh or 'built-in'}, cell {fc.cell} m); "
-                             "use a smaller finger.cell or a larger finger.coupling_radius")
     half = fc.capsule_length / 2.0
     for k in range(cfg.num_fingers):
         r_f = ee_r @ frames[k]  # finger frame in world
@@ -265,7 +272,8 @@ def finger_mesh(fc: FingerConfig) -> TetMesh:
     """The finger's tet mesh in its local frame: from ``fc.mesh`` or the built-in rounded cylinder.
 
     Raises:
-        ValueError: The soft body would not enclose the spine (shorter than ``fc.spine_length``).
+        InputError: The mesh file is unusable (see :func:`~softact.sim.mesh_io.load_finger_mesh`) or
+            its soft body would not enclose the spine (shorter than ``fc.spine_length``).
     """
     if not fc.soft_body:
         return TetMesh(np.zeros((0, 3)), np.zeros((0, 4), dtype=np.int64))
@@ -276,7 +284,7 @@ def finger_mesh(fc: FingerConfig) -> TetMesh:
     mesh = load_finger_mesh(fc.mesh, fc.cell)
     top = float(mesh.vertices[:, 2].max())
     if top < fc.spine_length:
-        raise ValueError(f"finger.mesh {fc.mesh}: the soft body ends at z = {top:.4f} m, short of the "
+        raise InputError(f"finger.mesh {fc.mesh}: the soft body ends at z = {top:.4f} m, short of the "
                          f"{fc.spine_length:.4f} m spine")
     return mesh
 

@@ -13,6 +13,19 @@ from typing import Literal
 
 from softact.config import require
 
+MAX_SIM_LENGTH = 0.5
+"""Upper bound on the simulator's hand and scene lengths (finger and spine dimensions, mesh cell,
+base radius, contact radii, object sizes), m: more than half a metre is larger than any hand, so
+such a value was almost surely given in mm (the same bound as ``softact.hands.spine.MAX_HAND_LENGTH``)."""
+
+
+def _require_hand_scale(cfg: object, names: tuple[str, ...]) -> None:
+    """Raise ConfigError naming the first of ``names`` (length fields of ``cfg``, m) above ``MAX_SIM_LENGTH``."""
+    for name in names:
+        value = getattr(cfg, name)
+        require(value <= MAX_SIM_LENGTH, name,
+                f"must be <= {MAX_SIM_LENGTH} m (a hand-scale length in metres; mm given?), got {value}")
+
 
 @dataclass(kw_only=True, frozen=True)
 class MaterialConfig:
@@ -63,7 +76,8 @@ class FingerConfig:
     length: float = 0.088
     """Length of the built-in soft body from its base (z = 0) to the apex of its domed tip, m."""
     cell: float = 0.0053
-    """Target tet-grid edge length, m (the built-in cross-section gets round(2·radius/cell) cells)."""
+    """Target tet-grid edge length, m (the built-in cross-section gets round(2·radius/cell) cells);
+    at most ``capsule_length`` (and ``radius`` for the built-in body)."""
     num_capsules: int = 8
     """Spine capsules, the first (base) one fixed in all 6 DoF."""
     capsule_length: float = 0.010
@@ -99,7 +113,16 @@ class FingerConfig:
             require(getattr(self, name) >= 0, name, f"must be >= 0 (SI units), got {getattr(self, name)}")
         require(self.mesh is None or (isinstance(self.mesh, str) and self.mesh.strip() != ""), "mesh",
                 f"must be a file path or null, got {self.mesh!r}")
+        _require_hand_scale(self, ("radius", "length", "cell", "capsule_length", "capsule_radius", "tip_offset",
+                                   "coupling_radius", "fixed_base_height"))
         require(self.num_capsules >= 2, "num_capsules", f"must be >= 2 (one fixed, one moving), got {self.num_capsules}")
+        # Coarser than a capsule, some capsule gets no FEM node to couple to (the builder would fail);
+        # coarser than the radius, the built-in body is under two cells across.
+        require(self.cell <= self.capsule_length, "cell",
+                f"must be <= capsule_length {self.capsule_length} m (at least one layer of FEM nodes per spine "
+                f"capsule), got {self.cell}")
+        require(self.mesh is not None or self.cell <= self.radius, "cell",
+                f"must be <= radius {self.radius} m (at least two cells across the finger), got {self.cell}")
         require(2 * self.capsule_radius <= self.capsule_length, "capsule_radius",
                 f"a capsule of length {self.capsule_length} m needs radius <= {self.capsule_length / 2} m")
         require(self.capsule_radius < self.radius, "capsule_radius", "must be smaller than the finger radius (m)")
@@ -167,6 +190,7 @@ class SolverConfig:
             require(getattr(self, name) > 0, name, f"must be > 0 (SI units), got {getattr(self, name)}")
         for name in ("soft_contact_kd", "shape_kd"):
             require(getattr(self, name) >= 0, name, f"must be >= 0 (SI units), got {getattr(self, name)}")
+        _require_hand_scale(self, ("particle_radius", "rigid_gap"))
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -186,6 +210,8 @@ class ObjectConfig:
         require(len(self.size) == 3, "size", "expected 3 values (m)")
         n = {"sphere": 1, "cylinder": 2, "box": 3, "bulb": 3}[self.kind]
         require(all(s > 0 for s in self.size[:n]), "size", f"the first {n} value(s) must be > 0 m for a {self.kind}, got {self.size}")
+        require(all(s <= MAX_SIM_LENGTH for s in self.size), "size",
+                f"must be <= {MAX_SIM_LENGTH} m each (a hand-scale length in metres; mm given?), got {self.size}")
         require(self.density > 0, "density", f"must be > 0 kg/m³, got {self.density}")
 
 
@@ -219,6 +245,7 @@ class HandSimConfig:
     def __post_init__(self) -> None:
         require(self.num_fingers >= 1, "num_fingers", f"must be >= 1, got {self.num_fingers}")
         require(self.base_radius >= 0, "base_radius", f"must be >= 0 m, got {self.base_radius}")
+        _require_hand_scale(self, ("base_radius",))
         require(self.friction >= 0, "friction", f"must be >= 0, got {self.friction}")
         require(len(self.gravity) == 3 and len(self.ee_position) == 3, "gravity/ee_position", "expected 3 values each")
         require(len(self.ee_quaternion) == 4, "ee_quaternion", "expected 4 values (x, y, z, w)")

@@ -219,12 +219,32 @@ def _require_shape(arr: np.ndarray, cols: int, key: str, path: Path) -> np.ndarr
     return arr
 
 
+MAX_FINGER_EXTENT = 0.5
+"""Largest plausible finger mesh extent (length along z, or distance of a vertex from the axis), m:
+a larger one was almost surely written in mm (the simulator's ``MAX_SIM_LENGTH``)."""
+
+
+def check_finger_extent(vertices: np.ndarray, source: str) -> None:
+    """Raise InputError unless ``vertices (V, 3)`` span a hand-scale finger (at most ``MAX_FINGER_EXTENT`` m).
+
+    Checked before tetrahedralising: a finger in mm meshed at a cell in m would take hours.
+    """
+    if not np.all(np.isfinite(vertices)):
+        raise InputError(f"{source}: key 'vertices' holds non-finite coordinates (m expected)")
+    length = float(np.ptp(vertices[:, 2])) if len(vertices) else 0.0
+    r_max = float(np.hypot(vertices[:, 0], vertices[:, 1]).max()) if len(vertices) else 0.0
+    if max(length, r_max) > MAX_FINGER_EXTENT:
+        raise InputError(f"{source}: the finger spans {length:.4g} m along z and {r_max:.4g} m from its axis; "
+                         f"must be <= {MAX_FINGER_EXTENT} m (a hand-scale finger in metres; mm given?)")
+
+
 @functools.lru_cache(maxsize=16)
 def _load_cached(path: str, mtime: float, cell: float) -> TetMesh:
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix == ".obj":
         verts, faces = read_obj(p)
+        check_finger_extent(verts, str(p))
         return tetrahedralize_finger_surface(verts, faces, cell, source=str(p))
     if suffix != ".npz":
         raise InputError(f"{p}: unsupported finger mesh format '{suffix}' (expected .obj or .npz)")
@@ -232,6 +252,7 @@ def _load_cached(path: str, mtime: float, cell: float) -> TetMesh:
     if "vertices" not in data:
         raise InputError(f"{p}: missing key 'vertices' (N, 3), m")
     verts = _require_shape(np.asarray(data["vertices"], dtype=float), 3, "vertices", p)
+    check_finger_extent(verts, str(p))
     if "tets" in data:
         tets = _require_shape(np.asarray(data["tets"], dtype=np.int64), 4, "tets", p)
         if tets.min() < 0 or tets.max() >= len(verts):
@@ -254,8 +275,8 @@ def load_finger_mesh(path: str | Path, cell: float) -> TetMesh:
     per (file, modification time, cell).
 
     Raises:
-        InputError: Missing or unreadable file, wrong keys or shapes, an open surface, or a mesh
-            whose base is not on the plane ``z = 0``.
+        InputError: Missing or unreadable file, wrong keys or shapes, an open surface, a mesh
+            whose base is not on the plane ``z = 0``, or one larger than ``MAX_FINGER_EXTENT`` (mm?).
     """
     p = Path(path)
     if not p.is_absolute() and not p.exists():

@@ -63,3 +63,42 @@ def test_presets_load() -> None:
     assert load_config(HandSimConfig, root / "sim.yaml") == HandSimConfig()
     coarse = load_config(HandSimConfig, root / "sim_coarse.yaml")
     assert coarse.finger.cell == 0.008 and coarse.finger.radius == HandSimConfig().finger.radius
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "pattern"),
+    [
+        (dict(length=88.0), r"^length: must be <= 0\.5 m \(a hand-scale length in metres; mm given\?\), got 88"),
+        (dict(radius=8.0), r"^radius: must be <= 0\.5 m .*mm given\?"),
+        (dict(capsule_length=10.0), r"^capsule_length: must be <= 0\.5 m .*mm given\?"),
+        (dict(cell=5.3), r"^cell: must be <= 0\.5 m .*mm given\?"),
+        (dict(cell=0.012), r"^cell: must be <= capsule_length 0\.01 m"),
+        (dict(cell=0.0095, radius=0.009, capsule_radius=0.002), r"^cell: must be <= radius 0\.009 m"),
+    ],
+)
+def test_finger_lengths_in_mm_and_cells_too_coarse_are_config_errors(kwargs: dict, pattern: str) -> None:
+    """FingerConfig rejects mm-scale lengths (> 0.5 m) and a cell coarser than a capsule or the radius, naming the field."""
+    with pytest.raises(ConfigError, match=pattern):
+        FingerConfig(**kwargs)
+    assert FingerConfig(cell=0.0095, radius=0.009, capsule_radius=0.002, mesh="meshes/finger_tapered.obj").cell == 0.0095
+
+
+def test_scene_lengths_in_mm_are_config_errors() -> None:
+    """HandSimConfig, SolverConfig and ObjectConfig reject lengths above 0.5 m with the 'mm given?' hint."""
+    from softact.sim.config import ObjectConfig, SolverConfig
+
+    with pytest.raises(ConfigError, match=r"^base_radius: must be <= 0\.5 m .*mm given\?"):
+        HandSimConfig(base_radius=30.0)
+    with pytest.raises(ConfigError, match=r"^particle_radius: must be <= 0\.5 m .*mm given\?"):
+        SolverConfig(particle_radius=1.0)
+    with pytest.raises(ConfigError, match=r"^size: must be <= 0\.5 m each .*mm given\?"):
+        ObjectConfig(kind="sphere", size=(20.0, 0.0, 0.0))
+
+
+def test_uncoupled_capsule_is_a_config_error_before_warp_starts() -> None:
+    """A finger whose spine capsules get no FEM node raises ConfigError from add_hand before the builder is touched."""
+    from softact.sim.builder import add_hand
+
+    cfg = HandSimConfig(num_fingers=1, finger=FingerConfig(cell=0.008, coupling_radius=1e-4))
+    with pytest.raises(ConfigError, match=r"spine capsule\(s\) .* have no FEM node within coupling_radius"):
+        add_hand(None, cfg)

@@ -127,3 +127,14 @@ def test_hand_with_mesh_fingers_bends_the_commanded_way() -> None:
     local = frame.T @ d
     assert sim.is_finite()
     assert local[1] < -2e-3 and abs(local[0]) < 0.05 * abs(local[1])  # curls toward −y local
+
+
+def test_finger_mesh_in_mm_is_rejected_before_meshing(tmp_path) -> None:
+    """A finger mesh file written in mm (extent > 0.5 m) is an InputError with the 'mm given?' hint, for OBJ and NPZ."""
+    v, f = tapered_finger_surface(rings=6, segments=8, dome_rings=3)
+    write_obj(tmp_path / "mm.obj", v * 1000.0, f)
+    with pytest.raises(InputError, match=r"mm\.obj: the finger spans 88 m along z .*mm given\?"):
+        load_finger_mesh(tmp_path / "mm.obj", cell=0.0053)
+    np.savez(tmp_path / "mm.npz", vertices=v * 1000.0, faces=f)
+    with pytest.raises(InputError, match=r"mm\.npz: the finger spans .*mm given\?"):
+        load_finger_mesh(tmp_path / "mm.npz", cell=0.0053)
