@@ -243,6 +243,65 @@ class TrainResult:
     history: list[dict[str, float]]
 
 
+def gae(rewards: torch.Tensor, values: torch.Tensor, dones: torch.Tensor, next_value: torch.Tensor, next_done: torch.Tensor,
+        gamma: float, lam: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Generalised advantage estimation over a rollout of ``S`` steps in ``E`` environments.
+
+    ``dones[t]`` is 1 where the observation of step ``t`` starts a new episode (the previous step
+    ended one, terminated or truncated); truncated steps carry their bootstrap ``γ·V(final_obs)``
+    in ``rewards`` already (:func:`_bootstrap_values`), so a step that ends an episode never looks
+    at the next value.
+
+    Args:
+        rewards, values, dones: ``(S, E)`` rewards, value estimates and episode-start flags.
+        next_value, next_done: ``(E,)`` value and episode-start flag of the observation after the
+            last step.
+        gamma: Discount. lam: GAE λ.
+
+    Returns:
+        ``(advantages (S, E), returns (S, E))``, returns = advantages + values (reward units).
+    """
+    S = rewards.shape[0]
+    adv = torch.zeros_like(rewards)
+    last = torch.zeros_like(rewards[0])
+    for t in reversed(range(S)):
+        nonterminal = 1.0 - (next_done if t == S - 1 else dones[t + 1])
+        nv = next_value if t == S - 1 else values[t + 1]
+        delta = rewards[t] + gamma * nv * nonterminal - values[t]
+        last = delta + gamma * lam * nonterminal * last
+        adv[t] = last
+    return adv, adv + values
+
+
+def clipped_losses(ratio: torch.Tensor, adv: torch.Tensor, new_v: torch.Tensor, old_v: torch.Tensor, ret: torch.Tensor, *,
+                   clip_coef: float, clip_vloss: bool, norm_adv: bool) -> tuple[torch.Tensor, torch.Tensor]:
+    """PPO's clipped surrogate and value losses of a minibatch.
+
+    ``pg = mean(max(−Â·ρ, −Â·clip(ρ, 1 ± ε)))`` with ``Â`` the advantages (standardised with the
+    unbiased std plus 1e-8 when ``norm_adv``); ``v = ½·mean((V − R)²)``, or with ``clip_vloss``
+    ``½·mean(max((V − R)², (V_old + clip(V − V_old, ±ε) − R)²))``. The value clip uses the same
+    ``ε = clip_coef`` in reward units, so with returns of tens or hundreds it limits how far the
+    value can move per update (see docs/writing.md).
+
+    Args:
+        ratio: ``(B,)`` probability ratios ``ρ`` new/old. adv: ``(B,)`` advantages.
+        new_v, old_v: ``(B,)`` current and rollout-time values. ret: ``(B,)`` returns.
+        clip_coef: ``ε``. clip_vloss: Clip the value loss. norm_adv: Standardise ``adv``.
+
+    Returns:
+        ``(policy loss, value loss)`` scalars.
+    """
+    if norm_adv:
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    pg_loss = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip_coef, 1 + clip_coef)).mean()
+    if clip_vloss:
+        v_clipped = old_v + (new_v - old_v).clamp(-clip_coef, clip_coef)
+        v_loss = 0.5 * torch.max((new_v - ret) ** 2, (v_clipped - ret) ** 2).mean()
+    else:
+        v_loss = 0.5 * ((new_v - ret) ** 2).mean()
+    return pg_loss, v_loss
+
+
 def _bootstrap_values(agent: Agent, final_obs: np.ndarray, term: np.ndarray, trunc: np.ndarray, dev: torch.device) -> np.ndarray:
     """Value of the final observation where an episode was truncated (and not terminated), else 0.
 
@@ -461,16 +520,7 @@ def train(
 
         # 2. Generalised advantage estimation.
         with torch.no_grad():
-            next_value = agent.value(next_obs)
-            adv = torch.zeros_like(rew_buf)
-            last = torch.zeros(E, device=dev)
-            for t in reversed(range(S)):
-                nonterminal = 1.0 - (next_done if t == S - 1 else done_buf[t + 1])
-                nv = next_value if t == S - 1 else val_buf[t + 1]
-                delta = rew_buf[t] + cfg.gamma * nv * nonterminal - val_buf[t]
-                last = delta + cfg.gamma * cfg.gae_lambda * nonterminal * last
-                adv[t] = last
-            ret = adv + val_buf
+            adv, ret = gae(rew_buf, val_buf, done_buf, agent.value(next_obs), next_done, cfg.gamma, cfg.gae_lambda)
 
         # 3. Optimise the clipped surrogate for a few epochs of minibatches.
         b_obs = obs_buf.reshape(-1, obs_dim)
@@ -500,15 +550,8 @@ def train(
                 with torch.no_grad():
                     approx_kl = ((ratio - 1) - log_ratio).mean()
                     clipfracs.append(((ratio - 1.0).abs() > cfg.clip_coef).float().mean().item())
-                a_mb = b_adv[idx]
-                if cfg.norm_adv:
-                    a_mb = (a_mb - a_mb.mean()) / (a_mb.std() + 1e-8)
-                pg_loss = torch.max(-a_mb * ratio, -a_mb * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
-                if cfg.clip_vloss:
-                    v_clipped = b_val[idx] + (new_v - b_val[idx]).clamp(-cfg.clip_coef, cfg.clip_coef)
-                    v_loss = 0.5 * torch.max((new_v - b_ret[idx]) ** 2, (v_clipped - b_ret[idx]) ** 2).mean()
-                else:
-                    v_loss = 0.5 * ((new_v - b_ret[idx]) ** 2).mean()
+                pg_loss, v_loss = clipped_losses(ratio, b_adv[idx], new_v, b_val[idx], b_ret[idx],
+                                                 clip_coef=cfg.clip_coef, clip_vloss=cfg.clip_vloss, norm_adv=cfg.norm_adv)
                 entropy = ent.mean()
                 loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
                 opt.zero_grad(set_to_none=True)
