@@ -465,9 +465,11 @@ class Pipeline:
         return eps, files
 
     def train_config(self, seed: int) -> DiffusionTrainConfig:
-        """The diffusion config of policy seed ``seed`` (training seed offset by it, no augmentation inside)."""
+        """The diffusion config of policy seed ``seed`` (training seed offset by it, no augmentation inside,
+        no validation split: ``val_fraction`` 0, since :meth:`stage_eval` rolls the policy out on every demo,
+        so a held-out demo would be evaluated as if it had been trained on)."""
         dc = self.cfg.diffusion
-        return dataclasses.replace(dc, train=dataclasses.replace(dc.train, seed=dc.train.seed + seed),
+        return dataclasses.replace(dc, train=dataclasses.replace(dc.train, seed=dc.train.seed + seed, val_fraction=0.0),
                                    augment=dataclasses.replace(dc.augment, copies=0))
 
     def stage_train(self, method: str, seed: int, upstream: str) -> str:

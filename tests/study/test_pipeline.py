@@ -56,6 +56,16 @@ def test_policy_steps_sets_the_step_budget() -> None:
         PipelineConfig(policy_steps=0)
 
 
+def test_train_config_holds_no_demo_out() -> None:
+    """Policies train on every demo (val_fraction 0) since the eval stage rolls them out on every demo."""
+    from types import SimpleNamespace
+
+    cfg = PipelineConfig()
+    assert cfg.diffusion.train.val_fraction > 0  # the library default holds episodes out
+    tcfg = Pipeline.train_config(SimpleNamespace(cfg=cfg), 1)  # type: ignore[arg-type]  # uses only .cfg
+    assert tcfg.train.val_fraction == 0.0 and tcfg.train.seed == cfg.diffusion.train.seed + 1 and tcfg.augment.copies == 0
+
+
 def test_training_episodes_observe_contact_resolved_fingertips(pinch: Path, tmp_path: Path) -> None:
     """With observe_contacts the training fingertips are the pad centres the rollout plant reports, not the free-space ones."""
     over = TINY + ["methods=[kinematic]", "seeds=1"]
