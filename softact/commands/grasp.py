@@ -78,15 +78,16 @@ def _eval(args: argparse.Namespace) -> int:
     from softact.rigid.grasp.study import PHASES, load_model
 
     cfg = _load(args)
-    lab = GraspLab(get_object(args.object), cfg.learning, args.seed)
-    if args.model is not None:
-        model = load_model(Path(args.model))
-    else:
-        if args.phase not in PHASES:
-            raise InputError(f"--phase: expected one of {PHASES}, got {args.phase!r}")
-        model = lab.develop(rounds=int(args.phase[5]))[args.phase]
+    # Every input is checked before the simulator is built or a model developed (minutes on Newton).
     if args.corrupt_finger is not None and args.corrupt_finger not in (0, 1, 2):
-        raise InputError(f"--corrupt-finger: expected 0, 1 or 2, got {args.corrupt_finger}")
+        raise InputError(f"--corrupt-finger: expected 0 (thumb), 1 (index) or 2 (middle), got {args.corrupt_finger}")
+    if args.model is None and args.phase not in PHASES:
+        raise InputError(f"--phase: expected one of {PHASES}, got {args.phase!r}")
+    obj = get_object(args.object)
+    model = load_model(Path(args.model)) if args.model is not None else None
+    lab = GraspLab(obj, cfg.learning, args.seed)
+    if model is None:
+        model = lab.develop(rounds=int(args.phase[5]))[args.phase]
     metrics = lab.evaluate(model, augmented=not args.plain, corrupt_finger=args.corrupt_finger)
     out = Path(args.out)
     write_json_atomic(out / "config.json", {"study": config_to_dict(cfg), "object": args.object, "model": args.model, "phase": args.phase, "plain": args.plain, "corrupt_finger": args.corrupt_finger, "seed": args.seed})
@@ -141,9 +142,11 @@ def format_hold(result: dict, *, friction: float, tolerance: float) -> str:
 def _study(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from softact.rigid.grasp.study import Study, write_docs_tables
+    from softact.rigid.grasp.study import Study, check_docs_markers, write_docs_tables
 
     cfg = _load(args)
+    if args.docs:
+        check_docs_markers(Path(args.docs))  # before the study, which can take hours, not after it
     results = Study(cfg, args.out, progress=True, workers=args.workers).run()
     if args.docs:
         write_docs_tables(Path(args.docs), Path(args.out), results)

@@ -34,6 +34,11 @@ MIN_FIT_SAMPLES = 20
 """Fewest valid samples (all fingertips touching, object held) a model is fitted on."""
 
 
+class TooFewValidSamples(InputError):
+    """A trace has fewer than :data:`MIN_FIT_SAMPLES` valid samples to fit a model on (the object was
+    not held); the message gives the counts."""
+
+
 @dataclass(kw_only=True, frozen=True)
 class LearningConfig:
     """Teacher, model and evaluation settings of the learning loop."""
@@ -149,11 +154,11 @@ class GraspLab:
         """Fit a model on the valid samples of a trace (all fingertips touching, object held).
 
         Raises:
-            InputError: Fewer than :data:`MIN_FIT_SAMPLES` valid samples (the counts are in the message).
+            TooFewValidSamples: Fewer than :data:`MIN_FIT_SAMPLES` valid samples (the counts are in the message).
         """
         keep = trace.in_contact.all(axis=1) & ~trace.dropped
         if keep.sum() < MIN_FIT_SAMPLES:
-            raise InputError(f"GraspLab.fit ({self.obj.name}): only {int(keep.sum())} of {keep.size} samples have every fingertip "
+            raise TooFewValidSamples(f"GraspLab.fit ({self.obj.name}): only {int(keep.sum())} of {keep.size} samples have every fingertip "
                              f"in contact and the object held (dropped in {int(trace.dropped.sum())}); need >= {MIN_FIT_SAMPLES}")
         data = trace.data()[keep]
         c = self.cfg
@@ -182,7 +187,7 @@ class GraspLab:
         """Fit on ``trace``; with too few valid samples warn, record it in :attr:`fallbacks` and keep ``model``."""
         try:
             return self.fit(trace)
-        except InputError as exc:
+        except TooFewValidSamples as exc:
             valid = int((trace.in_contact.all(axis=1) & ~trace.dropped).sum())
             log.warning("%s; keeping the previous model as the %s model", exc, phase)
             self.fallbacks.append({"phase": phase, "valid": valid, "samples": int(trace.theta.shape[0])})
@@ -204,6 +209,9 @@ class GraspLab:
 
         Returns:
             ``{"Omega0": …, "Omega1~": …, "Omega1": …, …}`` up to round ``rounds``.
+
+        Raises:
+            TooFewValidSamples: The demonstration never held the object (no Ω0 to refine).
         """
         models = {"Omega0": self.fit(self.demonstrate())}
         for i in range(1, rounds + 1):

@@ -30,13 +30,15 @@ def range_of_motion(theta: np.ndarray) -> np.ndarray:
 
     Returns:
         ``(4,)``: thumb opposition range, then for thumb, index, middle the sum of the ranges
-        (max − min) of the digit's two flexion joints. NaN when ``N = 0``.
+        (max − min) of the digit's two flexion joints. Zeros when ``N = 0``: a trial with no
+        sample within the model made no usable motion, the worst outcome, and it must count as
+        such in the study's means and tests instead of dropping out of them as a NaN would.
     """
     th = np.asarray(theta, dtype=float)
     if th.ndim != 2 or th.shape[1] != 7:
         raise InputError(f"range_of_motion: theta must be (N, 7) rad, got {th.shape}")
     if th.shape[0] == 0:
-        return np.full(4, np.nan)
+        return np.zeros(4)
     rng = np.rad2deg(th.max(axis=0) - th.min(axis=0))
     return np.array([rng[0]] + [rng[a] + rng[b] for a, b in FLEX_JOINTS])
 
@@ -58,7 +60,12 @@ def time_in_force_closure(in_contact: np.ndarray, closed: np.ndarray) -> float:
 
 
 def contact_error(s: np.ndarray, s_hat: np.ndarray) -> float:
-    """Mean L1 distance between measured and predicted fingertip pressures, sensor units."""
+    """Mean L1 distance between measured and predicted fingertip pressures, sensor units.
+
+    NaN when ``N = 0`` (no sample within the model): the error has no value then, and the study
+    reports such trials as failures of this metric (``Study.collect``'s ``missing``) rather than
+    giving them a number.
+    """
     s, s_hat = np.asarray(s, dtype=float), np.asarray(s_hat, dtype=float)
     if s.shape != s_hat.shape or s.ndim != 2:
         raise InputError(f"contact_error: s and s_hat must both be (N, N_s), got {s.shape}, {s_hat.shape}")

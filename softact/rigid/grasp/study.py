@@ -21,7 +21,7 @@ import numpy as np
 from softact.config import config_to_dict, require
 from softact.fileio import save_npz_atomic, write_json_atomic, write_text_atomic
 from softact.rigid.grasp.gmr import ReliableGMR
-from softact.rigid.grasp.learning import GraspLab, LearningConfig
+from softact.rigid.grasp.learning import GraspLab, LearningConfig, TooFewValidSamples
 from softact.rigid.grasp.metrics import GROUPS
 from softact.rigid.grasp.objects import get_object
 from softact.rigid.grasp.stats import format_checks, study_checks
@@ -76,10 +76,11 @@ def _save_model(path: Path, model: ReliableGMR) -> None:
     save_npz_atomic(path, model.to_arrays())
 
 
-UNIT_VERSION = 3
+UNIT_VERSION = 4
 """Version of what a unit computes, part of every unit's hash. Code changes are caught by the
 digest of :data:`UNIT_CODE`; bump it for a change the digest cannot see (e.g. of a dependency's
-behaviour) (2: shakiness on the contiguous trace; 3: no fit on invalid samples, ``fallbacks`` recorded)."""
+behaviour) (2: shakiness on the contiguous trace; 3: no fit on invalid samples, ``fallbacks`` recorded;
+4: range of motion 0 for a trial with no sample within the model, failed demonstrations stored as failed units)."""
 
 UNIT_CODE = ("softact.rigid.grasp.learning", "softact.rigid.grasp.gmr", "softact.rigid.grasp.objects")
 """The modules a unit runs: their code, that of every softact module they import and this module's
@@ -100,16 +101,28 @@ def load_model(path: Path) -> ReliableGMR:
     """Load a model written by the study (``models/<object>/rep<r>/<phase>.npz``).
 
     Raises:
-        InputError: Unreadable file or a missing key.
+        InputError: Unreadable file, a file that is not an ``.npz`` archive (e.g. a ``.npy``
+            array or a text file), or a missing key.
     """
+    import zipfile
+
     from softact.errors import InputError
 
+    expected = "an .npz model archive written by the study (keys weights, means, covariances, layout, thresholds)"
     try:
-        z = np.load(path)
+        z = np.load(path, allow_pickle=False)
     except OSError as exc:
-        raise InputError(f"{path}: cannot read model ({exc})") from exc
+        raise InputError(f"{path}: cannot read model ({exc}); expected {expected}") from exc
+    except (ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise InputError(f"{path}: not a model file ({exc}); expected {expected}") from exc
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise InputError(f"{path}: holds a single {type(z).__name__}, not a model; expected {expected}")
     with z:
-        return ReliableGMR.from_arrays({k: z[k] for k in z.files}, source=str(path))
+        try:
+            arrays = {k: z[k] for k in z.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise InputError(f"{path}: cannot read the model's arrays ({exc}); expected {expected}") from exc
+    return ReliableGMR.from_arrays(arrays, source=str(path))
 
 
 class Study:
@@ -212,7 +225,14 @@ class Study:
     def _drr(self, obj_name: str, rep: int) -> dict:
         cfg = self.cfg.learning
         lab = GraspLab(get_object(obj_name), cfg, _unit_seed(self.cfg.seed, "drr", obj_name, rep))
-        models = lab.develop()
+        try:
+            models = lab.develop()
+        except TooFewValidSamples as exc:
+            # The demonstration never held the object: no model to refine or evaluate. The unit is
+            # stored as failed (its repetition counts as "no value" in every table and check) and
+            # the study goes on with the other units.
+            log.warning("drr %s rep %d failed: %s", obj_name, rep, exc)
+            return {"object": obj_name, "rep": rep, "failed": f"demonstration: {exc}", "fallbacks": list(lab.fallbacks)}
         mdir = self.out / "models" / obj_name / f"rep{rep}"
         for name, m in models.items():
             _save_model(mdir / f"{name.replace('~', '_tilde')}.npz", m)
@@ -229,6 +249,11 @@ class Study:
     def _reuse(self, a: str, b: str, rep: int) -> dict:
         src = self.out / "models" / a / f"rep{rep}" / "Omega2.npz"
         if not src.exists():
+            source = self._unit_path(("drr", a, str(rep)))
+            failed = json.loads(source.read_text()).get("failed") if source.exists() else None
+            if failed:
+                log.warning("reuse %s -> %s rep %d: its source unit %s failed; recording this unit as failed", a, b, rep, source.name)
+                return {"from": a, "to": b, "rep": rep, "failed": f"source unit {source.stem} failed ({failed})", "fallbacks": []}
             raise FileNotFoundError(f"{src}: the DRR model of {a} (rep {rep}) must be built first")
         model_a = load_model(src)
         lab = GraspLab(get_object(b), self.cfg.learning, _unit_seed(self.cfg.seed, "reuse", a, b, rep))
@@ -241,11 +266,26 @@ class Study:
         """Aggregate the stored units of the current config into mean ± std tables (JSON-friendly).
 
         Units of other configs (a stale hash, or a unit the config no longer has) are left out.
+        A repetition never vanishes from a list: a failed unit (a demonstration that never held the
+        object, or a reuse unit whose source failed) gives NaN for every metric of its phases and is
+        listed in ``failed`` (``{"unit", "reason"}``); a metric without a value in a unit that ran
+        (contact error or shakiness of a trial with no sample within the model) is NaN and listed
+        in ``missing`` (``{"unit", "phase", "metrics", "kept"}``). The tables print the count of
+        values per cell and these lists; the checks count what they leave out.
         """
         drr: dict[str, dict[str, dict[str, list[float]]]] = {}
         corrupt: dict[str, dict[str, list[float]]] = {}
         reuse: dict[str, dict[str, dict[str, list[float]]]] = {}
         fallbacks: list[dict] = []
+        failed: list[dict] = []
+        missing: list[dict] = []
+        nan_metrics = {k: float("nan") for k in METRICS}
+
+        def note_missing(unit: str, phase: str, met: dict, keys: tuple[str, ...] = METRICS) -> None:
+            bad = [k for k in keys if not np.isfinite(float(met[k]))]
+            if bad:
+                missing.append({"unit": unit, "phase": phase, "metrics": bad, "kept": float(met.get("kept", float("nan")))})
+
         for unit in sorted(self._units(), key=lambda u: self._unit_path(u).name):
             if self._stored_hash(unit) is None:
                 continue
@@ -254,42 +294,65 @@ class Study:
             path = self._unit_path(unit)
             u = json.loads(path.read_text())
             fallbacks += [{"unit": path.stem} | fb for fb in u.get("fallbacks", [])]
-            if "phases" in u:
-                for ph, met in u["phases"].items():
+            if u.get("failed"):
+                failed.append({"unit": path.stem, "reason": u["failed"]})
+            if unit[0] == "drr":
+                phases = {ph: nan_metrics for ph in PHASES} if u.get("failed") else u["phases"]
+                for ph, met in phases.items():
+                    if not u.get("failed"):
+                        note_missing(path.stem, ph, met)
                     for k in METRICS:
-                        drr.setdefault(u["object"], {}).setdefault(ph, {}).setdefault(k, []).append(met[k])
-                for key, met in u.get("corrupt", {}).items():
+                        drr.setdefault(u["object"], {}).setdefault(ph, {}).setdefault(k, []).append(float(met[k]))
+                corrupt_runs = u.get("corrupt", {})
+                if u.get("failed") and self.cfg.corrupt:
+                    corrupt_runs = {f"{kind}_{finger}": nan_metrics for finger in range(3) for kind in ("augmented", "plain")}
+                for key, met in corrupt_runs.items():
                     kind = key.split("_")[0]
+                    if not u.get("failed"):
+                        note_missing(path.stem, f"corrupt {key}", met, ("time_in_fc", "shakiness"))
                     for k in ("time_in_fc", "shakiness"):
-                        corrupt.setdefault(kind, {}).setdefault(k, []).append(met[k])
-                        corrupt.setdefault(f"{kind}_finger{key.split('_')[1]}", {}).setdefault(k, []).append(met[k])
+                        corrupt.setdefault(kind, {}).setdefault(k, []).append(float(met[k]))
+                        corrupt.setdefault(f"{kind}_finger{key.split('_')[1]}", {}).setdefault(k, []).append(float(met[k]))
             else:
                 pair = f"{u['from']}->{u['to']}"
                 for ph in ("Omega2A", "Omega1BA"):
+                    met = nan_metrics if u.get("failed") else u[ph]
+                    if not u.get("failed"):
+                        note_missing(path.stem, ph, met)
                     for k in METRICS:
-                        reuse.setdefault(pair, {}).setdefault(ph, {}).setdefault(k, []).append(u[ph][k])
+                        reuse.setdefault(pair, {}).setdefault(ph, {}).setdefault(k, []).append(float(met[k]))
         # Ω1^B from scratch for the reuse table.
         for pair in list(reuse):
             b = pair.split("->")[1]
             if b in drr:
                 reuse[pair]["Omega1B"] = drr[b]["Omega1"]
-        return {"drr": drr, "reuse": reuse, "corrupt": corrupt, "fallbacks": fallbacks}
+        return {"drr": drr, "reuse": reuse, "corrupt": corrupt, "fallbacks": fallbacks, "failed": failed, "missing": missing}
 
 
-def _ms(vals: list[float]) -> tuple[float, float]:
+def _ms(vals: list[float]) -> tuple[float, float, int, int]:
+    """Mean and sample std of the finite values, with their count and the count of all values
+    (NaNs are repetitions without a value: counted, never averaged)."""
     v = np.asarray(vals, dtype=float)
+    total = int(v.size)
     v = v[np.isfinite(v)]
     if v.size == 0:
-        return float("nan"), float("nan")
-    return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else 0.0
+        return float("nan"), float("nan"), 0, total
+    return float(v.mean()), (float(v.std(ddof=1)) if v.size > 1 else 0.0), int(v.size), total
 
 
 def _fmt(vals: list[float], metric: str) -> str:
-    m, s = _ms(vals)
-    if not np.isfinite(m):
-        return "n/a"
+    """``mean ± std``; with ``(n = k of N)`` appended when N − k repetitions have no value."""
+    m, s, n, total = _ms(vals)
+    if n == 0:
+        return f"n/a (n = 0 of {total})" if total else "n/a"
     d = 2 if metric in ("shakiness",) else 1
-    return f"{m:.{d}f} ± {s:.{d}f}"
+    return f"{m:.{d}f} ± {s:.{d}f}" + (f" (n = {n} of {total})" if n < total else "")
+
+
+NO_VALUE_NOTE = ("A trial with no sample within the model has range of motion 0 (no usable motion); its contact error "
+                 "and shakiness have no value. A cell marked (n = k of N) averages the k repetitions with a value; "
+                 "the others are listed below the tables.")
+"""Note under the Table 1/2 titles: how repetitions without a value enter the cells."""
 
 
 def format_tables(results: dict) -> str:
@@ -298,7 +361,7 @@ def format_tables(results: dict) -> str:
     lines: list[str] = []
     drr = results["drr"]
     if drr:
-        lines += ["### Table 1 — refinement (mean ± std over repetitions)", ""]
+        lines += ["### Table 1 — refinement (mean ± std over repetitions)", "", NO_VALUE_NOTE, ""]
         lines += ["| | " + " | ".join(PHASES) + " |", "|---" * (len(PHASES) + 1) + "|"]
         for metric in METRICS:
             lines.append(f"| **{LABELS[metric]}** |" + " |" * len(PHASES))
@@ -310,7 +373,7 @@ def format_tables(results: dict) -> str:
     reuse = results["reuse"]
     if reuse:
         cols = ("Omega2A", "Omega1BA", "Omega1B")
-        lines += ["### Table 2 — reuse A → B (mean ± std over repetitions)", ""]
+        lines += ["### Table 2 — reuse A → B (mean ± std over repetitions)", "", NO_VALUE_NOTE, ""]
         lines += ["| A → B | Ω2^A on B | Ω1^{B←A} | Ω1^B (scratch) |", "|---|---|---|---|"]
         for metric in METRICS:
             lines.append(f"| **{LABELS[metric]}** | | | |")
@@ -324,6 +387,15 @@ def format_tables(results: dict) -> str:
         for kind in sorted(corrupt):
             lines.append(f"| {kind} | {_fmt(corrupt[kind]['time_in_fc'], 'time_in_fc')} | {_fmt(corrupt[kind]['shakiness'], 'shakiness')} |")
         lines.append("")
+    failed = results.get("failed", [])
+    if failed:
+        lines += [f"Failed units (stored as failed; every metric of their repetition has no value): {len(failed)} — "
+                  + "; ".join(f"{f['unit']} ({f['reason']})" for f in failed), ""]
+    missing = results.get("missing", [])
+    if missing:
+        lines += [f"Trials with metrics without a value (no sample within the model, or too few for shakiness; "
+                  f"range of motion counts 0 when none was kept): {len(missing)} — "
+                  + ", ".join(f"{m['unit']} {m['phase']} ({', '.join(m['metrics'])}; kept {100.0 * m['kept']:.1f} %)" for m in missing), ""]
     fallbacks = results.get("fallbacks", [])
     if fallbacks:
         lines += [f"Refinement fits with too few valid samples (object lost), which kept the previous model: {len(fallbacks)} — "
@@ -352,7 +424,7 @@ def plot_results(results: dict, out: Path) -> list[Path]:
             continue
         fig, axes = plt.subplots(1, len(METRICS), figsize=(3.0 * len(METRICS), 3.2))
         for ax, metric in zip(axes, METRICS):
-            stats = [_ms(sum((table[r].get(c, {}).get(metric, []) for r in table), [])) for c in cols]
+            stats = [_ms(sum((table[r].get(c, {}).get(metric, []) for r in table), []))[:2] for c in cols]
             ax.bar(range(len(cols)), [m for m, _ in stats], yerr=[s for _, s in stats], color="tab:blue", alpha=0.8, capsize=3)
             ax.set_xticks(range(len(cols)))
             ax.set_xticklabels(cols, rotation=45, fontsize=7)
@@ -366,7 +438,7 @@ def plot_results(results: dict, out: Path) -> list[Path]:
         kinds = [k for k in ("augmented", "plain") if k in results["corrupt"]]
         fig, axes = plt.subplots(1, 2, figsize=(6, 3))
         for ax, metric in zip(axes, ("time_in_fc", "shakiness")):
-            stats = [_ms(results["corrupt"][k][metric]) for k in kinds]
+            stats = [_ms(results["corrupt"][k][metric])[:2] for k in kinds]
             ax.bar(kinds, [m for m, _ in stats], yerr=[s for _, s in stats], color=["tab:green", "tab:red"][: len(kinds)], capsize=3)
             ax.set_title(LABELS[metric], fontsize=8)
         fig.tight_layout()
@@ -381,17 +453,35 @@ DOC_BEGIN = "<!-- grasp-study:begin -->"
 DOC_END = "<!-- grasp-study:end -->"
 
 
+def check_docs_markers(doc: Path) -> str:
+    """The text of ``doc`` (or a stub holding only the markers when it does not exist yet), after checking
+    that it can take the study tables; ``grasp study --docs`` calls it before running any unit.
+
+    Raises:
+        InputError: ``doc`` is unreadable, is not UTF-8 text, or lacks the markers
+            (both, ``DOC_BEGIN`` first).
+    """
+    from softact.errors import InputError
+
+    if not doc.exists():
+        return f"{DOC_BEGIN}\n{DOC_END}\n"
+    try:
+        text = doc.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"--docs {doc}: cannot read it as UTF-8 markdown ({exc})") from exc
+    if DOC_BEGIN not in text or DOC_END not in text or text.index(DOC_BEGIN) > text.index(DOC_END):
+        raise InputError(f"--docs {doc}: missing the markers {DOC_BEGIN} / {DOC_END} (both needed, in that order) "
+                         "between which the study tables go")
+    return text
+
+
 def write_docs_tables(doc: Path, out: Path, results: dict) -> None:
     """Put the study tables (and links to its plots) between the study markers of ``doc``.
 
     Raises:
-        InputError: The markers are missing from ``doc``.
+        InputError: The markers are missing from ``doc`` (:func:`check_docs_markers`).
     """
-    from softact.errors import InputError
-
-    text = doc.read_text(encoding="utf-8") if doc.exists() else f"{DOC_BEGIN}\n{DOC_END}\n"
-    if DOC_BEGIN not in text or DOC_END not in text:
-        raise InputError(f"{doc}: missing the markers {DOC_BEGIN} / {DOC_END}")
+    text = check_docs_markers(doc)
     cfg = json.loads((out / "config.json").read_text())
     body = f"Generated by `softact grasp study` into `{out}` (config: `{out / 'config.json'}`; learning: " + json.dumps({k: cfg["learning"][k] for k in ("demo_duration", "correction_duration", "eval_duration")}) + ").\n\n" + format_tables(results)
     head, rest = text.split(DOC_BEGIN, 1)

@@ -84,3 +84,48 @@ def test_grasp_eval_printout_carries_units(tmp_path: Path, capsys) -> None:
     for key in ("rom_thumb_opposition", "rom_thumb", "rom_index", "rom_middle"):
         assert f"{metrics[key]:.3f}  deg " in by_key[key]
     assert " % " in by_key["time_in_fc"] and "deg/s" in by_key["shakiness"] and "sensor units" in by_key["contact_error"]
+
+
+def test_grasp_eval_model_that_is_not_an_npz_names_file_and_format(tmp_path: Path, capsys) -> None:
+    """`--model` pointing at a text file or a bare .npy array exits 2 naming the file and the expected .npz archive (no numpy traceback)."""
+    text = tmp_path / "notes.npz"
+    text.write_text("not a model\n")
+    arr = tmp_path / "array.npy"
+    np.save(arr, np.zeros(3))
+    for path in (text, arr):
+        assert main(["grasp", "eval", "--model", str(path), "--out", str(tmp_path / "ev"), "learning.simulator=numpy"]) == 2
+        err = capsys.readouterr().err
+        assert path.name in err and ".npz model archive" in err
+
+
+def test_grasp_eval_bad_corrupt_finger_is_rejected_before_any_work(tmp_path: Path, capsys, monkeypatch) -> None:
+    """`--corrupt-finger 5` exits 2 naming the option before the lab (simulator, development) is built."""
+    import softact.rigid.grasp.learning as learning
+
+    def no_lab(*args, **kwargs):
+        raise AssertionError("GraspLab built before --corrupt-finger was checked")
+
+    monkeypatch.setattr(learning, "GraspLab", no_lab)
+    assert main(["grasp", "eval", "--corrupt-finger", "5", "--out", str(tmp_path / "ev")]) == 2
+    err = capsys.readouterr().err
+    assert "--corrupt-finger" in err and "5" in err
+    assert main(["grasp", "eval", "--phase", "Omega7", "--out", str(tmp_path / "ev")]) == 2
+    assert "--phase" in capsys.readouterr().err
+
+
+def test_grasp_study_docs_without_markers_is_rejected_before_the_study(tmp_path: Path, capsys, monkeypatch) -> None:
+    """`grasp study --docs F` with F lacking the study markers exits 2 naming F and the markers, without running a unit."""
+    from softact.rigid.grasp.study import DOC_BEGIN, Study
+
+    def no_run(self):
+        raise AssertionError("the study ran before --docs was checked")
+
+    monkeypatch.setattr(Study, "run", no_run)
+    doc = tmp_path / "page.md"
+    doc.write_text("# a page without the markers\n")
+    assert main(["grasp", "study", "--out", str(tmp_path / "st"), "--docs", str(doc), "learning.simulator=numpy"]) == 2
+    err = capsys.readouterr().err
+    assert "page.md" in err and DOC_BEGIN in err
+    doc.write_text("<!-- grasp-study:end -->\n<!-- grasp-study:begin -->\n")  # both, in the wrong order
+    assert main(["grasp", "study", "--out", str(tmp_path / "st"), "--docs", str(doc), "learning.simulator=numpy"]) == 2
+    assert "in that order" in capsys.readouterr().err

@@ -182,3 +182,20 @@ def test_trace_metrics_shakiness_uses_the_contiguous_trace() -> None:
     assert m["kept"] == pytest.approx(0.5)
     assert m["shakiness"] == pytest.approx(shakiness(th, dt, keep=lam > 0.5))
     assert m["shakiness"] < 0.3 < shakiness(th[lam > 0.5], dt)
+
+
+def test_trial_with_no_sample_within_the_model_has_zero_range_and_no_error_value() -> None:
+    """A trace whose λ never reaches η gives range of motion 0 per group (not NaN), contact error and shakiness NaN, kept 0."""
+    from softact.rigid.grasp.episode import Trace
+    from softact.rigid.grasp.learning import trace_metrics
+
+    n = 50
+    t = np.arange(n) * 0.02
+    theta = np.zeros((n, 7))
+    theta[:, 3] = np.deg2rad(5 * np.sin(2 * np.pi * t))  # the hand moves, but no sample is within the model
+    tr = Trace(theta=theta, s=np.ones((n, 3)), phi=np.zeros((n, 9)), theta_hat=theta, s_hat=np.ones((n, 3)), lam=np.zeros(n),
+               in_contact=np.ones((n, 3), bool), closed=np.ones(n, bool), dropped=np.zeros(n, bool), sample_dt=0.02)
+    m = trace_metrics(tr, beta=2.0)
+    assert [m[f"rom_{g}"] for g in ("thumb_opposition", "thumb", "index", "middle")] == [0.0, 0.0, 0.0, 0.0]
+    assert np.isnan(m["contact_error"]) and np.isnan(m["shakiness"]) and m["kept"] == 0.0 and m["time_in_fc"] == 100.0
+    assert range_of_motion(np.zeros((0, 7))).tolist() == [0.0] * 4

@@ -6,6 +6,8 @@ import json
 import logging
 from pathlib import Path
 
+import pytest
+
 from softact.fileio import write_json_atomic as _write
 from softact.rigid.grasp.learning import LearningConfig
 from softact.rigid.grasp.study import METRICS, PHASES, Study, StudyConfig, format_tables, plot_results, write_docs_tables
@@ -100,3 +102,112 @@ def test_reuse_unit_hash_follows_its_source_drr_unit() -> None:
     assert other.unit_hash(unit) != base.unit_hash(unit)
     assert seeded.unit_hash(unit) != base.unit_hash(unit)
     assert base.unit_hash(("drr", "box", "0")) != base.unit_hash(("drr", "box", "1"))
+
+
+def _reuse_study_with_one_empty_trial(tmp_path: Path) -> tuple[Study, dict]:
+    """Three reuse repetitions of small_can -> box; in rep 1 the directly reused Ω2^A keeps no sample within the model."""
+    import numpy as np
+
+    out = tmp_path / "study"
+    study = Study(StudyConfig(objects=("box", "small_can"), repetitions=3, corrupt=False), out, progress=False)
+    for rep in range(3):
+        for obj in ("box", "small_can"):
+            _write(out / "units" / f"drr_{obj}_{rep}.json", {"object": obj, "rep": rep, "K": {}, "phases": {ph: _metrics(10.0 + rep) for ph in PHASES},
+                                                              "spec_hash": study.unit_hash(("drr", obj, str(rep)))})
+        direct = _metrics(12.0)
+        if rep == 1:  # what trace_metrics gives for a trial with kept = 0: ranges 0, no contact error, no shakiness
+            direct = {m: 0.0 for m in METRICS if m.startswith("rom_")} | {"time_in_fc": 100.0, "contact_error": float("nan"),
+                                                                            "shakiness": float("nan"), "kept": 0.0, "dropped": 0.0}
+        _write(out / "units" / f"reuse_small_can_box_{rep}.json", {"from": "small_can", "to": "box", "rep": rep, "fallbacks": [], "Omega2A": direct,
+                                                                   "Omega1BA": _metrics(11.0), "spec_hash": study.unit_hash(("reuse", "small_can", "box", str(rep)))})
+    res = study.collect()
+    assert np.isnan(res["reuse"]["small_can->box"]["Omega2A"]["contact_error"][1])
+    return study, res
+
+
+def test_trial_without_kept_samples_is_counted_not_dropped(tmp_path: Path) -> None:
+    """A reuse trial that keeps no sample counts as range 0 in the ratio check (n = 3 of 3, not 2) and its missing
+    contact error and shakiness show as (n = 2 of 3) in Table 2 and in the listed trials."""
+    from softact.rigid.grasp.stats import study_checks
+
+    _, res = _reuse_study_with_one_empty_trial(tmp_path)
+    assert res["missing"] == [{"unit": "reuse_small_can_box_1", "phase": "Omega2A", "metrics": ["contact_error", "shakiness"], "kept": 0.0}]
+    row = next(r for r in study_checks(res) if r["comparison"].startswith("small_can->box: Omega2^A"))
+    assert row["n"] == 3 and row["n_total"] == 3
+    assert row["ratio"] == pytest.approx((12.0 + 0.0 + 12.0) / 3 / 11.0)  # the empty trial's 0 is in the mean; Ω1^B is 11 per group
+    assert row["verdict"].startswith("not shown")  # one zero in three: the bootstrap's lower end is 0
+    text = format_tables(res)
+    assert "| small_can->box | 12.0 ± 0.0 (n = 2 of 3) |" in text  # contact error: two values of three, said so
+    assert "reuse_small_can_box_1 Omega2A (contact_error, shakiness; kept 0.0 %)" in text
+    assert "| small_can->box | 8.0 ± 6.9 |" in text  # thumb opposition range with the 0: mean 8, std of (12, 0, 12)
+
+
+def test_checks_that_lose_repetitions_say_so(tmp_path: Path) -> None:
+    """A paired check with a NaN in one of its pairs reports "k of N" and says how many were left out instead of a bare "holds"."""
+    import numpy as np
+
+    from softact.rigid.grasp.stats import format_checks, paired_greater, study_checks
+
+    rng = np.random.default_rng(0)
+    ph = {"Omega0": 5.0, "Omega1~": 20.0, "Omega1": 10.0, "Omega2~": 20.0, "Omega2": 15.0}
+
+    def phase(p: str) -> dict[str, list[float]]:
+        vals = {f"rom_{g}": list(ph[p] + rng.normal(0, 0.3, 3)) for g in ("thumb_opposition", "thumb", "index", "middle")}
+        err = list(ph[p] + rng.normal(0, 0.3, 3))
+        if p == "Omega1":
+            err[2] = float("nan")
+        return vals | {"time_in_fc": [100.0] * 3, "contact_error": err, "shakiness": [0.1] * 3}
+
+    results = {"drr": {o: {p: phase(p) for p in ph} for o in ("box", "ruler")}, "reuse": {}, "corrupt": {}}
+    rows = {r["comparison"]: r for r in study_checks(results)}
+    lost = rows["Omega1 < Omega1~"]
+    assert lost["n"] == 4 and lost["n_total"] == 6
+    assert lost["verdict"] == "holds — 2 of 6 without a value, left out"
+    assert rows["Omega2 < Omega2~"]["verdict"] == "holds"
+    table = format_checks(list(rows.values()))
+    assert "| Omega1 < Omega1~ | 4 of 6 |" in table and "| Omega2 < Omega2~ | 6 |" in table
+    assert paired_greater(np.array([1.0, np.nan, 3.0]), np.zeros(3))["n_total"] == 3
+
+
+def test_failed_demonstration_is_recorded_and_the_study_goes_on(tmp_path: Path, monkeypatch) -> None:
+    """A DRR unit whose demonstration never holds the object is stored as failed (its reuse unit too), the other units
+    run, a rerun keeps it, and its repetitions show as "no value" in the tables and checks."""
+    import math
+
+    import softact.rigid.grasp.study as study_module
+    from softact.rigid.grasp.learning import TooFewValidSamples
+    from softact.rigid.grasp.stats import study_checks
+
+    developed: list[tuple[str, int]] = []
+
+    class FakeModel:
+        n_components_ = 2
+
+    class FakeLab:
+        def __init__(self, obj, cfg, seed: int) -> None:
+            self.obj, self.fallbacks = obj, []
+
+        def develop(self) -> dict:
+            developed.append((self.obj.name, len(developed)))
+            if self.obj.name == "box":
+                raise TooFewValidSamples("GraspLab.fit (box): only 3 of 100 samples have every fingertip in contact")
+            return {ph: FakeModel() for ph in PHASES}
+
+        def evaluate(self, model, **kwargs) -> dict:
+            return _metrics(4.0)
+
+    monkeypatch.setattr(study_module, "GraspLab", FakeLab)
+    monkeypatch.setattr(study_module, "_save_model", lambda path, model: None)
+    cfg = StudyConfig(objects=("box", "big_can"), repetitions=2, corrupt=True, learning=LearningConfig(simulator="numpy"))
+    res = Study(cfg, tmp_path / "st", progress=False).run()
+    assert len(developed) == 4
+    assert [f["unit"] for f in res["failed"]] == ["drr_box_0", "drr_box_1", "reuse_box_big_can_0", "reuse_box_big_can_1"]
+    assert "only 3 of 100" in res["failed"][0]["reason"] and "drr_box_0" in res["failed"][2]["reason"]
+    assert all(math.isnan(v) for v in res["drr"]["box"]["Omega2"]["rom_index"]) and len(res["drr"]["box"]["Omega2"]["rom_index"]) == 2
+    assert len(res["corrupt"]["plain"]["shakiness"]) == 12  # 2 objects × 2 reps × 3 fingers, the failed ones as NaN
+    text = (tmp_path / "st" / "tables.md").read_text()
+    assert "Failed units" in text and "| box | n/a (n = 0 of 2) |" in text
+    rows = {r["comparison"]: r for r in study_checks(res)}
+    assert rows["Omega1 > Omega0"]["n_total"] == 4 and "2 of 4 without a value" in rows["Omega1 > Omega0"]["verdict"]
+    Study(cfg, tmp_path / "st", progress=False).run()
+    assert len(developed) == 4  # the failed units are stored, not redone
