@@ -166,8 +166,14 @@ def _calibrate(args: argparse.Namespace) -> int:
 
     from softact.rigid.writing.calibration import fit_taxel, fits_to_json, read_calibration_csv, save_calibration
 
+    from softact.errors import InputError
+
     data = read_calibration_csv(args.data)
-    fits = [fit_taxel(v, f, taxel=tid, outlier_sigma=args.outlier_sigma) for tid, (v, f) in data.items()]
+    try:
+        # Every taxel is fitted and checked before anything is written.
+        fits = [fit_taxel(v, f, taxel=tid, outlier_sigma=args.outlier_sigma) for tid, (v, f) in data.items()]
+    except InputError as exc:
+        raise InputError(f"{args.data}: {exc}; nothing written") from exc
     out = Path(args.out) if args.out else Path(args.data).with_suffix(".calibration.json")
     save_calibration(out, fits)
     if args.json:

@@ -127,6 +127,26 @@ def robust_inliers(r: np.ndarray, keep: np.ndarray, outlier_sigma: float, min_sc
     return np.abs(r - med) <= outlier_sigma * scale
 
 
+def _check_physical(params: np.ndarray, taxel: int, v: np.ndarray, f: np.ndarray) -> None:
+    """Raise InputError naming ``taxel`` unless the dead-zone fit meets :class:`TaxelCalibration`'s bounds.
+
+    The loader needs finite ``a``, ``b`` > 0 and a finite ``c``; an unconstrained fit of data whose
+    force does not rise with voltage ends outside them (e.g. ``a`` ≈ −1600), and writing it would
+    give a file that ``load_calibration`` rejects.
+    """
+    a, b, c = (float(x) for x in params[:3])
+    if np.isfinite(a) and np.isfinite(b) and np.isfinite(c) and a > 0 and b > 0:
+        return
+    on = v > _ZERO_V
+    hint = ""
+    if on.sum() >= 2 and np.ptp(v[on]) > 0 and np.ptp(f[on]) > 0:
+        rho = float(np.corrcoef(v[on], f[on])[0, 1])
+        if rho <= 0:
+            hint = f"; force does not rise with voltage (correlation {rho:.2f} over the readings with voltage > 0): check the columns and the taxel's presses"
+    raise InputError(f"taxel {taxel}: the fitted curve has a = {a:.6g}, b = {b:.6g}, c = {c:.6g}; a calibration needs finite "
+                     f"a > 0 and b > 0 (force rising with voltage){hint}")
+
+
 def fit_taxel(
     voltage: np.ndarray, force: np.ndarray, *, taxel: int = 0, outlier_sigma: float = 3.5, max_rounds: int = 3
 ) -> TaxelFit:
@@ -140,6 +160,10 @@ def fit_taxel(
             (1.4826·MAD, at least 1 % of full scale) from the median residual are dropped and the
             fit repeated (:func:`robust_inliers`).
         max_rounds: Rounds of rejection.
+
+    Raises:
+        InputError: The dead-zone fit is not a physical curve (``a`` or ``b`` not finite and > 0,
+            ``c`` not finite), which ``load_calibration`` would reject; the taxel is named.
     """
     v = np.asarray(voltage, float) / VOLTAGE_FULL_SCALE
     f = np.asarray(force, float) / FORCE_FULL_SCALE
@@ -152,6 +176,7 @@ def fit_taxel(
             break
         keep = new_keep
         params = _fit_once(v[keep], f[keep], True)
+    _check_physical(params, taxel, v[keep], f[keep])
     vk, fk = v[keep], f[keep]
     err = 100.0 * float(np.mean(np.abs(residuals(params, vk, fk, True))))
     nodz = _fit_once(vk, fk, False)
@@ -339,7 +364,13 @@ def fits_to_json(fits: list[TaxelFit]) -> dict[str, object]:
 
 
 def save_calibration(path: str | os.PathLike[str], fits: list[TaxelFit]) -> Path:
-    """Write the calibration JSON atomically."""
+    """Write the calibration JSON atomically, after checking it the way :func:`load_calibration` will.
+
+    Raises:
+        InputError: Fits that :class:`TaxelCalibration` rejects (repeated ids, non-positive
+            ``a``/``b``; ids named); nothing is written then.
+    """
+    TaxelCalibration.from_fits(list(fits), source=str(path))
     return write_json_atomic(path, fits_to_json(fits))
 
 

@@ -153,3 +153,20 @@ def test_outlier_cut_is_centred_on_the_median_residual() -> None:
     assert (~keep).nonzero()[0].tolist() == [3, 17]
     # Same spread about zero: the same points go.
     np.testing.assert_array_equal(robust_inliers(r - np.median(r), np.ones(40, bool), 3.5), keep)
+
+
+def test_non_monotone_csv_is_an_input_error_naming_the_taxel(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A taxel whose force falls as voltage rises is rejected (exit 2, taxel and file named) instead of writing a = -1601 that load_calibration refuses."""
+    from softact.cli import main
+
+    rng = np.random.default_rng(0)
+    v = rng.uniform(1000, 7000, 20).round()
+    f = 2.5 - 2.8e-4 * v + 0.005 * rng.standard_normal(20)
+    csv = tmp_path / "weird.csv"
+    csv.write_text("taxel,voltage,force\n" + "".join(f"5,{a:.0f},{b:.4f}\n" for a, b in zip(v, f)), encoding="utf-8")
+    with pytest.raises(InputError, match=r"^taxel 5: .*a > 0"):
+        fit_taxel(v, f, taxel=5)
+    out = tmp_path / "weird.json"
+    assert main(["writing", "calibrate", str(csv), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "weird.csv" in err and "taxel 5" in err and "does not rise with voltage" in err and not out.exists()
