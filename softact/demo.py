@@ -31,6 +31,14 @@ HAND_EXTENT_RANGE = (0.03, 1.0)
 about 0.2 m; the shipped demos span 0.11–0.19 m. Catches positions in mm (×1000) or cm (×100)."""
 OBJECT_EXTENT_MAX = 2.0
 """Largest plausible side of the ``object_vertices`` bounding box, m (catches an object in mm)."""
+OBJECT_HAND_DISTANCE_MAX = 1.0
+"""Farthest plausible gap between the object and the hand in any frame, m: the ``object_pose``
+position, less the object mesh's radius about its origin (0 without ``object_vertices``), from
+the bounding box of that frame's ``hand_vertices`` (the shipped demos: at most 0.1 m). Catches an
+object pose in mm with the hand in m."""
+WRIST_ROOT_DISTANCE_MAX = 0.05
+"""Farthest plausible distance of the ``wrist_pose`` position from the skeleton root (the joint
+whose parent is −1) in any frame, m (the shipped demos: below 1e-8 m). Catches a wrist in mm."""
 CONTACT_DISTANCE_MAX = 0.02
 """A contact point farther than this from its frame's hand surface is implausible, m: a warning
 names how many and how far; an error if no contact is this close."""
@@ -233,7 +241,12 @@ def validate_arrays(arrays: dict[str, np.ndarray], source: str = "<demo>") -> De
     if overt is not None and overt.size and np.ptp(overt, axis=0).max() > OBJECT_EXTENT_MAX:
         ck.fail("object_vertices", f"object mesh spans {np.ptp(overt, axis=0).max():.3g} m (largest side), more than "
                 f"{OBJECT_EXTENT_MAX:g} m; positions must be in metres (mm given?)")
+    _check_wrist_at_root(ck, wrist, joints, parents)
+    if opose is not None:
+        _check_object_near_hand(ck, opose, overt, verts)
     _check_contacts_near_hand(ck, verts, faces, cframe, cpoint)
+    if "contact_normal" in arrays:
+        _check_force_direction(ck, cforce, cnormal)
     task = None
     if "task" in arrays:
         if arrays["task"].shape != () or arrays["task"].dtype.kind != "U":
@@ -273,6 +286,43 @@ def _check_extent(ck: _Checker, key: str, positions: np.ndarray, what: str) -> N
     if side[t_small] < lo:
         ck.fail(key, f"{what} spans only {side[t_small]:.3g} m in frame {t_small} (largest bounding-box side; a hand is "
                 f"{lo:g}–{hi:g} m); positions must be in metres")
+
+
+def _check_wrist_at_root(ck: _Checker, wrist: np.ndarray, joints: np.ndarray, parents: np.ndarray) -> None:
+    """Fail if the wrist position is farther than :data:`WRIST_ROOT_DISTANCE_MAX` from the skeleton root in a frame."""
+    root = int(np.flatnonzero(parents < 0)[0])
+    dist = np.linalg.norm(wrist[:, :3] - joints[:, root], axis=1)  # (T,) m
+    t = int(np.argmax(dist))
+    if dist[t] > WRIST_ROOT_DISTANCE_MAX:
+        ck.fail("wrist_pose", f"frame {t}: the wrist position is {dist[t]:.3g} m from the skeleton root (joint {root} "
+                f"of 'joints', the one with parent −1); expected within {WRIST_ROOT_DISTANCE_MAX:g} m, positions in "
+                "metres (mm given?)")
+
+
+def _check_object_near_hand(ck: _Checker, opose: np.ndarray, overt: np.ndarray | None, verts: np.ndarray) -> None:
+    """Fail if the object is farther than :data:`OBJECT_HAND_DISTANCE_MAX` from the hand's bounding box in a frame."""
+    lo, hi = verts.min(axis=1), verts.max(axis=1)  # (T, 3) hand bounding box per frame, m
+    gap = np.linalg.norm(np.maximum(0.0, np.maximum(lo - opose[:, :3], opose[:, :3] - hi)), axis=1)
+    radius = float(np.linalg.norm(overt, axis=1).max()) if overt is not None and overt.size else 0.0
+    gap = gap - radius
+    t = int(np.argmax(gap))
+    if gap[t] > OBJECT_HAND_DISTANCE_MAX:
+        ck.fail("object_pose", f"frame {t}: the object (position {np.round(opose[t, :3], 4).tolist()}, mesh radius "
+                f"{radius:.3g} m) is {gap[t]:.3g} m from the hand's bounding box; expected within "
+                f"{OBJECT_HAND_DISTANCE_MAX:g} m, positions in metres (mm given?)")
+
+
+def _check_force_direction(ck: _Checker, cforce: np.ndarray, cnormal: np.ndarray) -> None:
+    """Fail if most contact forces point into the object (f·n < 0): forces must be those on the hand."""
+    fn = np.einsum("ij,ij->i", cforce, cnormal)
+    loaded = np.linalg.norm(cforce, axis=1) > 0
+    if not loaded.any():
+        return
+    inward = int(np.sum(fn[loaded] < 0))
+    if inward > 0.5 * loaded.sum():
+        ck.fail("contact_force", f"{inward} of {int(loaded.sum())} non-zero contact force(s) point into the object "
+                "(f·n < 0 with n = contact_normal, the object's outward normal); expected the force applied to the "
+                "hand, which pushes it away from the object (f·n > 0): forces given on the object instead of on the hand?")
 
 
 def _point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:

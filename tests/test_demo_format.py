@@ -135,9 +135,32 @@ def _object_mm(a: dict) -> None:
     a["object_vertices"] = np.array([[0.0, 0, 0], [60.0, 0, 0], [0, 60.0, 0]])
 
 
+def _wrist_mm(a: dict) -> None:
+    a["wrist_pose"] = a["wrist_pose"].copy()
+    a["wrist_pose"][:, :3] *= 1000.0
+    a["wrist_pose"][:, 2] += 0.001  # frame 0 sits at the origin: move it too, so frame 0 is not the worst
+
+
+def _object_pose_mm(a: dict) -> None:
+    pose = np.zeros((a["hand_vertices"].shape[0], 7))
+    pose[:, 2], pose[:, 3] = 50.0, 1.0  # 5 cm above the hand, given in mm
+    a["object_pose"] = pose
+
+
+def _forces_on_object(a: dict) -> None:
+    a["contact_normal"] = np.asarray(a["contact_force"], dtype=float).copy()  # the object's outward normal here
+    a["contact_force"] = -a["contact_normal"]  # the force on the object: f·n < 0
+
+
 @pytest.mark.parametrize(
     ("mutate", "pattern"),
     [
+        (_wrist_mm, r"key 'wrist_pose': frame \d+: the wrist position is \d.* m from the skeleton root \(joint 0 .*"
+                    r"expected within 0\.05 m, positions in metres \(mm given\?\)"),
+        (_object_pose_mm, r"key 'object_pose': frame \d+: the object .* is 50 m from the hand's bounding box; "
+                          r"expected within 1 m, positions in metres \(mm given\?\)"),
+        (_forces_on_object, r"key 'contact_force': (\d+) of \1 non-zero contact force\(s\) point into the object .*"
+                            r"forces given on the object instead of on the hand\?"),
         (_missing, r"missing required key 'contact_force'"),
         (_shape, r"key 'joints': expected shape \[T,J,3\]"),
         (_nan, r"key 'hand_vertices': non-finite value .* at index \[3, 7, 1\]"),
@@ -211,7 +234,13 @@ def test_contact_surface_distance_matches_sampling() -> None:
 
 def test_shipped_and_generated_demos_pass_plausibility() -> None:
     """Every shipped demo and every generated task × hand template is well inside the size and contact bounds."""
-    from softact.demo import CONTACT_DISTANCE_MAX, HAND_EXTENT_RANGE, contact_surface_distance
+    from softact.demo import (
+        CONTACT_DISTANCE_MAX,
+        HAND_EXTENT_RANGE,
+        WRIST_ROOT_DISTANCE_MAX,
+        contact_surface_distance,
+        validate_arrays,
+    )
     from softact.synth import make_demo
 
     demos = [load_demo(p) for p in sorted((Path(__file__).resolve().parents[1] / "demos").glob("*.npz"))]
@@ -226,6 +255,22 @@ def test_shipped_and_generated_demos_pass_plausibility() -> None:
             assert side.min() > 3 * lo and side.max() < hi / 4, d.task
         dist = contact_surface_distance(d.hand_vertices, d.hand_faces, d.contact_frame, d.contact_point)
         assert dist.max() < CONTACT_DISTANCE_MAX / 10, d.task
+        root = int(np.flatnonzero(d.joint_parents < 0)[0])
+        assert np.linalg.norm(d.wrist_pose[:, :3] - d.joints[:, root], axis=1).max() < WRIST_ROOT_DISTANCE_MAX / 10, d.task
+        assert np.all(np.einsum("ij,ij->i", d.contact_force, d.extras["contact_normal"]) > 0), d.task
+        validate_arrays(d.to_arrays(), source=str(d.task))  # the generated ones too
+
+
+def test_consistent_wrist_object_and_force_directions_load(tmp_path: Path, demo_arrays: dict) -> None:
+    """A wrist at the root, an object 5 cm from the hand and forces on the hand along the object normal (one reversed) load."""
+    pose = np.zeros((demo_arrays["hand_vertices"].shape[0], 7))
+    pose[:, 2], pose[:, 3] = 0.05, 1.0
+    demo_arrays["object_pose"] = pose
+    normal = np.asarray(demo_arrays["contact_force"], dtype=float).copy()
+    normal[0] *= -1.0  # a minority of contacts may pull (f·n < 0)
+    demo_arrays["contact_normal"] = normal
+    demo = load_demo(_write(tmp_path, demo_arrays))
+    assert demo.object_pose is not None and "contact_normal" in demo.extras
 
 
 def test_text_file_is_not_npz(tmp_path: Path) -> None:
