@@ -38,7 +38,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e = sub.add_parser("eval", help="evaluate a trained policy (or the hold policy) on a shape")
     add_config(e)
     e.add_argument("--run-dir", default=None, help="training folder holding checkpoint.pt, or 'scripted' (omit for the hold policy)")
-    e.add_argument("--shape", default="circle", help="circle, line, heart, figure_eight or spiral")
+    from softact.rigid.writing.trajectories import SHAPES
+
+    e.add_argument("--shape", default="circle", choices=SHAPES, help="target shape (default circle)")
     e.add_argument("--trials", type=int, default=5, help="parallel trials")
     e.add_argument("--seed", type=int, default=0, help="environment seed")
     e.add_argument("--json", action="store_true", help="print metrics as JSON")

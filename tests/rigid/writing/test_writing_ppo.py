@@ -252,3 +252,12 @@ def test_shipped_policies_load_with_weights_only(name: str) -> None:
     cfg = WritingRunConfig()
     agent = load_writing_agent(path.parent, cfg)
     assert "numpy_rng" in state and all(np.isfinite(p.detach().numpy()).all() for p in agent.parameters())
+
+
+def test_cli_eval_unknown_shape_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    """writing eval --shape bogus exits with code 2 and lists the shapes before any environment is built."""
+    with pytest.raises(SystemExit) as exc:
+        main(["writing", "eval", "--shape", "bogus"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--shape" in err and "'bogus'" in err and "figure_eight" in err
