@@ -50,9 +50,9 @@ class CompareConfig:
     """Half-range of the replay hand's relative capsule-length perturbation."""
     radius_scale: float = 0.05
     """Half-range of the replay hand's relative base-radius perturbation."""
-    regressor_samples: int = 4000
+    regressor_samples: int = 20000
     """Simulated training pairs of the learned baseline."""
-    regressor_iterations: int = 150
+    regressor_iterations: int = 500
     """Training epochs of the learned baseline."""
     retarget: RetargetConfig = dataclasses.field(default_factory=RetargetConfig)
     """Base retargeting config (hand, Stage 1, Stage 2) shared by all methods."""

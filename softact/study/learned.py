@@ -11,6 +11,16 @@ bending axis, a torque that varies linearly from the first to the last joint
 the inverse map hopelessly many-to-one (14 torques for a 3-D tip); the linear profile keeps it
 nearly one-to-one while covering the reachable volume.
 
+The profiles span the *posture* torques, not the actuation limits: a joint of stiffness k bends
+τ / k, so a uniform torque τ curls a finger of J joints by J τ / k, and the limits a study sets for
+contact forces (0.55 N·m, 7 × 2.75 rad of curl) would fill the training set with fingers wound
+round several times, whose tips are a many-to-one tangle no regressor can invert (held-out
+fingertip error 47 mm, worse than the 37 mm spread of the tips about their mean). Each bending
+axis's mid-profile torque therefore spans at most ``k · max_curl / J`` (``max_curl`` = 2.5 rad; the
+linear profile's ends reach 1.5× that, and the shipped demos' largest contact curl is 2.9 rad), within
+the limits. With the study's 0.55 N·m limits, 20 000 samples and 500 epochs the held-out fingertip
+error is 2.9 mm against a 60 mm spread (7.9 mm at π, 2.1 mm at 2 rad; measured 2026-12-22).
+
 All fingers of the hand are identical up to a rotation about the EE z axis, so one model serves
 every finger: inputs are fingertips in the finger's own base frame.
 """
@@ -32,6 +42,9 @@ class KeypointRegressor:
         hidden_layer_sizes: Hidden units of the MLP.
         samples: Simulated training pairs per finger.
         profile_noise: Per-joint torque noise around the linear profile, as a fraction of the limit.
+        max_curl: Largest total bend of a finger about one axis that the training profiles aim at, rad
+            (sets the sampled torque span ``k · max_curl / J`` on hands with a ``config.joint_stiffness``;
+            hands without one are sampled over their actuation limits). None: the actuation limits.
         alpha: L2 penalty of the MLP.
         max_iter: Training epochs (Adam).
         random_state: Seed of the data and the MLP.
@@ -40,6 +53,9 @@ class KeypointRegressor:
         model_: The fitted :class:`sklearn.neural_network.MLPRegressor`.
         x_scaler_: Input standardisation. num_joints_: Actuated joints per finger.
         lower_, upper_: Actuation limits ``(A,)`` of one finger, N·m.
+        sample_lower_, sample_upper_: Torque range ``(A,)`` the training profiles span, N·m.
+        tip_spread_: RMS distance of the training fingertips from their mean, m (what predicting the mean
+            fingertip would miss by; ``train_error_`` should be far below it).
         train_error_: RMS fingertip error of the regressor's own predictions on held-out samples, m.
     """
 
@@ -47,15 +63,19 @@ class KeypointRegressor:
         self,
         *,
         hidden_layer_sizes: tuple[int, ...] = (128, 128),
-        samples: int = 6000,
+        samples: int = 20000,
         profile_noise: float = 0.05,
+        max_curl: float | None = 2.5,
         alpha: float = 1e-4,
-        max_iter: int = 300,
+        max_iter: int = 500,
         random_state: int = 0,
     ) -> None:
         self.hidden_layer_sizes = hidden_layer_sizes
         self.samples = samples
         self.profile_noise = profile_noise
+        if max_curl is not None and not max_curl > 0:
+            raise InputError(f"learned baseline: max_curl must be > 0 rad or None, got {max_curl}")
+        self.max_curl = max_curl
         self.alpha = alpha
         self.max_iter = max_iter
         self.random_state = random_state
@@ -79,7 +99,8 @@ class KeypointRegressor:
         self.lower_, self.upper_ = lo[0].copy(), hi[0].copy()
         self.num_joints_ = lo.shape[1] // 2
         nf = hand.num_fingers
-        tau = self.sample_actuations(self.lower_, self.upper_, self.samples, rng)  # (n, A)
+        self.sample_lower_, self.sample_upper_ = self._sample_range(hand)
+        tau = self.sample_actuations(self.sample_lower_, self.sample_upper_, self.samples, rng)  # (n, A)
         # Every finger gets the same actuation; one call returns all fingers' tips.
         tips = hand.fingertip_positions(np.repeat(tau[:, None, :], nf, axis=1))  # (n, N_f, 3)
         self._hand_frames = self._frames(hand)
@@ -106,7 +127,18 @@ class KeypointRegressor:
         pred_tips = hand.fingertip_positions(np.repeat(pred[:, None, :], nf, axis=1))[:, 0]
         true_tips = tips[:n_val, 0]
         self.train_error_ = float(np.sqrt(np.mean(np.sum((pred_tips - true_tips) ** 2, axis=-1))))
+        self.tip_spread_ = float(np.sqrt(np.mean(np.sum((tips[:, 0] - tips[:, 0].mean(axis=0)) ** 2, axis=-1))))
         return self
+
+    def _sample_range(self, hand: SoftHandModel) -> tuple[np.ndarray, np.ndarray]:
+        """The torque range ``(A,), (A,)`` of the training profiles: the posture span within the limits, N·m."""
+        config = getattr(hand, "config", None)
+        k = getattr(config, "joint_stiffness", None)
+        if self.max_curl is None or k is None:
+            return self.lower_.copy(), self.upper_.copy()
+        span = float(k) * self.max_curl / self.num_joints_
+        mid = (self.upper_ + self.lower_) / 2.0
+        return np.maximum(self.lower_, mid - span), np.minimum(self.upper_, mid + span)
 
     @staticmethod
     def _frames(hand: SoftHandModel) -> np.ndarray:

@@ -351,6 +351,11 @@ class Pipeline:
                 res = run_method(method, d.demo, hand, rcfg, regressor=reg, demo_path=str(d.path))
                 res.save(folder / f"{d.stem}.retarget.npz")
                 rmse[d.stem] = float(np.sqrt(np.mean(res.tracking_rmse**2)))
+            if reg is not None:  # how well the baseline inverts its own simulated data (the report quotes it)
+                write_json_atomic(folder / "regressor.json", {
+                    "train_error": reg.train_error_, "tip_spread": reg.tip_spread_, "samples": reg.samples,
+                    "iterations": reg.max_iter, "max_curl": reg.max_curl,
+                    "sample_range": [reg.sample_lower_.tolist(), reg.sample_upper_.tolist()]})
             return {"nominal_rmse": rmse}
 
         _, h = self.runner.run(f"retarget/{method}/seed{seed}", self._dir("retarget", method, seed), spec, body)

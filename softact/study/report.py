@@ -282,6 +282,19 @@ def _fem_planning_note(planning_k: float, fem_k: float | None) -> str:
             f"{fem_k:g} N·m/rad springs (`fem.joint_stiffness`), so the last column is the mismatch the calibration leaves.")
 
 
+def _learned_fit(pipe: Pipeline) -> str:
+    """How well the learned baseline inverts its own simulated training data (``regressor.json`` of its retarget stages)."""
+    fits = [json.loads(f.read_text(encoding="utf-8")) for s in range(pipe.cfg.seeds)
+            if (f := pipe.out / "retarget" / "learned" / f"seed{s}" / "regressor.json").is_file()]
+    if not fits:
+        return ""
+    err = 1e3 * np.array([f["train_error"] for f in fits])
+    spread = 1e3 * np.array([f["tip_spread"] for f in fits])
+    return (f"; fitted per seed on {fits[0]['samples']} simulated pairs ({fits[0]['iterations']} epochs, profiles up to "
+            f"{fits[0]['max_curl']} rad of curl), its held-out fingertip error on that data is {err.mean():.1f} mm "
+            f"(seeds {err.min():.1f}–{err.max():.1f}), against {spread.mean():.0f} mm for predicting the mean fingertip")
+
+
 def _task_lines(pipe: Pipeline) -> list[str]:
     from softact.study.contact import LOAD_AXIAL_TORQUE, LOAD_CARRIED
 
@@ -585,7 +598,7 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
         "## Methods",
         "",
     ]
-    lines += [f"- `{m}` — {METHODS[m]}" for m in cfg.methods]
+    lines += [f"- `{m}` — {METHODS[m]}{_learned_fit(pipe) if m == 'learned' else ''}" for m in cfg.methods]
     lines += ["", "## The hand's torque limit", ""] + _torque_lines(pipe)
     lines += [
         "",

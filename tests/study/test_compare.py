@@ -10,7 +10,7 @@ import pytest
 
 from softact.cli import main
 from softact.demo import save_demo
-from softact.hands import QuasiStaticSpineHand
+from softact.hands import QuasiStaticSpineHand, SpineHandConfig
 from softact.retarget import RetargetConfig
 from softact.retarget.pipeline import tracking_hand
 from softact.study.compare import CompareConfig, perturbed_hand, replay_metrics
@@ -34,6 +34,19 @@ def test_regressor_inverts_the_hand_on_its_training_distribution() -> None:
     # Rest-pose fingertips need (almost) no torque.
     rest = reg.predict(hand.fingertip_positions(hand.rest_actuation())[None])[0]
     assert np.abs(rest).max() < 0.3 * hi.max()
+
+
+def test_regressor_samples_postures_not_the_torque_limits() -> None:
+    """With a study's 0.55 N·m limits the profiles stay in the posture range and the fit beats the mean by > 10×."""
+    hand = QuasiStaticSpineHand(SpineHandConfig(torque_limit=0.55))
+    reg = KeypointRegressor(samples=6000, max_iter=300, random_state=0).fit(hand)
+    span = 0.2 * 2.5 / 7  # k · max_curl / J, N·m
+    np.testing.assert_allclose(reg.sample_upper_, span)
+    np.testing.assert_allclose(reg.sample_lower_, -span)
+    assert reg.train_error_ < 0.1 * reg.tip_spread_
+    # Over the whole limit range the inverse is a many-to-one tangle: no better than predicting the mean.
+    wide = KeypointRegressor(samples=2000, max_iter=100, max_curl=None, random_state=0).fit(hand)
+    assert wide.train_error_ > 0.5 * wide.tip_spread_
 
 
 class _LongerSecondFinger(QuasiStaticSpineHand):

@@ -292,3 +292,14 @@ def test_fem_diverged_worlds_are_listed_not_averaged(pinch: Path, tmp_path: Path
     facts = fem_summary(pipe)["diverged_facts"]
     peak = {m: float(np.abs(load_result(out / "retarget" / m / "seed0" / "pinch.retarget.npz").actuation).max()) for m in (lost, kept)}
     assert facts["frames"] == [20] and facts["command_diverged"] == [peak[lost], peak[lost]] and facts["command_kept_max"] == peak[kept]
+
+
+def test_learned_baseline_fit_is_recorded_and_reported(pinch: Path, tmp_path: Path) -> None:
+    """The learned baseline's retarget stage records how well it inverts its training data; the report quotes it."""
+    over = TINY + ["methods=[learned]", "seeds=1", "regressor_samples=3000", "regressor_iterations=200"]
+    cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", over)
+    out = tmp_path / "run"
+    Pipeline([pinch], cfg, out).run(("retarget", "replay", "report"))
+    fit = json.loads((out / "retarget" / "learned" / "seed0" / "regressor.json").read_text())
+    assert 0 < fit["train_error"] < 0.2 * fit["tip_spread"] and fit["samples"] == 3000
+    assert f"its held-out fingertip error on that data is {1e3 * fit['train_error']:.1f} mm" in (out / "report" / "results.md").read_text()
