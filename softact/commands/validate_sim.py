@@ -47,7 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_finger_args(f)
     f.add_argument("--substeps", type=int, nargs="+", default=None, help="VBD substeps per step (several: a sweep)")
     f.add_argument("--iterations", type=int, default=None, help="VBD iterations per substep (default: the config's)")
-    f.add_argument("--bend-torque", type=float, default=0.01, help="tau_x on every joint, N·m (default 0.01)")
+    f.add_argument("--bend-torque", type=float, default=0.01,
+                   help="tau_x on every joint, N·m (default 0.01; above finger.torque_limit the limit is raised to it)")
     f.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default)")
     f.add_argument("--json", action="store_true", help="print the results as a JSON list")
     f.set_defaults(func=_finger)
@@ -127,11 +128,14 @@ def _hand_and_finger(args: argparse.Namespace, check: str) -> tuple[Any, Any]:
 def _finger(args: argparse.Namespace) -> int:
     import dataclasses
     import json
+    import math
 
     from softact.errors import ConfigError, InputError
     from softact.sim.finger_check import check_finger
     from softact.sim.warp_setup import init_warp
 
+    if not (math.isfinite(args.bend_torque) and args.bend_torque != 0):
+        raise InputError(f"--bend-torque: expected a non-zero finite torque, N·m, got {args.bend_torque}")
     init_warp()
     cfg, finger = _hand_and_finger(args, "finger")
     try:

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from softact.errors import InputError
 from softact.sim.config import FingerConfig, HandSimConfig, SolverConfig
 
 log = logging.getLogger(__name__)
@@ -84,16 +85,29 @@ def check_finger(
     Args:
         finger: Finger geometry, spine and mesh; default :class:`FingerConfig()`.
         solver: dt, substeps, iterations; default :class:`SolverConfig()`.
-        bend_torque: τx on every joint for the bend check, N·m.
+        bend_torque: τx on every joint for the bend check, N·m (non-zero; above
+            ``finger.torque_limit`` the limit is raised to it for this check, so the simulated and
+            quasi-static spines bend under the same torque).
         g: Gravitational acceleration of the sag check, m/s².
         settle_time: Longest simulated settling time per check, s.
         settle_tol: Fingertip motion over 20 ms below which a check has settled, m.
         device: Warp device ("cpu", "cuda:0"); default Warp's default.
+
+    Raises:
+        InputError: A zero or non-finite ``bend_torque``.
     """
     from softact.hands.spine import QuasiStaticSpineHand, SpineHandConfig
     from softact.sim.hand_model import SimSoftHand
 
+    if not (np.isfinite(bend_torque) and bend_torque != 0):
+        raise InputError(f"bend_torque: expected a non-zero finite torque, N·m, got {bend_torque}")
     finger = finger or FingerConfig()
+    if abs(bend_torque) > finger.torque_limit:
+        # The simulator clips every torque to the limit, the quasi-static spine does not: raise the
+        # limit so both bend under the requested torque (as calibrate.fit_joint_stiffness does).
+        log.info("bend_torque %g N·m is above finger.torque_limit %g N·m: the limit is raised to it for this check",
+                 bend_torque, finger.torque_limit)
+        finger = dataclasses.replace(finger, torque_limit=float(abs(bend_torque)))
     solver = solver or SolverConfig()
     # The finger at the origin: float32 positions resolve ~7 nm there (~24 nm at the default EE
     # height of 0.2 m), against a gravity increment of g h²/2 = 12 nm per substep at 20 substeps.

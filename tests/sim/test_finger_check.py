@@ -50,3 +50,16 @@ def test_validate_sim_finger_cli_json(tmp_path, capsys) -> None:
     out = json.loads(capsys.readouterr().out)
     assert [o["substeps"] for o in out] == [1, 2]
     assert all(o["bend_ratio"] == pytest.approx(1.0, abs=0.01) for o in out)
+
+
+def test_bend_torque_above_the_limit_raises_the_limit(capsys) -> None:
+    """A bend torque above finger.torque_limit bends the simulated spine by it too (ratio 1, not clipped); zero/NaN are input errors."""
+    fc = FingerConfig(**_SPINE, torque_limit=0.02)
+    r = check_finger(fc, SolverConfig(substeps=2), bend_torque=0.04, device="cpu", settle_time=0.5)
+    assert r.bend_ratio == pytest.approx(1.0, abs=0.01)
+    from softact.errors import InputError
+
+    with pytest.raises(InputError, match="bend_torque"):
+        check_finger(fc, bend_torque=float("nan"), device="cpu")
+    assert main(["validate-sim", "finger", "--bend-torque", "nan", "--device", "cpu"]) == 2
+    assert "--bend-torque: expected a non-zero finite torque" in capsys.readouterr().err
