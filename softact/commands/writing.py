@@ -17,8 +17,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub = p.add_subparsers(dest="writing_command", metavar="SUBCOMMAND")
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
-    def add_config(q: argparse.ArgumentParser) -> None:
-        q.add_argument("--config", default=None, help="YAML preset (e.g. configs/writing_quick.yaml); defaults otherwise")
+    def add_config(q: argparse.ArgumentParser, from_run_dir: bool = False) -> None:
+        where = "the policy run dir's config.json when it has one, else defaults" if from_run_dir else "defaults"
+        q.add_argument("--config", default=None, help=f"YAML preset (e.g. configs/writing_quick.yaml); otherwise {where}")
         q.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                        help="override a config field, e.g. --set ppo.total_timesteps=42000 (repeatable)")
 
@@ -36,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.set_defaults(func=_bc)
 
     e = sub.add_parser("eval", help="evaluate a trained policy (or the hold policy) on a shape")
-    add_config(e)
+    add_config(e, from_run_dir=True)
     e.add_argument("--run-dir", default=None, help="training folder holding checkpoint.pt, or 'scripted' (omit for the hold policy)")
     from softact.rigid.writing.trajectories import SHAPES
 
@@ -49,7 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.set_defaults(func=_eval)
 
     a = sub.add_parser("ablation", help="Raw SP vs Compliant SP vs full method (appendix D)")
-    add_config(a)
+    add_config(a, from_run_dir=True)
     a.add_argument("--out", required=True, help="output folder for ablation.json and PNG plots")
     a.add_argument("--policy", default=None, help="training folder (or 'scripted') whose policy drives the full method")
     a.add_argument("--policy-compliant", default=None, help="training folder for Compliant SP (default: hold policy)")
@@ -91,6 +92,66 @@ def _run_config(args: argparse.Namespace) -> WritingRunConfig:
     return load_config(WritingRunConfig, args.config, args.overrides)
 
 
+def _deep_merge(base: dict[str, object], extra: dict[str, object]) -> dict[str, object]:
+    """``base`` with ``extra`` merged in (nested mappings merged key by key, other values replaced)."""
+    out = dict(base)
+    for k, v in extra.items():
+        old = out.get(k)
+        out[k] = _deep_merge(old, v) if isinstance(old, dict) and isinstance(v, dict) else v
+    return out
+
+
+_RUN_SECTIONS = ("env", "ppo", "scripted", "bc")
+"""Top-level sections of a run dir's ``config.json`` that are :class:`WritingRunConfig` fields."""
+
+
+def _policy_run_config(args: argparse.Namespace, specs: list[str | None]) -> tuple[WritingRunConfig, str | None]:
+    """The config that evaluates the policies ``specs``: ``--config`` if given, else the first run dir's ``config.json``.
+
+    Without ``--config``, the first of ``specs`` that is a run dir (not None or ``scripted``) and
+    holds ``config.json`` supplies the defaults (its ``env``, ``ppo``, ``scripted`` and ``bc``
+    sections; other top-level keys are ignored), so a checkpoint trained on the Newton backend or
+    with another wrist is evaluated on the task it was trained on; ``--set`` overrides apply on top.
+    Which file was used goes to stderr.
+
+    Returns:
+        ``(config, config file used or None for the defaults)``.
+
+    Raises:
+        ConfigError: The run dir's ``config.json`` is not valid JSON or has fields this version does
+            not know (file and field named).
+    """
+    from pathlib import Path
+
+    from softact.config import config_from_dict, parse_overrides
+    from softact.errors import ConfigError
+    from softact.rigid.writing.training import WritingRunConfig
+
+    if args.config is not None:
+        return _run_config(args), args.config
+    for spec in specs:
+        if spec is None or spec == "scripted":
+            continue
+        path = Path(spec) / "config.json"
+        if not path.is_file():
+            continue
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"{path}: cannot read the run dir's config ({exc}); pass --config") from exc
+        if not isinstance(doc, dict):
+            raise ConfigError(f"{path}: expected a JSON object with sections {list(_RUN_SECTIONS)}; pass --config")
+        data = {k: v for k, v in doc.items() if k in _RUN_SECTIONS}
+        source = str(path)
+        extra = parse_overrides(args.overrides)
+        if extra:
+            data = _deep_merge(data, extra)
+            source += " + overrides"
+        print(f"config: {path} (the run dir's; no --config given)", file=sys.stderr)
+        return config_from_dict(WritingRunConfig, data, source=source), str(path)
+    return _run_config(args), None
+
+
 def _train(args: argparse.Namespace) -> int:
     from softact.rigid.writing.training import train_writing
 
@@ -115,7 +176,7 @@ def _bc(args: argparse.Namespace) -> int:
 def _eval(args: argparse.Namespace) -> int:
     from softact.rigid.writing.training import load_policy, rollout
 
-    cfg = _run_config(args)
+    cfg, config_file = _policy_run_config(args, [args.run_dir])
     agent = load_policy(args.run_dir, cfg)
     r = rollout(cfg.env, agent, shape=args.shape, trials=args.trials, seed=args.seed)
     m = r.metrics()
@@ -127,7 +188,7 @@ def _eval(args: argparse.Namespace) -> int:
 
         out = Path(args.out)
         write_json_atomic(out / "config.json", {
-            "command": "writing eval", "config_file": args.config, "overrides": list(args.overrides),
+            "command": "writing eval", "config_file": config_file, "overrides": list(args.overrides),
             "run_dir": args.run_dir, "shape": args.shape, "trials": args.trials, "seed": args.seed,
             "config": config_to_dict(cfg),
         })
@@ -147,7 +208,7 @@ def _ablation(args: argparse.Namespace) -> int:
     from softact.rigid.writing.trajectories import SHAPES
     from softact.rigid.writing.training import load_policy
 
-    cfg = _run_config(args)
+    cfg, _ = _policy_run_config(args, [args.policy, args.policy_compliant, args.policy_raw])
     policies = {"full": load_policy(args.policy, cfg), "compliant_sp": load_policy(args.policy_compliant, cfg), "raw_sp": load_policy(args.policy_raw, cfg)}
     shapes = SHAPES if args.all_shapes else ("circle",)
     doc = run_ablation(cfg.env, policies, args.out, shapes=shapes, trials=args.trials, steps=args.steps, seed=args.seed)

@@ -261,3 +261,33 @@ def test_cli_eval_unknown_shape_is_a_usage_error(capsys: pytest.CaptureFixture[s
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "--shape" in err and "'bogus'" in err and "figure_eight" in err
+
+
+def test_cli_eval_defaults_to_the_run_dirs_config(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Without --config, eval takes env and ppo from RUN_DIR/config.json (non-default wrist, hidden=32), says so, and --set still applies on top."""
+    import dataclasses
+
+    import torch
+
+    from softact.config import config_to_dict
+    from softact.rigid.writing.env import ACT_DIM, OBS_DIM
+    from softact.rigid.writing.ppo import Agent, _save_checkpoint
+    from softact.rigid.writing.wrist import WristConfig
+
+    base = _tiny(16)
+    cfg = dataclasses.replace(base, env=dataclasses.replace(base.env, wrist=WristConfig(force_target=0.7)))
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({**config_to_dict(cfg), "note": "ignored"}), encoding="utf-8")
+    torch.manual_seed(0)
+    agent = Agent(OBS_DIM, ACT_DIM, hidden=32)
+    _save_checkpoint(run / "checkpoint.pt", agent, torch.optim.Adam(agent.parameters(), lr=1e-3), 1, 16, [])
+    out = tmp_path / "eval"
+    assert main(["writing", "eval", "--run-dir", str(run), "--trials", "1", "--shape", "line", "--json", "--out", str(out),
+                 "--set", "env.episode_steps=3"]) == 0
+    assert f"config: {run / 'config.json'}" in capsys.readouterr().err
+    doc = json.loads((out / "config.json").read_text())
+    assert doc["config_file"] == str(run / "config.json")
+    assert doc["config"]["env"]["wrist"]["force_target"] == 0.7 and doc["config"]["ppo"]["hidden"] == 32
+    assert doc["config"]["env"]["episode_steps"] == 3
+    assert json.loads((out / "metrics.json").read_text())["trials"]["steps_alive"][0] <= 3
