@@ -8,6 +8,7 @@ radius, solver substeps) are chosen here and documented in ``docs/simulation.md`
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -208,6 +209,8 @@ class ObjectConfig:
 
     def __post_init__(self) -> None:
         require(len(self.size) == 3, "size", "expected 3 values (m)")
+        require(len(self.position) == 3 and all(math.isfinite(v) for v in self.position), "position",
+                f"expected 3 finite values (m), got {self.position}")
         n = {"sphere": 1, "cylinder": 2, "box": 3, "bulb": 3}[self.kind]
         require(all(s > 0 for s in self.size[:n]), "size", f"the first {n} value(s) must be > 0 m for a {self.kind}, got {self.size}")
         require(all(s <= MAX_SIM_LENGTH for s in self.size), "size",
@@ -248,6 +251,8 @@ class HandSimConfig:
         _require_hand_scale(self, ("base_radius",))
         require(self.friction >= 0, "friction", f"must be >= 0, got {self.friction}")
         require(len(self.gravity) == 3 and len(self.ee_position) == 3, "gravity/ee_position", "expected 3 values each")
+        for name in ("gravity", "ee_position", "ee_quaternion"):
+            require(all(math.isfinite(v) for v in getattr(self, name)), name, f"must be finite, got {getattr(self, name)}")
         require(len(self.ee_quaternion) == 4, "ee_quaternion", "expected 4 values (x, y, z, w)")
         norm = sum(q * q for q in self.ee_quaternion) ** 0.5
         require(abs(norm - 1.0) < 1e-3, "ee_quaternion", f"must be a unit quaternion (x, y, z, w), norm is {norm:.4f}")

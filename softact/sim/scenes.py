@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from softact.config import require
-from softact.sim.config import HandSimConfig, ObjectConfig
+from softact.sim.config import MAX_SIM_LENGTH, HandSimConfig, ObjectConfig
 
 log = logging.getLogger(__name__)
 
@@ -46,8 +47,17 @@ class SceneConfig:
     """Duration of the lift, s."""
 
     def __post_init__(self) -> None:
-        require(self.duration > 0, "duration", f"must be > 0 s, got {self.duration}")
-        require(self.close_time > 0 and self.lift_time > 0, "close_time/lift_time", "must be > 0 s")
+        # ``x > 0`` comparisons, which NaN fails, and explicit finiteness: a NaN or inf time reaches
+        # ``int(round(...))`` in run_scene otherwise.
+        require(math.isfinite(self.duration) and self.duration > 0, "duration",
+                f"must be a finite time > 0 s, got {self.duration}")
+        for name in ("close_time", "lift_time"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value > 0, name, f"must be a finite time > 0 s, got {value}")
+        require(math.isfinite(self.lift_start), "lift_start", f"must be a finite time, s, got {self.lift_start}")
+        require(math.isfinite(self.lift_height), "lift_height", f"must be a finite length, m, got {self.lift_height}")
+        require(abs(self.lift_height) <= MAX_SIM_LENGTH, "lift_height",
+                f"must be within ±{MAX_SIM_LENGTH} m (a hand-scale length in metres; mm given?), got {self.lift_height}")
         require(abs(self.close_torque) <= self.hand.finger.torque_limit, "close_torque",
                 f"must be within ±{self.hand.finger.torque_limit} N·m, got {self.close_torque}")
 
@@ -104,11 +114,17 @@ def run_scene(scene: SceneConfig, device: str | None = None, fps: float = 25.0, 
 
     Returns:
         ``(SceneRecord, WorldLayout)``.
+
+    Raises:
+        InputError: A zero, negative, NaN or infinite ``fps``.
     """
     from tqdm import tqdm
 
+    from softact.errors import InputError
     from softact.sim.simulator import HandSimBuilder
 
+    if not (math.isfinite(fps) and fps > 0):
+        raise InputError(f"fps: expected a finite number > 0 of frames per simulated second, got {fps}")
     sim = HandSimBuilder(scene.hand, num_worlds=1).finalize(device=device)
     dt = scene.hand.solver.dt
     n = int(round(scene.duration / dt))
@@ -163,7 +179,8 @@ def run_scene_to_folder(scene_name: str, duration: float | None, out: Path, fps:
         The recorded observations.
 
     Raises:
-        InputError: A missing scene file, an unknown scene name, or a bad duration or frame rate.
+        InputError: A missing scene file, an unknown scene name, a bad scene field, or a bad (zero,
+            negative, NaN or infinite) duration or frame rate; nothing is written then.
     """
     from softact.config import config_from_dict, config_to_dict, load_config, parse_overrides
     from softact.errors import InputError
@@ -186,18 +203,19 @@ def run_scene_to_folder(scene_name: str, duration: float | None, out: Path, fps:
             data = _merge(data, parse_overrides(overrides))
         scene = config_from_dict(SceneConfig, data, source=f"scene {scene_name} + --set")
     if duration is not None:
-        if not duration > 0:
-            raise InputError(f"--duration: expected a positive time in seconds, got {duration}")
+        if not (math.isfinite(duration) and duration > 0):
+            raise InputError(f"--duration: expected a finite positive time in seconds, got {duration}")
         scene = dataclasses.replace(scene, duration=duration)
-    if fps <= 0:
-        raise InputError(f"--fps: expected > 0 frames per simulated second, got {fps}")
+    if not (math.isfinite(fps) and fps > 0):  # NaN-safe: NaN fails ``fps > 0``
+        raise InputError(f"--fps: expected a finite number > 0 of frames per simulated second, got {fps}")
     init_warp()
-    out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / "config.json", {"scene": scene_name, "config": config_to_dict(scene), "device": device,
-                                            "fps": fps})
     rec, layout = run_scene(scene, device=device, fps=fps)
+    # Outputs only after a successful run, the config last: a folder with config.json is a complete one.
+    out.mkdir(parents=True, exist_ok=True)
     save_npz_atomic(out / "observations.npz", dataclasses.asdict(rec))
     render_frame(rec, layout, scene.hand, -1, out / "final.png")
     render_animation(rec, layout, scene.hand, out / "animation.gif", fps=fps)
+    write_json_atomic(out / "config.json", {"scene": scene_name, "config": config_to_dict(scene), "device": device,
+                                            "fps": fps})
     log.info("wrote %s/{animation.gif,final.png,observations.npz,config.json}", out)
     return rec

@@ -68,3 +68,14 @@ def test_no_nan_over_two_seconds_of_random_actuation(rng) -> None:
     reach = cfg.base_radius + cfg.finger.length + 0.01
     offset = sim.observe().fingertip_pos[0] - np.array(cfg.ee_position)
     assert np.all(np.linalg.norm(offset, axis=-1) < reach)
+
+
+@pytest.mark.parametrize("args", [["--fps", "nan"], ["--fps", "inf"], ["--fps", "0"], ["--duration", "nan"],
+                                  ["--set", "lift_height=nan"], ["--set", "hand.ee_position=[0, 0, .nan]"]])
+def test_simulate_cli_rejects_nan_and_writes_nothing(tmp_path, capsys, args) -> None:
+    """NaN/inf/zero --fps, a NaN duration or a NaN scene field exit 2 with a message and leave no output folder."""
+    out = tmp_path / "run"
+    assert main(["simulate", "--scene", "curl", "--device", "cpu", "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert "error:" in err and "Traceback" not in err
+    assert not out.exists()
