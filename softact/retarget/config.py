@@ -87,7 +87,8 @@ class Stage2Config:
     ``F_i`` is the demonstrated force the human finger π(i) applies to the object (split among the
     robot fingers sharing it, rotated into the EE frame, not scaled), ``J_θ,i`` the geometric
     Jacobian ∂c/∂θ (m/rad) of the pad centre of the analytic spine of ``hand`` at the tracked
-    actuation. The sum is clipped to the actuation limits."""
+    actuation. Where the sum would exceed the actuation limits the finger delivers the force closest to
+    ``F_i`` that fits them (:func:`softact.retarget.stage2.feasible_force`)."""
     force_component: Literal["full", "normal"] = "normal"
     """Which part of the demonstrated contact forces is fed forward: ``full`` (normal + friction) or
     ``normal`` (each contact's component along the object normal, the demo's ``contact_normal``: the

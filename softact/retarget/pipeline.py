@@ -20,7 +20,7 @@ from softact.retarget.config import RetargetConfig
 from softact.retarget.result import RetargetResult
 from softact.retarget.stage1 import Stage1Result, run_stage1
 from softact.retarget.finger_forces import contact_normals, demo_finger_forces
-from softact.retarget.stage2 import JacobianTracker, clamp_norm, contact_pull, force_feedforward, saturation_scale
+from softact.retarget.stage2 import JacobianTracker, clamp_norm, contact_pull, feasible_force, force_moments
 from softact.retarget.surface import HandSurface
 
 log = logging.getLogger(__name__)
@@ -219,9 +219,14 @@ def _run_stage2(
         push_ee = c2.force_feedforward * np.einsum("tni,tij->tnj", push_w, rot_ee)
         # J_θ at the tracked point (the pad centre of a spine hand); other hands: their analytic spine.
         spine = hand if isinstance(hand, QuasiStaticSpineHand) else tracking_hand(QuasiStaticSpineHand(cfg.hand), c2.pad_radius)
-        feedforward = force_feedforward(spine, tracked, push_ee, spine.config.joint_stiffness)
+        moments = force_moments(spine, tracked, spine.config.joint_stiffness)
         lo, hi = hand.actuation_limits()
-        feedforward = feedforward * saturation_scale(tracked, feedforward, lo, hi)[..., None]
+        delivered = feasible_force(tracked, moments, push_ee, lo, hi)  # the closest force the limits allow
+        wanted = float(np.linalg.norm(push_ee, axis=-1).sum())
+        if wanted > 0:
+            log.info("force feed-forward: delivers %.0f %% of the demonstrated force (sum of norms over fingers and frames)",
+                     100 * float(np.linalg.norm(delivered, axis=-1).sum()) / wanted)
+        feedforward = np.einsum("tfai,tfi->tfa", moments, delivered)
         actuation = np.clip(tracked + feedforward, lo, hi)
         feedforward = actuation - tracked
     return {

@@ -82,10 +82,15 @@ def force_feedforward(pad_hand: SoftHandModel, actuation: np.ndarray, forces: np
         stiffness: Joint stiffness k, N·m/rad (``J_θ = k ∂c/∂τ``).
 
     Returns:
-        ``(T, N_f, A)`` feed-forward torques, N·m (not clipped; see :func:`saturation_scale`).
+        ``(T, N_f, A)`` feed-forward torques, N·m (not clipped; see :func:`feasible_force`).
     """
+    return np.einsum("tfai,tfi->tfa", force_moments(pad_hand, actuation, stiffness), forces)
+
+
+def force_moments(pad_hand: SoftHandModel, actuation: np.ndarray, stiffness: float) -> np.ndarray:
+    """``(T, N_f, A, 3)`` joint torques per unit pad force, ``k (∂c/∂τ)ᵀ = J_θᵀ``, N·m/N (see :func:`force_feedforward`)."""
     _, jac = pad_hand.fingertip_positions_and_jacobian(actuation)  # (T, N_f, 3, A), m/(N·m)
-    return stiffness * np.einsum("tfia,tfi->tfa", jac, forces)
+    return stiffness * np.swapaxes(jac, -1, -2)
 
 
 def saturation_scale(base: np.ndarray, extra: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -98,6 +103,51 @@ def saturation_scale(base: np.ndarray, extra: np.ndarray, lower: np.ndarray, upp
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(extra != 0, room / np.where(extra != 0, extra, 1.0), np.inf)
     return np.clip(np.min(ratio, axis=-1), 0.0, 1.0)
+
+
+def feasible_force(base: np.ndarray, moment: np.ndarray, force: np.ndarray, lower: np.ndarray,
+                   upper: np.ndarray) -> np.ndarray:
+    """The force closest to ``force`` whose feed-forward torques fit the limits, per finger and frame.
+
+    Solves ``min ‖F' − F‖²`` s.t. ``lower ≤ base + M F' ≤ upper`` (a 3-variable quadratic programme per
+    finger-frame, SLSQP from the feasible start ``α F``, ``α`` of :func:`saturation_scale`), where
+    ``M = k J_θᵀ`` maps a pad force to joint torques. Scaling the whole force down instead gives
+    ``α = 0`` as soon as one torque already at its limit would be pushed further (with the global
+    0.05 N·m limits, most loaded finger-frames of the shipped demos), although the other joints
+    could still deliver most of the force; the closest feasible force keeps it.
+
+    Args:
+        base: ``(..., A)`` tracked torques within the limits, N·m.
+        moment: ``(..., A, 3)`` torques per unit pad force ``k J_θᵀ``, N·m/N.
+        force: ``(..., 3)`` the force to deliver, N.
+        lower, upper: ``(..., A)`` torque limits, N·m.
+
+    Returns:
+        ``(..., 3)`` delivered forces ``F'``, N (``F`` itself where it fits).
+    """
+    from scipy.optimize import minimize
+
+    shape = force.shape
+    b = base.reshape(-1, base.shape[-1])
+    m = moment.reshape(-1, *moment.shape[-2:])
+    f = force.reshape(-1, 3).astype(float)
+    lo = np.broadcast_to(lower, base.shape).reshape(b.shape)
+    hi = np.broadcast_to(upper, base.shape).reshape(b.shape)
+    extra = np.einsum("kaj,kj->ka", m, f)
+    alpha = saturation_scale(b, extra, lo, hi)
+    out = alpha[:, None] * f
+    for k in np.flatnonzero(alpha < 1.0):
+        mk, room_hi, room_lo, fk = m[k], hi[k] - b[k], b[k] - lo[k], f[k]
+        res = minimize(lambda x: 0.5 * float(np.sum((x - fk) ** 2)), out[k], jac=lambda x: x - fk, method="SLSQP",
+                       constraints=[{"type": "ineq", "fun": lambda x: np.concatenate([room_hi - mk @ x, room_lo + mk @ x]),
+                                     "jac": lambda x: np.concatenate([-mk, mk])}],
+                       options={"ftol": 1e-14, "maxiter": 200})
+        x = np.asarray(res.x, dtype=float)
+        tau = mk @ x
+        fits = bool(np.all(tau <= room_hi + 1e-9) and np.all(tau >= -room_lo - 1e-9))
+        if fits and np.sum((x - fk) ** 2) < np.sum((out[k] - fk) ** 2):
+            out[k] = x
+    return out.reshape(shape)
 
 
 def clamp_norm(v: np.ndarray, max_norm: float) -> np.ndarray:

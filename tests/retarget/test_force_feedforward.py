@@ -16,7 +16,7 @@ from softact.hands.spine import SpineHandConfig
 from softact.retarget import RetargetConfig, Stage2Config, retarget
 from softact.retarget.finger_forces import demo_finger_forces
 from softact.retarget.pipeline import pad_contact_targets, tracking_hand
-from softact.retarget.stage2 import contact_pull, force_feedforward, saturation_scale
+from softact.retarget.stage2 import contact_pull, feasible_force, force_feedforward, force_moments, saturation_scale
 from softact.synth.tasks import task_spec
 
 DEMOS = Path(__file__).resolve().parents[2] / "demos"
@@ -66,6 +66,41 @@ def test_saturation_scale_keeps_direction_and_reaches_the_limit(rng: np.random.G
     assert at_limit.all()
 
 
+def test_feasible_force_is_the_projection_onto_the_allowed_forces(rng: np.random.Generator) -> None:
+    """One torque at its limit: the delivered force is F projected onto that joint's half-space, not 0; a fitting F is kept."""
+    moment = rng.normal(size=(1, 4, 3)) * 0.01
+    force = rng.normal(size=(1, 3))
+    lo, hi = -np.full((1, 4), 0.05), np.full((1, 4), 0.05)
+    np.testing.assert_allclose(feasible_force(np.zeros((1, 4)), moment, force, lo, hi), force)  # fits: unchanged
+    m0 = moment[0, 0]
+    base = np.zeros((1, 4))
+    base[0, 0] = 0.05 if m0 @ force[0] > 0 else -0.05  # joint 0 at the limit the force pushes it to
+    projected = force[0] - (m0 @ force[0]) / (m0 @ m0) * m0
+    assert saturation_scale(base, np.einsum("kaj,kj->ka", moment, force), lo, hi)[0] == 0.0  # scaling gives nothing
+    out = feasible_force(base, moment, force, lo, hi)[0]
+    tau = base[0] + moment[0] @ out
+    assert np.all(np.abs(tau) <= 0.05 + 1e-9)
+    if np.all(np.abs(base[0] + moment[0] @ projected) <= 0.05):  # the only active constraint is joint 0's
+        np.testing.assert_allclose(out, projected, atol=1e-7)
+
+
+def test_feasible_force_beats_every_sampled_feasible_force(rng: np.random.Generator) -> None:
+    """Against brute force: no feasible force among 20 000 samples is closer to the demanded one."""
+    a = 6
+    moment = rng.normal(size=(5, a, 3)) * 0.02
+    base = rng.uniform(-0.05, 0.05, size=(5, a))
+    force = rng.normal(size=(5, 3)) * 2.0
+    lo, hi = -np.full((5, a), 0.05), np.full((5, a), 0.05)
+    out = feasible_force(base, moment, force, lo, hi)
+    for k in range(5):
+        cand = rng.uniform(-3, 3, size=(20000, 3)) * np.abs(force[k]).max()
+        tau = base[k] + cand @ moment[k].T
+        ok = np.all((tau <= 0.05) & (tau >= -0.05), axis=1)
+        best = np.min(np.linalg.norm(cand[ok] - force[k], axis=1)) if ok.any() else np.inf
+        assert np.all(np.abs(base[k] + moment[k] @ out[k]) <= 0.05 + 1e-9)
+        assert np.linalg.norm(out[k] - force[k]) <= best + 1e-9
+
+
 def test_refinement_lands_the_pad_on_a_single_sphere_contact() -> None:
     """One contact on a sphere: the refined pad-centre target touches the sphere there (c + r n)."""
     c = np.array([[0.02, 0.0, 0.0]])  # on a 2 cm sphere at the origin
@@ -99,7 +134,7 @@ def test_refined_targets_touch_the_object_in_the_shipped_pinch() -> None:
 
 
 def test_feedforward_is_the_demo_force_through_the_jacobian_and_off_for_kinematic() -> None:
-    """softact with gain g adds g J_θᵀ(−F_demo, normal part) (scaled into the limits); kinematic and gain 0 add nothing."""
+    """softact with gain g adds J_θᵀ F' for F' the force closest to g·(−F_demo, normal part) that fits the limits; kinematic and gain 0 add nothing."""
     demo = load_demo(DEMOS / "bulb_twist.npz")
     base = RetargetConfig()
     on = dataclasses.replace(base, stage2=dataclasses.replace(base.stage2, force_feedforward=0.5))
@@ -111,10 +146,17 @@ def test_feedforward_is_the_demo_force_through_the_jacobian_and_off_for_kinemati
     hand = QuasiStaticSpineHand()
     rot_ee = quat_to_matrix(res.ee_pose[:, 3:])
     push = 0.5 * np.einsum("tni,tij->tnj", -demo_finger_forces(demo, res.finger_mapping, normal_only=True), rot_ee)
-    full = force_feedforward(tracking_hand(hand, 0.008), off.actuation, push, hand.config.joint_stiffness)
+    moments = force_moments(tracking_hand(hand, 0.008), off.actuation, hand.config.joint_stiffness)
     lo, hi = hand.actuation_limits()
-    alpha = saturation_scale(off.actuation, full, lo, hi)
-    np.testing.assert_allclose(res.force_feedforward, alpha[..., None] * full, atol=1e-12)
+    full = np.einsum("tfai,tfi->tfa", moments, push)
+    fits = np.all((off.actuation + full <= hi) & (off.actuation + full >= lo), axis=-1)
+    np.testing.assert_allclose(res.force_feedforward[fits], full[fits], atol=1e-12)  # F' = F wherever F fits
+    # Elsewhere the feed-forward is J_θᵀ F' (least squares recovers F'), and F' is closer to F than scaling α F.
+    got = np.stack([np.linalg.lstsq(moments[t, f], res.force_feedforward[t, f], rcond=None)[0] for t, f in zip(*np.nonzero(~fits))])
+    np.testing.assert_allclose(np.einsum("kai,ki->ka", moments[~fits], got), res.force_feedforward[~fits], atol=1e-12)
+    gap_new = np.linalg.norm(got - push[~fits], axis=-1)
+    gap_old = (1 - saturation_scale(off.actuation, full, lo, hi)[~fits]) * np.linalg.norm(push[~fits], axis=-1)
+    assert (~fits).any() and np.all(gap_new <= gap_old + 1e-9) and np.mean(gap_new) < 0.9 * np.mean(gap_old)
     assert np.abs(res.force_feedforward).max() > 1e-3
     assert np.all(res.actuation <= hi + 1e-15) and np.all(res.actuation >= lo - 1e-15)
 
@@ -253,6 +295,6 @@ def test_feedforward_without_vertex_labels_uses_the_bone_fallback() -> None:
     push = -demo_finger_forces(unlabelled, res.finger_mapping, normal_only=True, vertex_finger=labels)
     push = 0.5 * np.einsum("tni,tij->tnj", push, quat_to_matrix(res.ee_pose[:, 3:]))
     hand = QuasiStaticSpineHand()
-    full = force_feedforward(tracking_hand(hand, 0.008), off.actuation, push, hand.config.joint_stiffness)
-    alpha = saturation_scale(off.actuation, full, *hand.actuation_limits())
-    np.testing.assert_allclose(res.force_feedforward, alpha[..., None] * full, atol=1e-12)
+    moments = force_moments(tracking_hand(hand, 0.008), off.actuation, hand.config.joint_stiffness)
+    delivered = feasible_force(off.actuation, moments, push, *hand.actuation_limits())
+    np.testing.assert_allclose(res.force_feedforward, np.einsum("tfai,tfi->tfa", moments, delivered), atol=1e-12)
