@@ -27,11 +27,21 @@ def test_cli_writes_result_and_plot(tmp_path: Path, capsys: pytest.CaptureFixtur
 
 
 def test_softact_vs_kinematic() -> None:
-    """Force allocation serves the heavily loaded thumb; kinematic has no refinement."""
+    """The allocation is the brute-force min-max one for the result's own loads (the 3 most loaded fingers here); kinematic has no refinement."""
+    import itertools
+
+    from softact.retarget.allocation import max_share
+
     demo = tiny_demo()
     soft = retarget(demo, config=RetargetConfig())
     kin = retarget(demo, config=RetargetConfig(method="kinematic"))
-    assert soft.finger_allocation.sum() == 3 and soft.finger_allocation[0] >= 1
+    loads = soft.finger_loads
+    loaded = int(np.count_nonzero(loads))
+    candidates = [np.array(c) for c in itertools.product(range(4), repeat=5) if sum(c) == 3
+                  and (np.count_nonzero(c) == min(3, loaded)) and all(c[i] == 0 or loads[i] > 0 for i in range(5))]
+    best = min(max_share(loads, c) for c in candidates)  # served fingers among the loaded ones, as many as possible
+    assert soft.finger_allocation.sum() == 3 and max_share(loads, soft.finger_allocation) == pytest.approx(best, rel=1e-12)
+    np.testing.assert_array_equal(soft.finger_allocation, (loads >= np.sort(loads)[-3]).astype(int))
     assert np.abs(kin.refinement).max() == 0.0
     assert np.abs(soft.refinement).max() > 0.0
     # Frames without contacts have no refinement; the adjustment stays within δ_max.
