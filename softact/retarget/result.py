@@ -26,9 +26,9 @@ class RetargetResult:
     fps: float
     """Frame rate, 1/s."""
     method: str
-    """``softact`` or ``kinematic``."""
+    """``softact`` or ``kinematic`` (the study's SoftAct variants are ``softact`` with other settings)."""
     task: str
-    """Task name from the demo (or the demo's file stem)."""
+    """Task name from the demo (empty when the demo names none)."""
     demo: str
     """Path of the source demo."""
     finger_loads: np.ndarray
@@ -226,7 +226,11 @@ def load_result(path: str | os.PathLike[str]) -> RetargetResult:
         elif name in ("method", "task", "demo"):
             kwargs[name] = str(v)
         elif name in ("fps", "alignment_scale"):
-            kwargs[name] = float(v)
+            value = float(v)
+            if not (np.isfinite(value) and value > 0):
+                unit = ", 1/s" if name == "fps" else " (dimensionless)"
+                raise InputError(f"{p}: key '{name}': expected a finite value > 0{unit}, got {value}")
+            kwargs[name] = value
         else:
             kwargs[name] = v
     return RetargetResult(**kwargs)

@@ -57,6 +57,9 @@ def test_bad_json_keys_raise_input_error(tmp_path: Path, result_arrays: dict, ke
         ("finger_allocation", lambda a: a - 9, r"key 'finger_allocation': expected counts >= 0"),
         ("actuation", lambda a: np.where(np.arange(a.size).reshape(a.shape) == 7, np.nan, a), r"key 'actuation': non-finite value"),
         ("ee_pose", lambda a: a.astype(str), r"key 'ee_pose': expected a float array"),
+        ("fps", lambda a: np.array(np.nan), r"key 'fps': expected a finite value > 0, 1/s, got nan"),
+        ("fps", lambda a: np.array(0.0), r"key 'fps': expected a finite value > 0, 1/s, got 0.0"),
+        ("alignment_scale", lambda a: np.array(-1.0), r"key 'alignment_scale': expected a finite value > 0"),
     ],
 )
 def test_bad_arrays_raise_input_error(tmp_path: Path, result_arrays: dict, key: str, mutate, pattern: str) -> None:
