@@ -60,7 +60,7 @@ def finger_frames(num_fingers: int, base_radius: float) -> tuple[np.ndarray, np.
     return base, frames
 
 
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+def quat_xyzw_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrices from quaternions ``(..., 4)`` in (x, y, z, w) order → ``(..., 3, 3)``."""
     q = np.asarray(q, dtype=float)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
@@ -75,7 +75,7 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     ).reshape(*q.shape[:-1], 3, 3)
 
 
-def matrix_to_quat(r: np.ndarray) -> np.ndarray:
+def matrix_to_quat_xyzw(r: np.ndarray) -> np.ndarray:
     """Quaternions (x, y, z, w) from rotation matrices ``(..., 3, 3)`` (Shepperd's method)."""
     r = np.asarray(r, dtype=float)
     flat = r.reshape(-1, 3, 3)
@@ -134,7 +134,7 @@ class WorldLayout:
 def _transform(pos: np.ndarray, rot: np.ndarray):  # -> wp.transform
     import warp as wp
 
-    q = matrix_to_quat(rot)
+    q = matrix_to_quat_xyzw(rot)
     return wp.transform(wp.vec3(*map(float, pos)), wp.quat(*map(float, q)))
 
 
@@ -186,7 +186,7 @@ def add_hand(builder, cfg: HandSimConfig) -> WorldLayout:  # builder: newton.Mod
     import warp as wp
 
     base_pos, frames = finger_frames(cfg.num_fingers, cfg.base_radius)
-    ee_r = quat_to_matrix(np.array(cfg.ee_quaternion))
+    ee_r = quat_xyzw_to_matrix(np.array(cfg.ee_quaternion))
     ee_p = np.array(cfg.ee_position, dtype=float)
 
     spine_cfg = newton.ModelBuilder.ShapeConfig(

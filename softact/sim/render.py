@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from softact.sim.builder import WorldLayout, quat_to_matrix
+from softact.sim.builder import WorldLayout, quat_xyzw_to_matrix
 from softact.sim.config import HandSimConfig
 
 log = logging.getLogger(__name__)
@@ -22,7 +22,7 @@ _COLOURS = ["tab:orange", "tab:blue", "tab:green", "tab:purple", "tab:red", "tab
 
 def _object_lines(kind: str, size: tuple[float, float, float], pose: np.ndarray) -> list[np.ndarray]:
     """Wireframe polylines ``(n, 3)`` of an object in the world frame."""
-    rot = quat_to_matrix(pose[3:])
+    rot = quat_xyzw_to_matrix(pose[3:])
     u = np.linspace(0, 2 * np.pi, 25)
     lines: list[np.ndarray] = []
     a, b, c = size

@@ -4,8 +4,12 @@ Worlds are independent, so ``W`` worlds split into contiguous blocks, one :class
 device, each built from the same config. ``step`` queues every shard's step before waiting for
 any: Warp launches (and captured graphs) are asynchronous per CUDA device, so the shards run
 concurrently and the host only synchronises at the end. Inputs are split and observations
-gathered in world order, so a :class:`ShardedHandSim` is a drop-in for a :class:`HandSim` of
-``W`` worlds wherever per-world arrays ``(W, ...)`` are used.
+gathered in world order. A :class:`ShardedHandSim` offers :class:`HandSim`'s per-world interface
+for ``W`` worlds — ``set_actuation``, ``set_ee_pose``, ``step``, ``reset``, ``settle``,
+``zero_velocities``, ``time``, ``ee_pose``, ``fingertip_positions``, ``fingertip_positions_ee``,
+``observe``, ``contact_forces``, ``kinetic_energy``, ``is_finite``, ``finite_worlds`` — but not
+its model-level attributes (``model``, ``state_0``, ``layout``, ``device``: those are per shard,
+in ``shards``).
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ import numpy as np
 
 from softact.errors import InputError
 from softact.sim.config import HandSimConfig
-from softact.sim.simulator import HandSim, HandSimBuilder, Observation
+from softact.sim.simulator import HandSim, HandSimBuilder, Observation, settle_worlds
 
 log = logging.getLogger(__name__)
 
@@ -103,15 +107,52 @@ class ShardedHandSim:
         for sim in self.shards:
             sim.reset()
 
+    def settle(self, max_time: float = 1.0, tol: float = 1.0e-5, window: float = 0.02,
+               kinetic_damping: bool = True) -> float:
+        """Step every world until every fingertip moves less than ``tol`` (m) over ``window`` (s); returns the
+        simulated time, s (see :func:`~softact.sim.simulator.settle_worlds`: the kinetic-damping test sums
+        all shards' worlds, as one model of ``W`` worlds does)."""
+        return settle_worlds(self, max_time=max_time, tol=tol, window=window, kinetic_damping=kinetic_damping)
+
+    def zero_velocities(self) -> None:
+        """Zero every particle and body velocity on every shard (see :meth:`HandSim.zero_velocities`)."""
+        for sim in self.shards:
+            sim.zero_velocities()
+
     # -- observations ----------------------------------------------------------------------
     @property
     def time(self) -> float:
         """Simulated time since the last reset, s (equal on every shard)."""
         return self.shards[0].time
 
+    @property
+    def ee_pose(self) -> np.ndarray:
+        """Kinematic base poses ``(W, 7)``: position, m, and quaternion (x, y, z, w), in world order."""
+        return np.concatenate([sim.ee_pose for sim in self.shards], axis=0)
+
+    def _gather(self, method: str) -> np.ndarray:
+        """Every shard's ``method()`` result joined along the world axis."""
+        return np.concatenate([getattr(sim, method)() for sim in self.shards], axis=0)
+
     def fingertip_positions(self) -> np.ndarray:
         """Fingertips ``(W, N_f, 3)``, m, world frame, in world order."""
-        return np.concatenate([sim.fingertip_positions() for sim in self.shards], axis=0)
+        return self._gather("fingertip_positions")
+
+    def fingertip_positions_ee(self) -> np.ndarray:
+        """Fingertips ``(W, N_f, 3)``, m, in each world's EE frame, in world order."""
+        return self._gather("fingertip_positions_ee")
+
+    def contact_forces(self) -> np.ndarray:
+        """Contact force on each finger ``(W, N_f, 3)``, N, world frame (see :meth:`HandSim.contact_forces`)."""
+        return self._gather("contact_forces")
+
+    def kinetic_energy(self) -> np.ndarray:
+        """Kinetic energy per world ``(W,)``, J (see :meth:`HandSim.kinetic_energy`)."""
+        return self._gather("kinetic_energy")
+
+    def finite_worlds(self) -> np.ndarray:
+        """``(W,)`` True for the worlds whose coordinates are all finite."""
+        return self._gather("finite_worlds")
 
     def observe(self) -> Observation:
         """Every shard's :class:`Observation` joined along the world axis."""

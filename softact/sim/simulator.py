@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from softact.errors import InputError
-from softact.sim.builder import WorldLayout, add_hand, matrix_to_quat, quat_to_matrix
+from softact.sim.builder import WorldLayout, add_hand, matrix_to_quat_xyzw, quat_xyzw_to_matrix
 from softact.sim.config import TILE_SOLVE_MAX_NODES, HandSimConfig
 
 log = logging.getLogger(__name__)
@@ -200,14 +200,14 @@ class HandSim:
         q = np.broadcast_to(np.asarray(quaternion, dtype=float), (self.num_worlds, 4))
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
             raise InputError("set_ee_pose: position/quaternion contain NaN or inf")
-        rot = quat_to_matrix(q)
+        rot = quat_xyzw_to_matrix(q)
         if teleport:
             self._carry_hand(p, rot)
         lay = self.layout
         fixed = p[:, None, :] + np.einsum("wab,nb->wna", rot, lay.fixed_local)
         base_r = np.einsum("wab,kbc->wkac", rot, lay.base_local[:, :3, :3])
         base_p = p[:, None, :] + np.einsum("wab,kb->wka", rot, lay.base_local[:, :3, 3])
-        base_q = np.concatenate([base_p, matrix_to_quat(base_r)], axis=-1)
+        base_q = np.concatenate([base_p, matrix_to_quat_xyzw(base_r)], axis=-1)
         for st in (self.state_0, self.state_1):
             if self._fixed.size:
                 pq = st.particle_q.numpy()
@@ -220,7 +220,7 @@ class HandSim:
 
     def _carry_hand(self, p: np.ndarray, rot: np.ndarray) -> None:
         """Move every hand node and spine body of each world rigidly from its current EE pose to ``p`` ``(W, 3)``, ``rot`` ``(W, 3, 3)``."""
-        p0, r0 = self.ee_pose[:, :3], quat_to_matrix(self.ee_pose[:, 3:])
+        p0, r0 = self.ee_pose[:, :3], quat_xyzw_to_matrix(self.ee_pose[:, 3:])
         rel = rot @ np.swapaxes(r0, -1, -2)  # (W, 3, 3): world-frame rotation of the jump
         parts = self._finger_particles.reshape(self.num_worlds, -1)
         bodies = self._spine_bodies.reshape(self.num_worlds, -1)
@@ -233,8 +233,8 @@ class HandSim:
                 st.particle_qd.assign(pd)
             bq, bd = st.body_q.numpy(), st.body_qd.numpy()
             pos = p[:, None] + np.einsum("wab,wnb->wna", rel, bq[bodies, :3] - p0[:, None])
-            r = np.einsum("wab,wnbc->wnac", rel, quat_to_matrix(bq[bodies, 3:]))
-            bq[bodies] = np.concatenate([pos, matrix_to_quat(r)], axis=-1)
+            r = np.einsum("wab,wnbc->wnac", rel, quat_xyzw_to_matrix(bq[bodies, 3:]))
+            bq[bodies] = np.concatenate([pos, matrix_to_quat_xyzw(r)], axis=-1)
             bd[bodies, :3] = np.einsum("wab,wnb->wna", rel, bd[bodies, :3])
             bd[bodies, 3:] = np.einsum("wab,wnb->wna", rel, bd[bodies, 3:])
             st.body_q.assign(bq)
@@ -292,12 +292,12 @@ class HandSim:
     def fingertip_positions(self) -> np.ndarray:
         """Fingertips ``(W, N_f, 3)``, m, world frame (the last capsule's tip point)."""
         bq = self.state_0.body_q.numpy()[self._tip_bodies]  # (W, N_f, 7)
-        rot = quat_to_matrix(bq[..., 3:])
+        rot = quat_xyzw_to_matrix(bq[..., 3:])
         return bq[..., :3] + rot @ self.layout.tip_point
 
     def fingertip_positions_ee(self) -> np.ndarray:
         """Fingertips ``(W, N_f, 3)``, m, in each world's EE frame."""
-        p, rot = self.ee_pose[:, :3], quat_to_matrix(self.ee_pose[:, 3:])
+        p, rot = self.ee_pose[:, :3], quat_xyzw_to_matrix(self.ee_pose[:, 3:])
         return np.einsum("wba,wnb->wna", rot, self.fingertip_positions() - p[:, None, :])
 
     def observe(self) -> Observation:
@@ -307,11 +307,11 @@ class HandSim:
         tips = self.fingertip_positions()
         com = self.model.body_com.numpy()
         tb = self._tip_bodies
-        rot = quat_to_matrix(bq[tb][..., 3:])
+        rot = quat_xyzw_to_matrix(bq[tb][..., 3:])
         com_w = bq[tb][..., :3] + np.einsum("wnab,wnb->wna", rot, com[tb])
         v, omega = bqd[tb][..., :3], bqd[tb][..., 3:]
         tip_vel = v + np.cross(omega, tips - com_w)
-        rs = quat_to_matrix(bq[self._spine_bodies][..., 3:])  # (W, N_f, C, 3, 3)
+        rs = quat_xyzw_to_matrix(bq[self._spine_bodies][..., 3:])  # (W, N_f, C, 3, 3)
         angles = relative_d6_angles(rs[:, :, :-1], rs[:, :, 1:])
         obj = bq[self._obj_bodies] if self._obj_bodies.size else np.zeros((self.num_worlds, 0, 7))
         return Observation(self.time, tips, tip_vel, angles, obj, self.contact_forces())
@@ -388,35 +388,9 @@ class HandSim:
                kinetic_damping: bool = True) -> float:
         """Step until every fingertip moves less than ``tol`` over ``window``; returns the simulated time, s.
 
-        With ``kinetic_damping`` (dynamic relaxation) all velocities are zeroed whenever the
-        total kinetic energy passes a peak: the static equilibrium is unchanged and is reached in
-        a few oscillation periods instead of many damping times. Use it only for quasi-static
-        queries (it is not physical motion).
-
-        Args:
-            max_time: Give up after this much simulated time, s.
-            tol: Fingertip displacement tolerance over ``window``, m.
-            window: Observation window, s.
-            kinetic_damping: Apply dynamic relaxation.
+        See :func:`settle_worlds` (which :class:`~softact.sim.sharded.ShardedHandSim` shares).
         """
-        dt = self.config.solver.dt
-        n_win = max(1, int(round(window / dt)))
-        prev_ke = 0.0
-        history = [self.fingertip_positions()]
-        t0 = self.time
-        for i in range(1, int(round(max_time / dt)) + 1):
-            self.step(1)
-            if kinetic_damping:
-                ke = float(self.kinetic_energy().sum())
-                if ke < prev_ke:
-                    self.zero_velocities()
-                    ke = 0.0
-                prev_ke = ke
-            if i % n_win == 0:
-                history.append(self.fingertip_positions())
-                if np.max(np.linalg.norm(history[-1] - history[-2], axis=-1)) < tol:
-                    break
-        return self.time - t0
+        return settle_worlds(self, max_time=max_time, tol=tol, window=window, kinetic_damping=kinetic_damping)
 
     def zero_velocities(self) -> None:
         """Set every particle and body velocity to zero (both state buffers)."""
@@ -425,3 +399,41 @@ class HandSim:
                 st.particle_qd.zero_()
             if st.body_qd is not None and self.model.body_count:
                 st.body_qd.zero_()
+
+
+def settle_worlds(sim, max_time: float = 1.0, tol: float = 1.0e-5, window: float = 0.02,
+                  kinetic_damping: bool = True) -> float:
+    """Step until every fingertip moves less than ``tol`` over ``window``; returns the simulated time, s.
+
+    With ``kinetic_damping`` (dynamic relaxation) all velocities are zeroed whenever the
+    total kinetic energy passes a peak: the static equilibrium is unchanged and is reached in
+    a few oscillation periods instead of many damping times. Use it only for quasi-static
+    queries (it is not physical motion).
+
+    Args:
+        sim: A :class:`HandSim` or :class:`~softact.sim.sharded.ShardedHandSim` (anything with
+            ``config``, ``time``, ``step``, ``fingertip_positions``, ``kinetic_energy`` and
+            ``zero_velocities``).
+        max_time: Give up after this much simulated time, s.
+        tol: Fingertip displacement tolerance over ``window``, m.
+        window: Observation window, s.
+        kinetic_damping: Apply dynamic relaxation.
+    """
+    dt = sim.config.solver.dt
+    n_win = max(1, int(round(window / dt)))
+    prev_ke = 0.0
+    history = [sim.fingertip_positions()]
+    t0 = sim.time
+    for i in range(1, int(round(max_time / dt)) + 1):
+        sim.step(1)
+        if kinetic_damping:
+            ke = float(sim.kinetic_energy().sum())
+            if ke < prev_ke:
+                sim.zero_velocities()
+                ke = 0.0
+            prev_ke = ke
+        if i % n_win == 0:
+            history.append(sim.fingertip_positions())
+            if np.max(np.linalg.norm(history[-1] - history[-2], axis=-1)) < tol:
+                break
+    return sim.time - t0

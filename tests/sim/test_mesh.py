@@ -102,3 +102,15 @@ def test_uncoupled_capsule_is_a_config_error_before_warp_starts() -> None:
     cfg = HandSimConfig(num_fingers=1, finger=FingerConfig(cell=0.008, coupling_radius=1e-4))
     with pytest.raises(ConfigError, match=r"spine capsule\(s\) .* have no FEM node within coupling_radius"):
         add_hand(None, cfg)
+
+
+def test_sim_quaternion_helpers_are_xyzw(rng: np.random.Generator) -> None:
+    """softact.sim.builder's quat_xyzw_to_matrix is softact.geometry's (w, x, y, z) quat_to_matrix on rolled quaternions; matrix_to_quat_xyzw inverts it."""
+    from softact.geometry import quat_to_matrix
+    from softact.sim.builder import matrix_to_quat_xyzw, quat_xyzw_to_matrix
+
+    q = rng.normal(size=(20, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    np.testing.assert_allclose(quat_xyzw_to_matrix(q), quat_to_matrix(np.roll(q, 1, axis=1)), atol=1e-12)
+    back = matrix_to_quat_xyzw(quat_xyzw_to_matrix(q))
+    np.testing.assert_allclose(np.abs(np.sum(back * q, axis=1)), 1.0, atol=1e-9)  # same rotation, up to sign

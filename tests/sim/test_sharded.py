@@ -46,3 +46,21 @@ def test_sharded_equals_unsharded(device: str, rng: np.random.Generator) -> None
     assert sharded.time == pytest.approx(single.time) and sharded.is_finite()
     with pytest.raises(InputError, match="actuation"):
         sharded.set_actuation(np.zeros((2, 2, cfg.actuation_dim)))
+
+
+def test_sharded_settle_and_ee_frame_match_unsharded(device: str, rng: np.random.Generator) -> None:
+    """settle, fingertip_positions_ee, contact_forces, kinetic_energy and finite_worlds of two shards equal one 3-world model."""
+    cfg = HandSimConfig(num_fingers=2, ground=False, gravity=(0.0, 0.0, 0.0), finger=FingerConfig(soft_body=False))
+    tau = rng.uniform(-0.02, 0.02, size=(3, 2, cfg.actuation_dim))
+    sharded = ShardedHandSim(cfg, 3, [device, device])
+    single = HandSimBuilder(cfg, num_worlds=3).finalize(device=device)
+    times = []
+    for sim in (sharded, single):
+        sim.set_actuation(tau)
+        sim.set_ee_pose(np.array([0.0, 0.0, 0.1]), np.array([0.0, 0.0, np.sqrt(0.5), np.sqrt(0.5)]))
+        times.append(sim.settle(max_time=0.3, tol=1e-6))
+    assert times[0] == pytest.approx(times[1])
+    np.testing.assert_allclose(sharded.fingertip_positions_ee(), single.fingertip_positions_ee(), atol=1e-7)
+    np.testing.assert_allclose(sharded.ee_pose, single.ee_pose)
+    assert sharded.contact_forces().shape == (3, 2, 3) and sharded.kinetic_energy().shape == (3,)
+    assert sharded.finite_worlds().tolist() == [True, True, True]

@@ -8,7 +8,7 @@ import pytest
 pytest.importorskip("newton")
 
 from softact.errors import InputError  # noqa: E402
-from softact.sim.builder import quat_to_matrix  # noqa: E402
+from softact.sim.builder import quat_xyzw_to_matrix  # noqa: E402
 from softact.sim.config import FingerConfig, HandSimConfig  # noqa: E402
 from softact.sim.simulator import HandSimBuilder, relative_d6_angles  # noqa: E402
 
@@ -30,7 +30,7 @@ def test_ee_pose_moves_base_rigidly_and_finger_follows(sim) -> None:
     sim.step(80)
     pq = sim.state_0.particle_q.numpy()
     lay = sim.layout
-    rot = quat_to_matrix(q_rot)
+    rot = quat_xyzw_to_matrix(q_rot)
     expected = p_new[1] + lay.fixed_local @ rot.T
     np.testing.assert_allclose(pq[sim._fixed[1]], expected, atol=1e-6)
     np.testing.assert_allclose(pq[sim._fixed[0]], p_new[0] + lay.fixed_local, atol=1e-6)
@@ -73,7 +73,7 @@ def test_bad_actuation_shape_and_values(sim) -> None:
 
 def _hand_in_ee_frame(sim, world: int) -> tuple[np.ndarray, np.ndarray]:
     """FEM node positions and velocities of one world in its EE frame, ``(P, 3)`` each."""
-    p, rot = sim.ee_pose[world, :3], quat_to_matrix(sim.ee_pose[world, 3:])
+    p, rot = sim.ee_pose[world, :3], quat_xyzw_to_matrix(sim.ee_pose[world, 3:])
     idx = sim._finger_particles[world].reshape(-1)
     return (sim.state_0.particle_q.numpy()[idx] - p) @ rot, sim.state_0.particle_qd.numpy()[idx] @ rot
 
@@ -115,6 +115,6 @@ def test_relative_d6_angles_inverts_the_spine_composition(rng) -> None:
         return np.array([[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1]])
 
     angles = np.column_stack([rng.uniform(-3.0, 3.0, 50), rng.uniform(-3.0, 3.0, 50), rng.uniform(-1.5, 1.5, 50)])
-    parent = quat_to_matrix(rng.normal(size=(50, 4)))
+    parent = quat_xyzw_to_matrix(rng.normal(size=(50, 4)))
     child = np.stack([p @ rx(a) @ rz(c) @ ry(b) for p, (a, b, c) in zip(parent, angles)])
     np.testing.assert_allclose(relative_d6_angles(parent, child), angles, atol=1e-9)
