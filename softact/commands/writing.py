@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import sys
 from typing import TYPE_CHECKING
@@ -64,7 +65,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     c = sub.add_parser("calibrate", help="fit per-taxel force curves from a taxel,voltage,force CSV")
     c.add_argument("data", metavar="DATA.csv", help="CSV with header taxel,voltage,force (counts 0-18000, N)")
-    c.add_argument("--out", default=None, help="calibration JSON to write (default: DATA.calibration.json)")
+    c.add_argument("--out", default=None, help="calibration JSON to write (default: DATA.calibration.json); its settings go to OUT.config.json beside it")
     c.add_argument("--outlier-sigma", type=float, default=3.5, help="reject residuals beyond this many robust sigmas")
     c.add_argument("--json", action="store_true", help="print per-taxel results as JSON")
     c.set_defaults(func=_calibrate)
@@ -75,7 +76,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         s.add_argument("--config", default=None, help="YAML with SysIdConfig fields")
         s.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                        help="override a SysIdConfig field, e.g. --set max_iterations=50 (repeatable)")
-        s.add_argument("--out", default=None, help="write the fitted gains as JSON here")
+        s.add_argument("--out", default=None, help="write the fitted gains as JSON here, and the settings (SysIdConfig, seed included) as OUT.config.json beside it")
         s.add_argument("--json", action="store_true", help="print per joint kp, kd as JSON")
         s.set_defaults(func=_sysid)
 
@@ -239,6 +240,11 @@ def _calibrate(args: argparse.Namespace) -> int:
         raise InputError(f"{args.data}: {exc}; nothing written") from exc
     out = Path(args.out) if args.out else Path(args.data).with_suffix(".calibration.json")
     save_calibration(out, fits)
+    settings = _write_settings(out, {
+        "command": "writing calibrate", "data": str(args.data), "out": str(out), "outlier_sigma": args.outlier_sigma,
+        "max_rounds": inspect.signature(fit_taxel).parameters["max_rounds"].default,
+        "fit": "scipy.optimize.least_squares(method='lm'), three starts; dead zone and c = 0 fits",
+    })
     if args.json:
         print(json.dumps(fits_to_json(fits), indent=2))
     else:
@@ -248,8 +254,22 @@ def _calibrate(args: argparse.Namespace) -> int:
         import numpy as np
 
         print(f"mean error: {np.mean([t.error_pct for t in fits]):.2f} % with dead zone, {np.mean([t.error_pct_nodz for t in fits]):.2f} % without")
-        print(f"wrote {out}", file=sys.stderr)
+        print(f"wrote {out} and {settings}", file=sys.stderr)
     return 0
+
+
+def _settings_path(out: Path) -> Path:
+    """``OUT.config.json`` beside an output file ``OUT.json`` (``cal.json`` → ``cal.config.json``)."""
+    return out.with_name(out.stem + ".config.json" if out.suffix == ".json" else out.name + ".config.json")
+
+
+def _write_settings(out: Path, doc: dict[str, object]) -> Path:
+    """Write the settings of a run that produced ``out`` atomically beside it; returns the path."""
+    from softact.fileio import write_json_atomic
+
+    path = _settings_path(out)
+    write_json_atomic(path, doc)
+    return path
 
 
 def _sysid(args: argparse.Namespace) -> int:
@@ -262,7 +282,16 @@ def _sysid(args: argparse.Namespace) -> int:
     fits = fit_gains(rec, cfg)
     doc = {"joints": {f.name: {"kp": f.kp, "kd": f.kd, "rms_error_rad": f.rms_error, "iterations": f.iterations} for f in fits}}
     if args.out:
+        from pathlib import Path
+
+        from softact.config import config_to_dict
+
         write_json_atomic(args.out, doc)
+        settings = _write_settings(Path(args.out), {
+            "command": f"writing {args.writing_command}", "recording": str(args.recording), "out": str(args.out),
+            "config_file": args.config, "overrides": list(args.overrides), "config": config_to_dict(cfg),
+        })
+        print(f"wrote {args.out} and {settings}", file=sys.stderr)
     if args.json:
         print(json.dumps(doc, indent=2))
     else:

@@ -280,7 +280,9 @@ class WritingVecEnv:
         truncated = (self.t >= cfg.episode_steps) & ~terminated
         # Every step's reward is negative (even perfect tracking scores −0.954 + 0.5), so ending
         # early would pay. A dropped pen is therefore charged the steps it leaves unplayed at the
-        # reward of the dropped state (r_con = −0.5, no tip force, the current position terms).
+        # reward of the dropped state (r_con = −0.5, no tip force, the current position terms),
+        # undiscounted: against PPO's γ-discounted sum r(1 − γⁿ)/(1 − γ) it overcharges by up to
+        # ~1.8× (γ = 0.99, n = 130); kept as the shipped policies were trained on it.
         absorbing = terms["pos"] + terms["height"] + terms["time"] - 0.5 + 0.08 * -cfg.wrist.force_target
         absorbing = np.where(np.isfinite(absorbing), absorbing, -2.0)
         drop_penalty = np.where(terminated, absorbing * (cfg.episode_steps - self.t), 0.0)

@@ -63,7 +63,9 @@ class PPOConfig:
     clip_coef: float = 0.2
     """Policy ratio clipping."""
     clip_vloss: bool = True
-    """Clip the value loss around the old values."""
+    """Clip the value loss around the old values (by ``clip_coef`` in reward units: with unnormalised
+    returns of tens or hundreds the value then moves at most ~``clip_coef`` per update; kept True
+    by default because the presets and shipped runs rely on it, see docs/writing.md)."""
     ent_coef: float = 0.0
     """Entropy bonus coefficient."""
     vf_coef: float = 0.5

@@ -4,8 +4,12 @@ For each joint, find ``(Kp, Kd)`` minimising ``Σ_t (θ_sim,t − θ_real,t)²``
 :func:`softact.rigid.writing.joints.simulate_joint` driven by the recorded commanded targets from
 the recorded initial angle. Defaults follow Table C1: initial guess ``[25, 1]``, step 0.5,
 30 iterations, tolerance 0.05, bounds ``[0.01, 0]``–``[50, 5]``. The step is taken in
-coordinates scaled by each parameter's bound range relative to Kd's (so 0.5 means 5 N·m/rad on
-Kp and 0.5 N·m·s/rad on Kd) and the tolerance is CMA-ES's ``tolx`` in the same units.
+coordinates scaled by each parameter's bound range relative to Kd's (pycma's ``CMA_stds``, so
+0.5 means 5 N·m/rad on Kp and 0.5 N·m·s/rad on Kd). The tolerance is pycma's ``tolx``, which is
+compared in parameter units, not scaled ones: the search stops once every coordinate's step
+``σ·sigma_vec_i·sqrt(C_ii)`` (``sigma_vec`` holding the ``CMA_stds`` scaling) and ``σ·sigma_vec·p_c``
+are below it, i.e. tol 0.05 means below 0.05 N·m/rad on Kp and 0.05 N·m·s/rad on Kd (0.005 on
+Kp in the scaled coordinates of the step).
 
 Input file (``softact writing sysid REAL.npz``): ``t`` ``(T,)`` sample times, s, uniformly
 spaced; ``target`` ``(T, J)`` commanded joint angles, rad (held until the next sample);
@@ -42,7 +46,8 @@ class SysIdConfig:
     max_iterations: int = 30
     """CMA-ES iterations per joint."""
     tol: float = 0.05
-    """CMA-ES ``tolx`` (scaled coordinates)."""
+    """CMA-ES ``tolx``, in parameter units (N·m/rad for Kp, N·m·s/rad for Kd; pycma compares it
+    with ``σ·sigma_vec·sqrt(diag C)``, which includes the ``CMA_stds`` scaling; see module docstring)."""
     lower: tuple[float, float] = (0.01, 0.0)
     """Lower bounds ``(Kp, Kd)``."""
     upper: tuple[float, float] = (50.0, 5.0)

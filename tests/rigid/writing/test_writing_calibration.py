@@ -170,3 +170,23 @@ def test_non_monotone_csv_is_an_input_error_naming_the_taxel(tmp_path: Path, cap
     assert main(["writing", "calibrate", str(csv), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "weird.csv" in err and "taxel 5" in err and "does not rise with voltage" in err and not out.exists()
+
+
+def test_calibrate_and_sysid_write_their_settings_beside_the_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """calibrate --out cal.json writes cal.config.json (outlier_sigma) and sysid --out gains.json writes gains.config.json (seed, tol)."""
+    from softact.cli import main
+
+    rng = np.random.default_rng(1)
+    v, f = synthetic_calibration_data(rng, 0.3, 0.9, 0.05, n=30)
+    csv = tmp_path / "cal.csv"
+    csv.write_text("taxel,voltage,force\n" + "".join(f"3,{a:.0f},{b:.5f}\n" for a, b in zip(v, f)), encoding="utf-8")
+    assert main(["writing", "calibrate", str(csv), "--out", str(tmp_path / "cal.json"), "--outlier-sigma", "4.0"]) == 0
+    cal = json.loads((tmp_path / "cal.config.json").read_text())
+    assert cal["outlier_sigma"] == 4.0 and cal["data"] == str(csv) and cal["max_rounds"] == 3
+    dt = 0.01
+    target = excitation_targets(rng, 120, 1, dt)
+    np.savez(tmp_path / "rec.npz", t=np.arange(120) * dt, target=target, measured=simulate_joint(target[:, 0], 0.0, np.array([20.0]), np.array([1.0]), 0.01, dt, 5))
+    assert main(["writing", "sysid", str(tmp_path / "rec.npz"), "--out", str(tmp_path / "gains.json"), "--set", "max_iterations=3", "--set", "seed=7"]) == 0
+    sysid = json.loads((tmp_path / "gains.config.json").read_text())
+    assert sysid["config"]["seed"] == 7 and sysid["config"]["tol"] == 0.05 and sysid["command"] == "writing sysid"
+    assert sysid["overrides"] == ["max_iterations=3", "seed=7"] and (tmp_path / "gains.json").exists()
