@@ -43,8 +43,11 @@ def run(args: argparse.Namespace) -> int:
         torch.set_num_threads(max(1, args.threads))
     from softact.policy.cli import run_eval
 
-    return run_eval(
+    lines = run_eval(
         policy_dir=args.policy, data=args.data, task=args.task, episodes=args.episodes, out=args.out, baseline=args.baseline,
         sampler=args.sampler, steps=args.steps, seed=args.seed, hand_kind=args.hand, tolerance=args.tolerance,
         device=args.device, animate=not args.no_animation, fast_sampler=args.fast_sampler,
     )
+    for line in lines:
+        print(line)
+    return 0

@@ -46,5 +46,8 @@ def run(args: argparse.Namespace) -> int:
         torch.set_num_threads(max(1, args.threads))
     from softact.policy.cli import run_train
 
-    return run_train(data=args.data, out=args.out, config=args.config, overrides=args.overrides, resume=args.resume,
-                     overwrite=args.overwrite)
+    lines = run_train(data=args.data, out=args.out, config=args.config, overrides=args.overrides, resume=args.resume,
+                      overwrite=args.overwrite)
+    for line in lines:
+        print(line)
+    return 0

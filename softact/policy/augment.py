@@ -23,7 +23,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 
@@ -31,7 +30,7 @@ from softact.demo import Demo
 from softact.errors import InputError
 from softact.hands.spine import SpineHandConfig
 from softact.policy.config import AugmentConfig
-from softact.policy.data import Episode, episode_from_result
+from softact.policy.data import Episode, episode_from_result, resolve_demo
 
 log = logging.getLogger(__name__)
 
@@ -103,7 +102,8 @@ def augment_episodes(episodes: Sequence[Episode], cfg: AugmentConfig) -> list[Ep
     """``cfg.copies`` re-retargeted perturbed episodes per source episode (none when copies = 0).
 
     Raises:
-        InputError: An episode whose source demo cannot be read, or whose retarget config is invalid.
+        InputError: An episode that names no source demo or one that cannot be found
+            (:func:`~softact.policy.data.resolve_demo`), or whose retarget config is invalid.
     """
     if cfg.copies == 0:
         return []
@@ -117,14 +117,15 @@ def augment_episodes(episodes: Sequence[Episode], cfg: AugmentConfig) -> list[Ep
     rng = np.random.default_rng(cfg.seed)
     out: list[Episode] = []
     for ep in tqdm(episodes, desc="augment (re-retarget)", unit="demo", disable=len(episodes) * cfg.copies < 4):
-        if not ep.demo or not Path(ep.demo).is_file():
-            raise InputError(f"{ep.name}: key 'demo': augmentation re-retargets the source demo, but {ep.demo!r} is not a readable file")
-        demo = load_demo(ep.demo)
+        path = resolve_demo(ep)
+        if path is None:
+            raise InputError(f"{ep.name}: key 'demo': augmentation re-retargets the source demo, but the episode names none")
+        demo = load_demo(path)
         rcfg = config_from_dict(RetargetConfig, ep.retarget_config or {}, source=f"{ep.name}: key 'config'")
         for k in range(cfg.copies):
             hand_cfg = perturb_hand(rcfg.hand, rng, cfg)
             result = retarget(perturb_demo(demo, rng, cfg), QuasiStaticSpineHand(hand_cfg), dataclasses.replace(rcfg, hand=hand_cfg),
-                              demo_path=ep.demo)
+                              demo_path=str(path))
             out.append(episode_from_result(result, f"{ep.name}#aug{k}"))
     log.info("augmentation: %d episodes from %d demos", len(out), len(episodes))
     return out

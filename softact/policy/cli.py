@@ -1,4 +1,4 @@
-"""Library side of ``softact train-diffusion`` and ``softact eval`` (the command modules only parse)."""
+"""Library side of ``softact train-diffusion`` and ``softact eval``: the command modules parse and print the lines returned here."""
 
 from __future__ import annotations
 
@@ -73,25 +73,29 @@ def load_episodes(paths: Sequence[str | Path]) -> tuple[list[Path], list[Episode
 
 
 def run_train(*, data: Sequence[str], out: str, config: str | None, overrides: Sequence[str], resume: bool,
-              overwrite: bool = False) -> int:
-    """Load the config and data, augment, train; print where the policy went.
+              overwrite: bool = False) -> list[str]:
+    """Load the config and data, augment, train.
+
+    With ``resume`` and no ``config``, the run config is the one stored in the checkpoint
+    (:func:`softact.policy.train.saved_run_config`), with ``overrides`` applied on top.
+
+    Returns:
+        The lines ``softact train-diffusion`` prints: steps and losses, where the policy went.
 
     Raises:
         InputError: Among others, an ``out`` that already holds a policy or checkpoint while
             neither ``resume`` nor ``overwrite`` is set (checked before the data are read).
     """
     from softact.policy.augment import augment_episodes
-    from softact.policy.train import check_run_dir, train
+    from softact.policy.train import check_run_dir, saved_run_config, train
 
     run_dir = Path(out)
     check_run_dir(run_dir, resume=resume, overwrite=overwrite)
-    if resume and config is None and (run_dir / "train_config.json").is_file():
-        import json
-
-        saved = json.loads((run_dir / "train_config.json").read_text(encoding="utf-8"))["config"]
+    saved = saved_run_config(run_dir) if resume and config is None else None
+    if saved is not None:
         from softact.config import _merge, config_from_dict, parse_overrides
 
-        cfg = config_from_dict(DiffusionTrainConfig, _merge(saved, parse_overrides(overrides)), source=str(run_dir / "train_config.json"))
+        cfg = config_from_dict(DiffusionTrainConfig, _merge(saved[0], parse_overrides(overrides)), source=saved[1])
     else:
         cfg = load_config(DiffusionTrainConfig, config, overrides)
     files, episodes = load_episodes(data)
@@ -101,11 +105,11 @@ def run_train(*, data: Sequence[str], out: str, config: str | None, overrides: S
     losses = [f"final epoch loss {result.train_loss[-1]:.4f}"] if result.train_loss else []
     if result.partial_loss is not None:
         losses.append(f"loss {result.partial_loss:.4f} over the {result.partial_steps} steps of the epoch max_steps cut short")
-    print(f"trained {result.epochs} epochs ({result.steps} steps); " + ("; ".join(losses) or "no loss recorded"))
+    lines = [f"trained {result.epochs} epochs ({result.steps} steps); " + ("; ".join(losses) or "no loss recorded")]
     if result.val_loss:
-        print(f"validation loss (EMA) {result.val_loss[-1][1]:.4f} at epoch {result.val_loss[-1][0]}")
-    print(f"wrote {run_dir} (config.json, model.safetensors, normalizer.safetensors, metrics.json, loss.png)")
-    return 0
+        lines.append(f"validation loss (EMA) {result.val_loss[-1][1]:.4f} at epoch {result.val_loss[-1][0]}")
+    lines.append(f"wrote {run_dir} (config.json, model.safetensors, normalizer.safetensors, metrics.json, loss.png)")
+    return lines
 
 
 def _policy_episodes(policy: Any, policy_dir: Path) -> list[Path]:
@@ -125,10 +129,20 @@ def _policy_episodes(policy: Any, policy_dir: Path) -> list[Path]:
 
 def run_eval(*, policy_dir: str | None, data: Sequence[str], task: str | None, episodes: int, out: str | None,
              baseline: str | None, sampler: str | None, steps: int | None, seed: int, hand_kind: str,
-             tolerance: float, device: str, animate: bool, fast_sampler: str | None = None) -> int:
-    """Evaluate a policy or a baseline; write metrics, config and plots; print the summary."""
+             tolerance: float, device: str, animate: bool, fast_sampler: str | None = None) -> list[str]:
+    """Evaluate a policy or a baseline; write metrics, config and plots.
+
+    The plant is the policy's hand (a baseline's: the first episode's) for every rollout. Episodes
+    of another frame rate than the policy's are refused; an episode of another hand description is
+    logged and judged against its retargeted commands' miss on the plant's hand
+    (:func:`~softact.policy.evaluate.episodes_on_plant`; ``threshold_from`` in each rollout's metrics).
+
+    Returns:
+        The lines ``softact eval`` prints: the summary and where it was written.
+    """
     from softact.policy.evaluate import (
-        EvalConfig, PolicyController, QuasiStaticPlant, ReplayController, evaluate, kinematic_trajectory, write_report,
+        EvalConfig, PolicyController, QuasiStaticPlant, ReplayController, check_policy_fps, episodes_on_plant, evaluate,
+        kinematic_trajectory, write_report,
     )
     from softact.policy.data import resolve_features
 
@@ -157,7 +171,11 @@ def run_eval(*, policy_dir: str | None, data: Sequence[str], task: str | None, e
         eps = [e for e in eps if e.task == task]
         if not eps:
             raise InputError(f"--task {task!r}: no episode has this task")
-    hand = hand_from_description(policy.metadata.get("hand") if policy is not None else eps[0].hand, hand_kind)
+    if policy is not None:
+        check_policy_fps(policy.metadata, eps)
+    hand_desc = policy.metadata.get("hand") if policy is not None else eps[0].hand
+    hand = hand_from_description(hand_desc, hand_kind)
+    eps, adjusted = episodes_on_plant(eps, hand, hand_desc, owner="the policy" if policy is not None else "the first episode")
     plant = QuasiStaticPlant(hand)
     if baseline is None:
         controller: Any = PolicyController(policy)
@@ -171,16 +189,15 @@ def run_eval(*, policy_dir: str | None, data: Sequence[str], task: str | None, e
     else:
         raise InputError(f"--baseline: expected 'replay' or 'kinematic', got {baseline!r}")
     rollouts, metrics = evaluate(controller, plant, eps, layout, cfg)
+    for m in metrics["per_episode"]:
+        m["threshold_from"] = "plant replay" if m["episode"] in adjusted else "episode"
     name = Path(policy_dir).name if policy_dir else "baseline"
     out_dir = Path(out) if out else Path("eval") / (f"{name}-{baseline}" if baseline else name)
     extra = {"policy": policy_dir, "baseline": baseline, "data_files": [str(f) for f in files], "task": task,
              "hand": hand_kind, "hand_config": config_to_dict(getattr(hand, "config", None)) if hasattr(hand, "config") else None,
              "sampler": None if policy is None else {"kind": type(policy.model.sampler).__name__, "steps": len(policy.model.sampler.timesteps)}}
     write_report(out_dir, rollouts, metrics, cfg, extra, animate=animate)
-    for line in summary_lines(metrics, cfg):
-        print(line)
-    print(f"wrote {out_dir}")
-    return 0
+    return [*summary_lines(metrics, cfg), f"wrote {out_dir}"]
 
 
 def summary_lines(metrics: dict[str, Any], cfg: Any) -> list[str]:

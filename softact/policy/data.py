@@ -68,7 +68,9 @@ class Episode:
     finger_loads: np.ndarray | None = None
     """``(5,)`` load of each human finger from the demo's contacts (Stage 1), N."""
     demo: str = ""
-    """Path of the source demo (may be empty)."""
+    """Path of the source demo as recorded (may be empty; often relative to the repository, see :func:`resolve_demo`)."""
+    source_file: str = ""
+    """Absolute path of the ``softact-retarget/1`` file the episode was read from ("" for an in-memory episode)."""
     retarget_config: dict[str, Any] | None = None
     """The retarget config that produced the episode (``config`` key), if recorded."""
 
@@ -201,7 +203,49 @@ def load_episode(path: str | os.PathLike[str]) -> Episode:
         raise InputError(f"{p}: no such file") from exc
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         raise InputError(f"{p}: cannot read as a {RETARGET_FORMAT} .npz archive ({exc})") from exc
-    return episode_from_arrays(arrays, str(p))
+    ep = episode_from_arrays(arrays, str(p))
+    ep.source_file = os.path.abspath(p)
+    return ep
+
+
+def demo_candidates(ep: Episode) -> list[Path]:
+    """Where :func:`resolve_demo` looks for ``ep.demo``, in order (empty when the episode names no demo).
+
+    1. ``ep.demo`` as recorded: an absolute path, or relative to the current working directory;
+    2. relative to the folder of the episode's file (``ep.source_file``), then to each of that
+       folder's parents up to the filesystem root (a file under ``<repo>/policies/NAME/episodes``
+       recording ``demos/x.npz`` finds ``<repo>/demos/x.npz`` from any working directory);
+    3. relative to the root of the softact checkout this module belongs to.
+    """
+    if not ep.demo:
+        return []
+    raw = Path(ep.demo)
+    if raw.is_absolute():
+        return [raw]
+    out = [raw]
+    if ep.source_file:
+        folder = Path(ep.source_file).parent
+        out += [base / raw for base in (folder, *folder.parents)]
+    out.append(Path(__file__).resolve().parents[2] / raw)
+    return list(dict.fromkeys(out))
+
+
+def resolve_demo(ep: Episode) -> Path | None:
+    """The source demo file of ``ep`` (the first of :func:`demo_candidates` that is a file), None when it names none.
+
+    Raises:
+        InputError: The episode names a demo that none of the candidate paths holds (the message
+            names the episode file, the key 'demo' and every path tried).
+    """
+    tried = demo_candidates(ep)
+    for cand in tried:
+        if cand.is_file():
+            return cand
+    if not tried:
+        return None
+    where = ep.source_file or ep.name
+    raise InputError(f"{where}: key 'demo': source demo {ep.demo!r} not found; tried (cwd {os.getcwd()}): "
+                     + ", ".join(str(c) for c in tried))
 
 
 def episode_from_result(result: Any, name: str) -> Episode:
@@ -265,6 +309,37 @@ def resolve_features(features: Sequence[str], episodes: Sequence[Episode]) -> li
     if not layout:
         raise InputError("obs_features: nothing left after dropping object_pose (the episodes have none)")
     return layout
+
+
+def check_training_episodes(episodes: Sequence[Episode]) -> None:
+    """Refuse episodes that one policy cannot learn from together: another layout, frame rate or hand model kind than the first.
+
+    Compared with the first episode: ``(N_f, A)`` (key 'actuation'), ``fps`` (a policy's actions
+    are per frame, so mixing frame rates mixes speeds) and the hand's ``model`` (the kind of hand
+    model, e.g. ``QuasiStaticSpineHand``; not compared where an episode records no hand). The rest
+    of the hand description is deliberately not compared: augmented copies
+    (:mod:`softact.policy.augment`, the study's datasets) are retargeted for perturbed hands of the
+    same layout (capsule length, joint stiffness, base radius), and training on them is the point.
+
+    Raises:
+        InputError: No episodes, or an episode that differs (names its file, the key and both values).
+    """
+    if not episodes:
+        raise InputError("dataset: no episodes")
+    first = episodes[0]
+    model0 = (first.hand or {}).get("model")
+    for ep in episodes[1:]:
+        where = ep.source_file or ep.name
+        if (ep.num_fingers, ep.actuation_dim) != (first.num_fingers, first.actuation_dim):
+            raise InputError(f"{where}: key 'actuation': hand has (N_f, A) = {(ep.num_fingers, ep.actuation_dim)}, but "
+                             f"{first.source_file or first.name} has {(first.num_fingers, first.actuation_dim)}; one policy needs one hand layout")
+        if not np.isclose(ep.fps, first.fps, rtol=1e-9, atol=0.0):
+            raise InputError(f"{where}: key 'fps': {ep.fps:g} 1/s, but {first.source_file or first.name} has {first.fps:g} 1/s; "
+                             "one policy is trained at one frame rate (resample the demos or train separate policies)")
+        model = (ep.hand or {}).get("model")
+        if model0 is not None and model is not None and model != model0:
+            raise InputError(f"{where}: key 'hand': model {model!r}, but {first.source_file or first.name} has {model0!r}; "
+                             "one policy is trained for one kind of hand model")
 
 
 def pose_features(pose: np.ndarray) -> np.ndarray:

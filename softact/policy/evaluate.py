@@ -22,8 +22,10 @@ lie inside the object or outside the workspace, where no command reaches them; o
 on the same model therefore succeeds by construction, and the kinematic baseline is judged
 against the force-aware targets). ``absolute_on_target_fraction`` (within the tolerance of the
 target itself) is reported beside it. The hold phase is the span from the first to the last contact frame of
-the source demo when that demo file can be read, otherwise the whole episode (recorded per
-episode as ``hold_source``). No forces or object motion are simulated by this model, so success
+the source demo (found by :func:`~softact.policy.data.resolve_demo`: as recorded from the working
+directory, then relative to the episode file's folder and its parents, then the softact checkout;
+a named demo found nowhere is an error), or the whole episode when the episode names no demo or
+the demo's frames differ from the episode's (recorded per episode as ``hold_source``). No forces or object motion are simulated by this model, so success
 here means "the fingertips are where the retargeted grasp puts them", not "the object is held".
 """
 
@@ -41,7 +43,7 @@ import numpy as np
 from softact.config import require
 from softact.errors import InputError
 from softact.hands.base import SoftHandModel
-from softact.policy.data import Episode, pose_features
+from softact.policy.data import Episode, pose_features, resolve_demo
 
 log = logging.getLogger(__name__)
 
@@ -210,21 +212,85 @@ def kinematic_trajectory(ep: Episode, hand: SoftHandModel) -> np.ndarray:
     """Actuation of the kinematic retargeting baseline for the episode's source demo, ``(T, N_f, A)``.
 
     Raises:
-        InputError: The episode names no readable demo, or its frames differ from the episode's.
+        InputError: The episode names no demo, or one that cannot be found
+            (:func:`~softact.policy.data.resolve_demo`), or its frames differ from the episode's.
     """
     from softact.config import config_from_dict
     from softact.demo import load_demo
     from softact.retarget import RetargetConfig, retarget
 
-    if not ep.demo or not Path(ep.demo).is_file():
-        raise InputError(f"{ep.name}: key 'demo': --baseline kinematic needs the source demo, {ep.demo!r} is not a file")
+    path = resolve_demo(ep)
+    if path is None:
+        raise InputError(f"{ep.name}: key 'demo': --baseline kinematic needs the source demo, the episode names none")
     cfg_dict = dict(ep.retarget_config or {})
     cfg_dict["method"] = "kinematic"
     cfg = config_from_dict(RetargetConfig, cfg_dict, source=f"{ep.name}: key 'config'")
-    result = retarget(load_demo(ep.demo), physical_hand(ep, hand), cfg, demo_path=ep.demo)
+    result = retarget(load_demo(path), physical_hand(ep, hand), cfg, demo_path=ep.demo)
     if result.actuation.shape != ep.actuation.shape:
         raise InputError(f"{ep.name}: kinematic baseline gave {result.actuation.shape}, the episode has {ep.actuation.shape}")
     return result.actuation
+
+
+def check_policy_fps(metadata: dict[str, Any], episodes: Sequence[Episode]) -> None:
+    """Refuse reference episodes of another frame rate than the policy was trained at.
+
+    A policy's actions are one per frame (its horizon, ``Ta`` and the demo speeds it learned are in
+    frames), so rolling it out against episodes of another ``fps`` compares motions at another speed.
+
+    Args:
+        metadata: The policy's metadata (``config.json`` key ``metadata``); without ``fps`` nothing is checked.
+        episodes: Reference episodes.
+
+    Raises:
+        InputError: Naming the episode file, the key 'fps' and both frame rates.
+    """
+    fps = metadata.get("fps")
+    if fps is None:
+        return
+    for ep in episodes:
+        if not np.isclose(ep.fps, float(fps), rtol=1e-9, atol=0.0):
+            raise InputError(f"{ep.source_file or ep.name}: key 'fps': {ep.fps:g} 1/s, but the policy was trained at {float(fps):g} 1/s "
+                             "(its config.json metadata.fps); evaluate it on episodes of its frame rate")
+
+
+def episodes_on_plant(episodes: Sequence[Episode], hand: SoftHandModel, hand_desc: dict[str, Any] | None, *,
+                      owner: str) -> tuple[list[Episode], list[str]]:
+    """The reference episodes with their success threshold taken on the plant's hand.
+
+    The threshold (:func:`retargeted_miss`) compares an episode's ``fingertip_actual`` (where the
+    retargeted commands put the fingertips on the hand the episode was retargeted for) with its
+    targets. When the plant is another hand (``hand_desc``, the policy's hand, differs from the
+    episode's ``hand``: e.g. an augmented copy retargeted for a perturbed hand), those commands
+    reach elsewhere on it. Such an episode is logged (warning, both descriptions) and replaced by a
+    copy whose ``fingertip_actual`` is where ``hand`` puts the (clipped) retargeted commands: the
+    threshold is then the retargeted trajectory's own miss on the plant actually used, and
+    open-loop replay still succeeds by construction. Episodes of the same description, or without
+    one, are returned as they are.
+
+    Args:
+        episodes: Reference episodes.
+        hand: The plant's hand model.
+        hand_desc: The description ``hand`` was built from (``hand`` JSON); None: nothing is compared.
+        owner: Who the plant's hand belongs to, for the log ('the policy', 'the first episode').
+
+    Returns:
+        The episodes (copies where adjusted) and the names of the adjusted ones.
+    """
+    import dataclasses
+
+    out, adjusted = [], []
+    lower, upper = hand.actuation_limits()
+    for ep in episodes:
+        if hand_desc is None or ep.hand is None or dict(ep.hand) == dict(hand_desc):
+            out.append(ep)
+            continue
+        log.warning("%s: key 'hand' %s differs from %s's %s; the plant is %s's hand, so this episode's success threshold "
+                    "is the retargeted commands' miss on that hand", ep.source_file or ep.name, json.dumps(ep.hand, sort_keys=True),
+                    owner, json.dumps(hand_desc, sort_keys=True), owner)
+        tips = hand.fingertip_positions(np.clip(ep.actuation, lower, upper))
+        out.append(dataclasses.replace(ep, fingertip_actual=np.asarray(tips, dtype=np.float64)))
+        adjusted.append(ep.name)
+    return out, adjusted
 
 
 def frame_observations(layout: Sequence[tuple[str, int]], actuation: np.ndarray, tips: np.ndarray,
@@ -258,16 +324,30 @@ def frame_observations(layout: Sequence[tuple[str, int]], actuation: np.ndarray,
 
 
 def hold_phase(ep: Episode) -> tuple[np.ndarray, str]:
-    """Boolean hold-phase mask ``(T,)`` and where it came from ('demo contacts' or 'whole episode')."""
+    """Boolean hold-phase mask ``(T,)`` and where it came from ('demo contacts' or 'whole episode').
+
+    The source demo is found by :func:`~softact.policy.data.resolve_demo` (as recorded, i.e. from
+    the working directory, then beside the episode file and in its parent folders, then in the
+    softact checkout), so the verdict does not depend on where the evaluation runs. 'whole
+    episode' means the episode names no demo, the demo has no contact, or its frame count differs
+    from the episode's (e.g. a time-resampled augmented copy; logged).
+
+    Raises:
+        InputError: The episode names a demo that cannot be found (:func:`~softact.policy.data.resolve_demo`).
+    """
     mask = np.ones(ep.num_frames, dtype=bool)
-    if ep.demo and Path(ep.demo).is_file():
+    path = resolve_demo(ep)
+    if path is not None:
         from softact.demo import load_demo
 
-        demo = load_demo(ep.demo)
+        demo = load_demo(path)
         if demo.contact_frame.size and demo.num_frames == ep.num_frames:
             mask[:] = False
             mask[demo.contact_frame.min() : demo.contact_frame.max() + 1] = True
             return mask, "demo contacts"
+        if demo.num_frames != ep.num_frames:
+            log.warning("%s: source demo %s has %d frames, the episode %d: hold phase = the whole episode",
+                        ep.source_file or ep.name, path, demo.num_frames, ep.num_frames)
     return mask, "whole episode"
 
 
@@ -376,10 +456,14 @@ def evaluate(controller: Controller, plant: HandPlant, episodes: Sequence[Episod
     (:meth:`PolicyController.use_sampler`).
 
     Raises:
-        InputError: No episodes, or an episode of another hand layout than the plant's.
+        InputError: No episodes, an episode of another hand layout than the plant's, or (with a
+            policy controller) of another frame rate than the policy's (:func:`check_policy_fps`).
     """
     if not episodes:
         raise InputError("evaluation: no reference episodes (pass --data or --task matching the policy's episodes)")
+    policy = getattr(controller, "policy", None)
+    if policy is not None:
+        check_policy_fps(getattr(policy, "metadata", {}) or {}, episodes)
     h = plant.hand
     for ep in episodes:
         if (ep.num_fingers, ep.actuation_dim) != (h.num_fingers, h.actuation_dim):

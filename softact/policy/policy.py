@@ -241,11 +241,26 @@ def recover_staged(target: str | os.PathLike[str]) -> Path | None:
     return restored
 
 
+def _sync_tree(root: Path) -> None:
+    """fsync every file under ``root``, then every folder (deepest first), so the tree is on disk before it is renamed."""
+    from softact.fileio import _fsync_path
+
+    folders = []
+    for folder, _, files in os.walk(root):
+        folders.append(Path(folder))
+        for name in files:
+            _fsync_path(Path(folder) / name)
+    for folder in reversed(folders):
+        _fsync_path(folder, directory=True)
+
+
 class staged_directory:  # noqa: N801 - used like a function
     """Context manager: build a directory in a temporary sibling, then swap it into place.
 
-    On success the old directory (if any) is replaced by the new one; on error the temporary
-    directory is removed and the old one is untouched. A crash in the middle of the swap leaves
+    On success every file of the new directory is flushed to disk (``fsync``), the directory gets
+    the permissions of a newly created one (``0o777 & ~umask``, not :func:`tempfile.mkdtemp`'s
+    owner-only ``0o700``), the old directory (if any) is replaced by it and the parent folder is
+    synced; on error the temporary directory is removed and the old one is untouched. A crash in the middle of the swap leaves
     the previous directory as ``.<name>.*.old``; :func:`recover_staged` (called on entry, and by
     ``train --resume``) moves it back.
     """
@@ -263,11 +278,16 @@ class staged_directory:  # noqa: N801 - used like a function
         if exc_type is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             return
+        from softact.fileio import _fsync_path, current_umask
+
+        os.chmod(self.tmp, 0o777 & ~current_umask())
+        _sync_tree(self.tmp)  # a crash after the swap must not leave a checkpoint of empty or truncated files
         old = None
         if self.target.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.", suffix=".old", dir=self.target.parent))
             old.rmdir()
             os.replace(self.target, old)
         os.replace(self.tmp, self.target)
+        _fsync_path(self.target.parent, directory=True)
         if old is not None:
             shutil.rmtree(old)

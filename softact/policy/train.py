@@ -6,9 +6,14 @@ A run directory holds::
     train_config.json     the full run config, data files, split, versions
     metrics.json          losses per epoch, validation losses, throughput
     loss.png              loss curves
-    checkpoint/           resumable state (raw weights, EMA, AdamW, LR schedule, RNG), swapped in atomically
+    checkpoint/           resumable state (raw weights, EMA, AdamW, LR schedule, RNG, the run config), swapped in atomically
 
-Determinism: window order per epoch comes from ``seed + epoch``; diffusion noise and steps are
+``overwrite`` first moves a previous run's outputs (the files above) into a hidden
+``.previous-*`` folder, before the new run writes anything, and deletes that folder once the new
+run has written its own: a run stopped in between leaves the new run's files beside the hidden
+old ones, never a mix of both. A resume continues with the config stored in the checkpoint.
+
+Determinism: window order per epoch comes from ``np.random.default_rng([seed, epoch])``; diffusion noise and steps are
 drawn for the whole global batch from one generator (identical on every DDP rank, each rank takes
 its slice), so a DDP run sees the same samples as a one-process run with the same global batch,
 and a resumed run continues exactly where the checkpoint stopped.
@@ -19,6 +24,8 @@ from __future__ import annotations
 import logging
 import os
 import platform
+import shutil
+import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -32,7 +39,7 @@ from softact.config import config_from_dict, config_to_dict
 from softact.errors import InputError
 from softact.fileio import atomic_path, write_json_atomic
 from softact.policy.config import DiffusionTrainConfig
-from softact.policy.data import Episode, WindowDataset, resolve_features, split_episodes
+from softact.policy.data import Episode, WindowDataset, check_training_episodes, resolve_features, split_episodes
 from softact.policy.normalize import MinMaxNormalizer
 from softact.policy.policy import DiffusionPolicy, recover_staged, staged_directory
 
@@ -108,7 +115,7 @@ def rank_slice(batch_size: int, info: DistInfo) -> slice:
 
 
 def epoch_batches(num_windows: int, batch_size: int, world_size: int, seed: int, epoch: int) -> list[np.ndarray]:
-    """Global batches of window indices for one epoch (shuffled with ``seed + epoch``).
+    """Global batches of window indices for one epoch (shuffled by ``np.random.default_rng([seed, epoch])``).
 
     The last partial batch is truncated to a multiple of ``world_size`` (dropped if empty), so
     every rank gets the same number of samples and the DDP mean equals the global mean.
@@ -217,6 +224,78 @@ def plot_losses(path: Path, train_loss: Sequence[float], val_loss: Sequence[tupl
 RUN_MARKERS = ("config.json", "model.safetensors", "checkpoint")
 """Entries of a run directory that mean it already holds a trained policy or a resumable checkpoint."""
 
+RUN_OUTPUTS = ("config.json", "model.safetensors", "normalizer.safetensors", "checkpoint", "train_config.json", "metrics.json",
+               "loss.png")
+"""Everything :func:`train` writes into a run directory (besides the hidden leftovers of a checkpoint swap),
+the policy's own files first."""
+
+
+def set_aside_previous_run(out_dir: str | os.PathLike[str]) -> Path | None:
+    """Move a previous run's outputs out of the way of a fresh run (``overwrite``).
+
+    Every entry of :data:`RUN_OUTPUTS` (and any ``.checkpoint.*`` left by an interrupted checkpoint
+    swap) is renamed into a new hidden folder ``out_dir/.previous-*``: one rename per entry, the
+    policy files first, nothing written or deleted, so a crash leaves at worst some of the old files
+    in place and the rest in the hidden folder, and the new run overwrites whatever stayed. Hidden
+    folders left by earlier interrupted overwrites are deleted. Other files (e.g. a study stage's
+    own records) are not touched.
+
+    Returns:
+        The hidden folder holding the previous outputs (delete it once the new run is written), or
+        None when there was nothing to move.
+    """
+    out = Path(out_dir)
+    if not out.is_dir():
+        return None
+    for stale in out.glob(".previous-*"):
+        log.warning("removing %s, left over from an interrupted --overwrite", stale)
+        shutil.rmtree(stale, ignore_errors=True)
+    entries = [out / name for name in RUN_OUTPUTS if (out / name).exists() or (out / name).is_symlink()]
+    entries += sorted(p for p in out.glob(".checkpoint.*") if p.is_dir())
+    if not entries:
+        return None
+    aside = Path(tempfile.mkdtemp(prefix=".previous-", dir=out))
+    for entry in entries:
+        os.replace(entry, aside / entry.name)
+    log.info("--overwrite: moved the previous run's %s to %s (deleted when the new run is written)",
+             ", ".join(e.name for e in entries), aside)
+    return aside
+
+
+def saved_run_config(out_dir: str | os.PathLike[str]) -> tuple[dict[str, Any], str] | None:
+    """The run config a resume of ``out_dir`` continues with, and the file it came from.
+
+    The checkpoint's own copy is the source of truth (``checkpoint/train_config.json``, or the
+    ``config`` of ``checkpoint/training_state.pt`` for a checkpoint written before that file
+    existed); the run directory's ``train_config.json`` is only the fallback (e.g. while an
+    interrupted checkpoint swap awaits :func:`~softact.policy.policy.recover_staged`).
+
+    Returns:
+        ``(config dict, source path)``, or None when the directory holds neither.
+
+    Raises:
+        InputError: A config file that is not valid JSON or lacks the key 'config'.
+    """
+    import json
+
+    out = Path(out_dir)
+    state = out / "checkpoint" / STATE_FILE
+    for path in (out / "checkpoint" / "train_config.json", None, out / "train_config.json"):
+        if path is None:
+            if state.is_file():
+                return dict(torch.load(state, map_location="cpu", weights_only=True)["config"]), str(state)
+            continue
+        if not path.is_file():
+            continue
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{path}: not valid JSON ({exc})") from exc
+        if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
+            raise InputError(f"{path}: missing key 'config' (the run config)")
+        return data["config"], str(path)
+    return None
+
 
 def check_run_dir(out_dir: str | os.PathLike[str], *, resume: bool, overwrite: bool) -> None:
     """Refuse to start a fresh run over a directory that already holds a policy or checkpoint.
@@ -224,7 +303,7 @@ def check_run_dir(out_dir: str | os.PathLike[str], *, resume: bool, overwrite: b
     Args:
         out_dir: Run directory.
         resume: The run continues ``out_dir/checkpoint`` (then existing files are expected).
-        overwrite: Replace what is there (the new run rewrites the policy, checkpoint and logs).
+        overwrite: Replace what is there (:func:`train` sets the previous outputs aside first: :func:`set_aside_previous_run`).
 
     Raises:
         InputError: ``out_dir`` holds any of :data:`RUN_MARKERS` and neither ``resume`` nor
@@ -252,15 +331,21 @@ def train(
         out_dir: Run directory.
         resume: Continue from ``out_dir/checkpoint`` (the LR schedule, EMA, optimiser and RNG continue).
         overwrite: Start afresh even if ``out_dir`` already holds a policy or checkpoint (without it,
-            and without ``resume``, such a directory is refused: :func:`check_run_dir`).
+            and without ``resume``, such a directory is refused: :func:`check_run_dir`). The previous
+            run's outputs are moved into a hidden ``.previous-*`` folder before anything is written
+            and that folder is deleted once this run's outputs are (:func:`set_aside_previous_run`).
         data_files: Source files, recorded in ``train_config.json``.
         progress: Show a tqdm bar (rank 0 only).
         backend: Force the DDP backend (e.g. 'gloo'); default NCCL on CUDA, gloo on CPU.
 
     Raises:
-        InputError: Bad data, device, an incompatible checkpoint on resume, or an ``out_dir`` that
-            already holds a policy while neither ``resume`` nor ``overwrite`` is set.
+        InputError: Bad data (among others episodes of another layout, frame rate or hand model
+            kind than the first: :func:`~softact.policy.data.check_training_episodes`), device, an
+            incompatible checkpoint on resume, or an ``out_dir`` that already holds a policy while
+            neither ``resume`` nor ``overwrite`` is set.
     """
+    if resume and overwrite:
+        raise InputError("train: resume and overwrite exclude each other (continue the run, or replace it)")
     check_run_dir(out_dir, resume=resume, overwrite=overwrite)
     from diffusers.optimization import get_cosine_schedule_with_warmup
     from diffusers.training_utils import EMAModel
@@ -272,7 +357,15 @@ def train(
     device = resolve_device(tc.device, info.local_rank)
     if tc.batch_size % info.world_size:
         raise InputError(f"train.batch_size: {tc.batch_size} is not divisible by the {info.world_size} DDP processes")
+    if resume:
+        if info.is_main:
+            recover_staged(out / "checkpoint")  # a crash while the last checkpoint was swapped in; rank 0 only
+        if info.world_size > 1:
+            import torch.distributed as dist
+
+            dist.barrier()  # no rank reads the checkpoint before it is repaired
     episodes = list(episodes)
+    check_training_episodes(episodes)  # one layout, frame rate and hand model kind: the metadata below records the first's
     # Split by source: augmented copies ("<source>#augK") stay on the side of their source episode.
     groups = list(dict.fromkeys(source_name(e) for e in episodes))
     train_g, val_g = split_episodes(len(groups), tc.val_fraction, tc.seed)
@@ -303,6 +396,9 @@ def train(
     result = TrainResult(out_dir=out, steps=0, epochs=0)
     epoch, batch_in_epoch = 0, 0
     pending: list[float] = []  # losses of a partly done epoch (a run stopped by max_steps)
+    previous: Path | None = None
+    if overwrite and info.is_main:
+        previous = set_aside_previous_run(out)  # before this run writes anything
     if resume:
         epoch, batch_in_epoch, pending = _load_state(out, config, facts, policy, optimizer, scheduler, ema, noise_gen, result, device)
     ddp_model: torch.nn.Module = policy
@@ -325,7 +421,13 @@ def train(
     bar = tqdm(total=bar_epochs, initial=min(epoch, bar_epochs), desc="train-diffusion", unit="epoch",
                disable=not (progress and info.is_main))
     t0, samples = time.perf_counter(), 0
-    stop = False
+
+    def budget_spent() -> bool:
+        return tc.max_steps is not None and result.steps >= tc.max_steps
+
+    stop = budget_spent()  # a resumed run that already did max_steps steps takes none
+    if stop:
+        log.info("train.max_steps = %d: the run already did %d steps, none taken", tc.max_steps, result.steps)
     while epoch < tc.epochs and not stop:
         batches = epoch_batches(len(ds), tc.batch_size, info.world_size, tc.seed, epoch)
         # One host-to-device copy per epoch: a pageable copy per step would synchronise the stream.
@@ -336,6 +438,11 @@ def train(
         losses: list[torch.Tensor | float]
         losses, pending = list(pending), []
         for bi in range(batch_in_epoch, len(batches)):
+            if budget_spent():  # checked before every step, not only after one
+                stop = True
+                batch_in_epoch = bi
+                pending = [float(x) for x in losses]
+                break
             rows = order[bounds[bi] : bounds[bi + 1]]
             b = len(rows)
             noise = torch.randn((b, h, da), device=device, generator=noise_gen)
@@ -397,6 +504,8 @@ def train(
             "num_parameters": sum(p.numel() for p in params),
         })
         plot_losses(out / "loss.png", result.train_loss, result.val_loss, f"{out.name}: {result.epochs} epochs, {result.steps} steps")
+        if previous is not None:
+            shutil.rmtree(previous, ignore_errors=True)
     if info.world_size > 1:
         import torch.distributed as dist
 
@@ -468,8 +577,9 @@ def _save_state(out: Path, config: DiffusionTrainConfig, facts: dict[str, Any], 
         "noise_gen": noise_gen.get_state(), "train_loss": result.train_loss, "val_loss": result.val_loss,
         "partial_losses": list(partial),
     }
-    with staged_directory(out / "checkpoint") as tmp:
+    with staged_directory(out / "checkpoint") as tmp:  # fsyncs every file before the swap
         torch.save(state, tmp / STATE_FILE)
+        write_json_atomic(tmp / "train_config.json", {"config": state["config"]})  # what a resume continues with
         policy.save_pretrained(tmp / "raw")
     log.info("checkpoint written at epoch %d (step %d) to %s", epoch, result.steps, out / "checkpoint")
 
@@ -517,8 +627,7 @@ def check_resume(path: Path, saved: DiffusionTrainConfig, config: DiffusionTrain
 def _load_state(out: Path, config: DiffusionTrainConfig, facts: dict[str, Any], policy: DiffusionPolicy,
                 optimizer: torch.optim.Optimizer, scheduler: Any, ema: Any, noise_gen: torch.Generator, result: TrainResult,
                 device: torch.device) -> tuple[int, int, list[float]]:
-    path = out / "checkpoint" / STATE_FILE
-    recover_staged(out / "checkpoint")  # a crash while the last checkpoint was swapped in
+    path = out / "checkpoint" / STATE_FILE  # train() has run recover_staged on rank 0
     if not path.is_file():
         raise InputError(f"--resume: no checkpoint at {path}")
     state = torch.load(path, map_location="cpu", weights_only=True)

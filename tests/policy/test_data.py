@@ -153,3 +153,15 @@ def test_episode_split_is_disjoint_and_seeded() -> None:
     assert (tr, va) == split_episodes(10, 0.2, seed=3)
     assert split_episodes(2, 0.01, 0)[1] and split_episodes(2, 0.99, 0)[0]
     assert split_episodes(1, 0.5, 0) == ([0], [])
+
+
+def test_training_episodes_may_mix_perturbed_hands_not_model_kinds() -> None:
+    """Augmented copies' perturbed hand fields are accepted; another hand model kind is refused naming the key."""
+    from softact.policy.data import check_training_episodes
+
+    eps = episodes(3)
+    eps[1].hand = dict(eps[1].hand or {}, capsule_length=0.025, joint_stiffness=0.3)
+    check_training_episodes(eps)
+    eps[2].hand = dict(eps[2].hand or {}, model="SimSoftHand")
+    with pytest.raises(InputError, match=r"ep2: key 'hand': model 'SimSoftHand', but ep0 has 'QuasiStaticSpineHand'"):
+        check_training_episodes(eps)

@@ -294,3 +294,61 @@ def test_one_rollout_has_no_variance(tmp_path: Path) -> None:
     path = write_json_atomic(tmp_path / "m.json", {"summary": s})
     assert json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"invalid JSON constant {c}"))["summary"]["rmse_reference_var"] is None
     assert "variance n/a with 1 rollout" in "\n".join(summary_lines({"controller": "policy", "summary": s}, EvalConfig()))
+
+
+def test_hold_phase_does_not_depend_on_the_working_directory(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A demo recorded relative to the repository gives the same hold span from any cwd; a missing one is an error naming file and key."""
+    from softact.errors import InputError
+    from softact.fileio import save_npz_atomic
+    from softact.policy.synthetic import episode_arrays
+
+    repo = tmp_path / "repo"
+    demo = tiny_demo(frames=12)
+    save_demo(demo, repo / "demos" / "d.npz")
+    ep = episodes(1, frames=12)[0]
+    ep.demo = "demos/d.npz"  # as the shipped episodes record it: relative to the repository root
+    f = save_npz_atomic(repo / "policies" / "p" / "episodes" / "e.npz", episode_arrays(ep))
+    monkeypatch.chdir(repo)
+    mask_repo, source_repo = hold_phase(load_episode("policies/p/episodes/e.npz"))
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    mask_other, source_other = hold_phase(load_episode(f))
+    assert source_repo == source_other == "demo contacts"
+    assert mask_other.tolist() == mask_repo.tolist() == [t >= demo.contact_frame.min() for t in range(12)]
+    (repo / "demos" / "d.npz").unlink()
+    with pytest.raises(InputError, match=r"e\.npz: key 'demo': source demo 'demos/d.npz' not found; tried .*repo/demos/d\.npz"):
+        hold_phase(load_episode(f))
+
+
+def test_policy_of_another_frame_rate_is_refused() -> None:
+    """Rolling a policy out against episodes of another fps is an error naming the key and both rates."""
+    from softact.errors import InputError
+
+    policy, _ = build_policy(tiny_run(), episodes(2), {"fps": 60.0})
+    eps = episodes(1, frames=10)  # synthetic episodes run at 30 fps
+    with pytest.raises(InputError, match=r"ep0: key 'fps': 30 1/s, but the policy was trained at 60 1/s"):
+        evaluate(PolicyController(policy), QuasiStaticPlant(small_hand()), eps, policy.obs_layout, EvalConfig(episodes=1))
+
+
+def test_eval_of_an_episode_of_another_hand_judges_it_on_the_plant(tmp_path: Path, caplog: pytest.LogCaptureFixture,
+                                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """An episode retargeted for another hand is logged and its threshold comes from the plant: replay succeeds; run_eval returns, not prints, its lines."""
+    import logging
+
+    from softact.hands.spine import QuasiStaticSpineHand, SpineHandConfig
+    from softact.policy.cli import run_eval
+    from softact.policy.synthetic import synthetic_episode
+
+    rng = np.random.default_rng(3)
+    other = QuasiStaticSpineHand(SpineHandConfig(num_fingers=2, num_capsules=3, capsule_length=0.03))  # the plant's is 0.02 m
+    eps = [episodes(1, frames=12)[0], synthetic_episode(other, rng, num_frames=12, with_object=False, name="other")]
+    files = write_episodes(tmp_path / "data", eps)
+    with caplog.at_level(logging.WARNING, logger="softact.policy.evaluate"):
+        lines = run_eval(policy_dir=None, data=[str(f) for f in files], task=None, episodes=2, out=str(tmp_path / "ev"),
+                         baseline="replay", sampler=None, steps=None, seed=0, hand_kind="quasi-static", tolerance=0.005,
+                         device="cpu", animate=False)
+    assert capsys.readouterr().out == "" and lines[0].startswith("replay: 2 rollouts") and lines[-1] == f"wrote {tmp_path / 'ev'}"
+    per = json.loads((tmp_path / "ev" / "metrics.json").read_text())["per_episode"]
+    assert [m["threshold_from"] for m in per] == ["episode", "plant replay"]
+    assert all(m["success"] for m in per)  # open-loop replay on the plant succeeds by construction
+    assert any("ep1.npz: key 'hand'" in r.getMessage() and '"capsule_length": 0.03' in r.getMessage() for r in caplog.records)

@@ -229,3 +229,87 @@ def test_ddpm_learns_both_modes_of_bimodal_actions() -> None:
     assert 0.3 < pos < 0.7 and 0.3 < neg < 0.7
     assert pos + neg > 0.9
     assert float(x.std(dim=1).mean()) < 0.1  # each sampled sequence commits to one mode
+
+
+def test_resume_at_the_step_budget_takes_no_further_step(tmp_path: Path) -> None:
+    """max_steps is checked before each step: resuming a 5-step run with max_steps=5 keeps it at exactly 5 optimiser steps."""
+    eps = episodes(3)
+    first = train(tiny_run(max_steps=5), eps, tmp_path / "r", progress=False)
+    again = train(tiny_run(max_steps=5), eps, tmp_path / "r", resume=True, progress=False)
+    assert first.steps == again.steps == 5 and again.lr == []
+    assert again.partial_steps == first.partial_steps and again.partial_loss == pytest.approx(first.partial_loss)
+    assert json.loads((tmp_path / "r" / "metrics.json").read_text())["steps"] == 5
+    more = train(tiny_run(max_steps=7), eps, tmp_path / "r", resume=True, progress=False)
+    assert more.steps == 7 and len(more.lr) == 2
+
+
+def test_overwrite_sets_the_previous_run_aside_before_writing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """An overwrite that dies before its first checkpoint leaves only its own files, never the old policy beside its config."""
+    import softact.policy.train as train_mod
+
+    run = tmp_path / "r"
+    run.mkdir()
+    (run / "stage.json").write_text("{}")  # a study stage's own record stays
+    train(tiny_run(max_steps=3), episodes(2), run, progress=False)
+
+    def crash(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("killed")
+
+    monkeypatch.setattr(train_mod, "_save_state", crash)
+    with pytest.raises(RuntimeError, match="killed"):
+        train(tiny_run(max_steps=1), episodes(2), run, overwrite=True, progress=False)
+    assert {p.name for p in run.iterdir() if not p.name.startswith(".")} == {"stage.json", "train_config.json"}
+    assert json.loads((run / "train_config.json").read_text())["config"]["train"]["max_steps"] == 1
+    (aside,) = run.glob(".previous-*")
+    assert {"model.safetensors", "metrics.json", "loss.png", "checkpoint"} <= {p.name for p in aside.iterdir()}
+    monkeypatch.undo()
+    again = train(tiny_run(max_steps=1), episodes(2), run, overwrite=True, progress=False)
+    assert again.steps == 1 and json.loads((run / "metrics.json").read_text())["steps"] == 1
+    assert not list(run.glob(".previous-*")) and (run / "stage.json").is_file()
+
+
+def test_cli_resume_takes_the_config_from_the_checkpoint(tmp_path: Path) -> None:
+    """run_train --resume without --config continues with the checkpoint's config, not a rewritten train_config.json."""
+    from softact.config import config_to_dict
+    from softact.policy.cli import run_train
+
+    from .helpers import write_episodes
+
+    write_episodes(tmp_path / "data", episodes(2))
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(json.dumps(config_to_dict(tiny_run(max_steps=2))))
+    run = tmp_path / "r"
+    run_train(data=[str(tmp_path / "data")], out=str(run), config=str(cfg), overrides=[], resume=False)
+    meta = json.loads((run / "train_config.json").read_text())
+    meta["config"]["train"]["lr"] = 0.5  # e.g. left by another run's start
+    (run / "train_config.json").write_text(json.dumps(meta))
+    lines = run_train(data=[str(tmp_path / "data")], out=str(run), config=None, overrides=["train.max_steps=3"], resume=True)
+    assert lines[0].startswith("trained") and "(3 steps)" in lines[0]
+    assert json.loads((run / "checkpoint" / "train_config.json").read_text())["config"]["train"]["lr"] == pytest.approx(1e-4)
+
+
+def test_checkpoint_is_synced_and_has_normal_permissions(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """training_state.pt is fsynced before the checkpoint swap, and checkpoint/ gets 0o777 & ~umask, not mkdtemp's 0o700."""
+    import softact.fileio as fileio
+
+    synced: list[str] = []
+    real = fileio._fsync_path
+
+    def spy(path: Path, *, directory: bool = False) -> None:
+        synced.append(Path(path).name)
+        real(path, directory=directory)
+
+    monkeypatch.setattr(fileio, "_fsync_path", spy)
+    train(tiny_run(max_steps=1), episodes(2), tmp_path / "r", progress=False)
+    assert "training_state.pt" in synced
+    mode = (tmp_path / "r" / "checkpoint").stat().st_mode & 0o777
+    assert mode == 0o777 & ~fileio.current_umask()
+
+
+def test_training_refuses_episodes_of_another_frame_rate(tmp_path: Path) -> None:
+    """Mixed fps is an error naming the episode and both rates (the policy records only the first's)."""
+    eps = episodes(2)
+    eps[1].fps = 60.0
+    with pytest.raises(InputError, match=r"ep1: key 'fps': 60 1/s, but ep0 has 30 1/s"):
+        train(tiny_run(max_steps=1), eps, tmp_path / "r", progress=False)
+    assert not (tmp_path / "r").exists()
