@@ -199,8 +199,8 @@ class JacobianTracker:
 
         The factors are 1, ½, ¼, … (``max_backtracks`` halvings). A finger's tip depends on its own
         torques only, so each finger takes its own factor. Models with batched forward kinematics
-        evaluate every factor in one call; others one factor at a time, only while some finger has
-        none yet.
+        evaluate every factor in one call; others one factor at a time (fingertips only), only while
+        some finger has none yet, and their Jacobian once at the end.
 
         Args:
             accept: ``errors (..., N_f) m → bool``, which candidate errors are good enough.
@@ -221,16 +221,20 @@ class JacobianTracker:
             pick = np.argmax(ok, axis=0)[idx]  # the longest accepted step
             new_tau[idx], new_tip[idx], new_jac[idx] = cand[pick, idx], ctip[pick, idx], cjac[pick, idx]
             return new_tau, new_tip, new_jac, found
+        # One candidate at a time, fingertips only (for the simulator a Jacobian costs A + 1 settles, a
+        # fingertip read one); the Jacobian once, at the actuation the fingers end with.
         found = np.zeros(tau.shape[0], dtype=bool)
         for factor in self._factors:
             todo = mask & ~found
             if not np.any(todo):
                 break
             cand = np.clip(tau + factor * dtau, self.lower, self.upper)
-            ctip, cjac = self._fk_jac(cand)
+            ctip = self.hand.fingertip_positions(cand)
             ok = todo & accept(np.linalg.norm(target - ctip, axis=1))
-            new_tau[ok], new_tip[ok], new_jac[ok] = cand[ok], ctip[ok], cjac[ok]
+            new_tau[ok], new_tip[ok] = cand[ok], ctip[ok]
             found |= ok
+        if np.any(found):
+            new_jac[found] = self._fk_jac(new_tau)[1][found]
         return new_tau, new_tip, new_jac, found
 
     def _dls_step(self, jac: np.ndarray, err: np.ndarray, tau: np.ndarray, mu2: float) -> np.ndarray:

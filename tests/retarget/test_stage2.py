@@ -171,15 +171,22 @@ def test_stall_fallback_is_validated() -> None:
 
 @pytest.mark.parametrize("stall_fallback", ["gradient", "hold"])
 def test_sequential_and_batched_line_search_agree(rng: np.random.Generator, stall_fallback: str) -> None:
-    """A hand without batched Jacobians (e.g. the simulator) gets the same tracking result."""
+    """A hand without batched Jacobians (e.g. the simulator) gets the same tracking result, with one Jacobian per update."""
     hand = QuasiStaticSpineHand()
+    calls = {"jacobian": 0, "positions": 0}
 
     class Unbatched:
         """The spine hand behind the plain SoftHandModel surface only."""
 
         num_fingers, actuation_dim, base_positions = hand.num_fingers, hand.actuation_dim, hand.base_positions
         actuation_limits, rest_actuation = hand.actuation_limits, hand.rest_actuation
-        fingertip_positions, fingertip_jacobian = hand.fingertip_positions, hand.fingertip_jacobian
+        def fingertip_positions(self, actuation: np.ndarray) -> np.ndarray:
+            calls["positions"] += 1
+            return hand.fingertip_positions(actuation)
+
+        def fingertip_jacobian(self, actuation: np.ndarray) -> np.ndarray:
+            calls["jacobian"] += 1
+            return hand.fingertip_jacobian(actuation)
 
     lo, hi = hand.actuation_limits()
     targets = hand.fingertip_positions(rng.uniform(lo, hi, size=(6, *lo.shape)))
@@ -192,6 +199,10 @@ def test_sequential_and_batched_line_search_agree(rng: np.random.Generator, stal
         tb, pb = slow.step(tgt)
         np.testing.assert_allclose(ta, tb, atol=1e-12)
         np.testing.assert_allclose(pa, pb, atol=1e-12)
+    # Candidates cost fingertips only: at most one Jacobian per line search (two with the gradient fallback) plus the
+    # first frame's, and fewer Jacobians than fingertip reads (each Jacobian call also reads the fingertips).
+    assert calls["jacobian"] <= 1 + len(targets) * cfg.tracking_iterations * (2 if stall_fallback == "gradient" else 1)
+    assert calls["positions"] > calls["jacobian"]
 
 
 @pytest.mark.parametrize("stall_fallback", ["gradient", "hold"])
