@@ -17,6 +17,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="override one config field, e.g. --set stage2.delta_max=0.01 (repeatable)")
     p.add_argument("--hand", choices=("quasi-static", "sim"), default="quasi-static",
                    help="robot hand model: the analytic spine model or the Newton FEM simulator")
+    p.add_argument("--sim-set", dest="sim_overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="with --hand sim: one setting of the FEM hand (softact.sim.config.HandSimConfig) on top of the "
+                        "config's spine, e.g. --sim-set finger.cell=0.008 (m; coarser is faster) or solver.substeps=3 (repeatable)")
+    p.add_argument("--sim-device", default=None, help="with --hand sim: Warp device of the FEM hand, e.g. cpu or cuda:0")
     p.add_argument("--plot", help="write a PNG of targets vs achieved fingertip paths")
     p.set_defaults(func=run)
 
@@ -27,7 +31,8 @@ def run(args: argparse.Namespace) -> int:
 
     done = run_retarget(
         demo=args.demo, output=args.output, method=args.method, config=args.config,
-        overrides=args.overrides, hand=args.hand, plot=args.plot,
+        overrides=args.overrides, hand=args.hand, plot=args.plot, sim_overrides=args.sim_overrides,
+        sim_device=args.sim_device,
     )
     print(done.report())
     return 0

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from softact.config import load_config
+from softact.config import config_from_dict, config_to_dict, load_config, parse_overrides
 from softact.demo import load_demo
 from softact.errors import InputError
 from softact.hands.base import SoftHandModel
@@ -25,9 +26,30 @@ def default_output(demo: str | Path) -> Path:
     return p.with_name(f"{p.stem}.retarget.npz")
 
 
-def build_hand(kind: str, cfg: RetargetConfig) -> SoftHandModel:
-    """The robot hand model named on the command line."""
+def _nested_update(base: dict, extra: dict) -> dict:
+    """``base`` with ``extra``'s (nested) values put in."""
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = _nested_update(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def build_hand(kind: str, cfg: RetargetConfig, *, sim_overrides: Sequence[str] = (), sim_device: str | None = None) -> SoftHandModel:
+    """The robot hand model named on the command line.
+
+    Args:
+        kind: ``quasi-static`` or ``sim``.
+        cfg: The retarget config; ``cfg.hand`` gives the spine geometry, stiffness and limits of either model.
+        sim_overrides: ``KEY=VALUE`` settings of the FEM hand's :class:`softact.sim.config.HandSimConfig` on top of
+            that spine (e.g. ``finger.cell=0.008``, ``solver.substeps=3``); only with ``kind = sim``.
+        sim_device: Warp device of the FEM hand (None: the simulator's default); only with ``kind = sim``.
+
+    Raises:
+        InputError: An unknown ``kind``, or FEM settings given for the quasi-static hand.
+    """
     if kind == "quasi-static":
+        if sim_overrides or sim_device is not None:
+            raise InputError("--sim-set / --sim-device: settings of the FEM hand; add --hand sim to use it")
         return QuasiStaticSpineHand(cfg.hand)
     if kind == "sim":
         import dataclasses
@@ -41,8 +63,12 @@ def build_hand(kind: str, cfg: RetargetConfig) -> SoftHandModel:
             joint_stiffness=h.joint_stiffness, torque_limit=h.torque_limit,
             length=h.num_capsules * h.capsule_length + h.tip_offset,
         )
+        sim_cfg = HandSimConfig(num_fingers=h.num_fingers, base_radius=h.base_radius, finger=finger)
+        if sim_overrides:
+            data = _nested_update(config_to_dict(sim_cfg), parse_overrides(sim_overrides))
+            sim_cfg = config_from_dict(HandSimConfig, data, source="--sim-set")
         log.warning("--hand sim: every tracking update settles the FEM hand; expect minutes per second of demo on a CPU")
-        return SimSoftHand(HandSimConfig(num_fingers=h.num_fingers, base_radius=h.base_radius, finger=finger))
+        return SimSoftHand(sim_cfg, device=sim_device)
     raise InputError(f"--hand: expected 'quasi-static' or 'sim', got {kind!r}")
 
 
@@ -81,7 +107,7 @@ class RetargetRun:
 
 def run_retarget(
     *, demo: str, output: str | None, method: str | None, config: str | None, overrides: list[str],
-    hand: str, plot: str | None,
+    hand: str, plot: str | None, sim_overrides: Sequence[str] = (), sim_device: str | None = None,
 ) -> RetargetRun:
     """Load, retarget, write the output (and plot) atomically; return what was done (nothing printed).
 
@@ -91,7 +117,7 @@ def run_retarget(
     extra = list(overrides) + ([f"method={method}"] if method else [])
     cfg = load_config(RetargetConfig, config, extra)
     d = load_demo(demo)
-    model = build_hand(hand, cfg)
+    model = build_hand(hand, cfg, sim_overrides=sim_overrides, sim_device=sim_device)
     timings: list[RetargetTimings] = []
     result = retarget(d, model, cfg, demo_path=str(demo), timings=timings)
     out = Path(output) if output else default_output(demo)
