@@ -479,7 +479,8 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                        "(the `full` preset); policy numbers from a CPU-sized run measure the pipeline more than the method.")
     if not rows["fem"]:
         out.append("- **FEM replay.** Not part of this report: `--replay fem` replays every trajectory in the Newton FEM "
-                   "simulator (batched worlds, GPU); on this CPU one 1 ms step of one hand costs 0.1–0.3 s, so the tracking "
+                   "simulator (batched worlds, GPU); on a 2-core CPU one 1 ms step of one hand costs 0.1–0.3 s "
+                   "(docs/simulation.md), so the tracking "
                    "numbers above come from the randomised quasi-static hand, not from the FEM hand as in the paper.")
     else:
         info = facts["fem"]
@@ -496,8 +497,9 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                    "task success there): it measures how well each method's actuation, computed on the quasi-static hand, tracks "
                    "its targets on the soft hand; the last column of the FEM table is the RMS distance between the FEM "
                    "fingertips and the quasi-static hand's under the same actuation, both in free space — the model "
-                   "mismatch itself (the soft body stiffens the spine: the finger bends about 0.8× as far as the spine "
-                   "alone under the same torque; its weight and the spine's 0.1 s lag add less, see docs/simulation.md), "
+                   "mismatch itself (measured in docs/simulation.md, not in this run: the soft body stiffens the spine, "
+                   "so the finger bends about 0.8× as far as the spine alone under the same torque; its weight and the "
+                   "spine's 0.1 s lag add less), "
                    + _fem_planning_note(pipe.cfg.retarget.hand.joint_stiffness, fc.get("joint_stiffness")))
         div = facts.get("fem_diverged", [])
         if div:
@@ -604,7 +606,8 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
         "",
         "## Tasks and their success tests",
         "",
-        ("The FEM simulator costs 0.1–0.3 s per 1 ms step on this CPU, so success is judged with a quasi-static contact "
+        ("The FEM simulator costs 0.1–0.3 s per 1 ms step of one hand on a 2-core CPU (docs/simulation.md), so success is "
+        "judged with a quasi-static contact "
         "model of the spine hand (`softact/study/contact.py`) against the task's object, whose pose follows the demo:"),
         "",
         (f"1. The fingertip is a sphere of radius {1e3 * cc.tip_radius:.0f} mm (the FEM finger's domed tip) on the last capsule; "
@@ -695,6 +698,18 @@ def render(pipe: Pipeline, tables: dict[str, list[dict[str, Any]]], facts: dict[
     lines += ["", "### Task success (replay and trained policy)", ""]
     lines += _table_success(tables["replay"], tables["policy"]) if tables["replay"] else ["(no replay stage in this run)"]
     lines += ["", "Policies (training through `softact.policy.train`):", ""] + _policy_lines(pipe)
+    if tables["policy"]:
+        cfg = pipe.cfg
+        lines += ["", (f"Evaluation protocol: each method's policy of seed s is rolled out on the demos it was trained on, "
+                       f"once per demo on each of {cfg.eval_hands} randomised replay hands (hand e of seed e, the same for every "
+                       f"method), {cfg.policy_seeds * cfg.eval_hands} rollouts per task and method. It observes its own "
+                       "actuation state and contact-resolved fingertips, and the demo's EE pose and object pose of the frame "
+                       "(the arm is commanded externally; the object pose keeps following the demo after the contact model "
+                       "drops it), so it is closed-loop in the fingers but paced by the demo's clock. There are no held-out "
+                       "demos: the numbers measure how well a policy reproduces its training trajectories on perturbed hands. "
+                       "The ± values treat the rollouts as independent; those of one policy share its weights, so the spread "
+                       "between policy seeds (per-seed success in the run folder's `eval/<method>/seed<s>/metrics.json`) "
+                       "is the honest measure of training variance.")]
     lines += ["", "### Contact-force error against the demonstration", ""]
     lines += _table_forces(tables["replay"], tables["policy"]) if tables["replay"] else ["(no replay stage in this run)"]
     if FIGURES[2] in figs:
