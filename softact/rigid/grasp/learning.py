@@ -118,9 +118,14 @@ class GraspLab:
         obj: The object.
         config: Learning settings.
         seed: Seed of every random draw of this lab (teacher, noise, EM).
+        eval_seed: With ``None`` (the default) evaluations draw their perturbation and sensor noise
+            from the lab's one generator in turn, so every evaluation meets a different
+            perturbation. Given, every :meth:`evaluate` call starts a fresh generator from this
+            seed: common random numbers, the same perturbation signal (and noise stream) for
+            every model evaluated, so paired comparisons of models differ by the model alone.
     """
 
-    def __init__(self, obj: GraspObject, config: LearningConfig, seed: int) -> None:
+    def __init__(self, obj: GraspObject, config: LearningConfig, seed: int, eval_seed: int | None = None) -> None:
         self.obj = obj
         self.cfg = config
         self.hand = ThreeDigitHand()
@@ -132,6 +137,7 @@ class GraspLab:
             self.sim = PenaltyGraspSim(config.sim, self.hand)
         self.rng = np.random.default_rng(seed)
         self.seed = seed
+        self.eval_seed = eval_seed
         self.theta_squeeze, self.theta_touch = nominal_pose(self.hand, obj, config.squeeze)
         self.x0 = object_start(obj)
         self._hold = int(round(config.predict_dt / config.sim.control_dt))
@@ -139,12 +145,13 @@ class GraspLab:
         """Refinement fits that had too few valid samples and kept the previous model instead
         (``{"phase", "valid", "samples"}`` each), for the study's unit results."""
 
-    def _run(self, policy, teacher, duration: float, theta0: np.ndarray | None = None, corrupt: tuple[int, float, float] | None = None, pre_grasp: bool = True) -> Trace:
+    def _run(self, policy, teacher, duration: float, theta0: np.ndarray | None = None, corrupt: tuple[int, float, float] | None = None, pre_grasp: bool = True,
+             rng: np.random.Generator | None = None) -> Trace:
         c = self.cfg
         return run_episode(
             self.sim, self.hand, self.obj, self.theta_touch if theta0 is None else theta0, self.x0, policy, teacher,
             duration=duration, sample_dt=c.sample_dt, gains=c.gains, contact_level=c.s_min, fc_friction=c.fc_friction,
-            rng=self.rng, corrupt=corrupt, pre_grasp=(self.theta_squeeze, c.pre_grasp_duration) if pre_grasp else None,
+            rng=self.rng if rng is None else rng, corrupt=corrupt, pre_grasp=(self.theta_squeeze, c.pre_grasp_duration) if pre_grasp else None,
         )
 
     def _steps(self, duration: float) -> int:
@@ -222,15 +229,20 @@ class GraspLab:
     def evaluate(self, model: ReliableGMR, *, augmented: bool = True, corrupt_finger: int | None = None) -> dict[str, float]:
         """Perturbation trial and the four metrics on samples within the model (Eq. 8).
 
+        The perturbation signal and the sensor noise come from the lab's generator, or, with
+        ``eval_seed`` set, from a fresh generator of that seed (the same for every call).
+
         Returns:
             ``rom_<group>`` (deg), ``time_in_fc`` (%), ``contact_error`` (sensor units),
             ``shakiness`` (deg/s), ``kept`` (fraction of samples within the model) and ``dropped``.
         """
         c = self.cfg
+        rng = self.rng if self.eval_seed is None else np.random.default_rng(self.eval_seed)
         teacher = PerturbTeacher(self._steps(c.eval_duration), self.sim.control_dt, self.obj.perturbations, c.perturb_force,
-                                 c.perturb_torque * self.obj.pitch_scale, self.rng, pitch_axis=self.obj.pitch_axis)
+                                 c.perturb_torque * self.obj.pitch_scale, rng, pitch_axis=self.obj.pitch_axis)
         corrupt = None if corrupt_finger is None else (corrupt_finger, c.corrupt_mean, c.corrupt_std)
-        tr = self._run(ModelPolicy(model, augmented=augmented, sigma_floor=np.deg2rad(c.lambda_sigma_floor_deg), hold_steps=self._hold), teacher, c.eval_duration, corrupt=corrupt)
+        tr = self._run(ModelPolicy(model, augmented=augmented, sigma_floor=np.deg2rad(c.lambda_sigma_floor_deg), hold_steps=self._hold), teacher, c.eval_duration,
+                       corrupt=corrupt, rng=rng)
         return trace_metrics(tr, c.beta)
 
 

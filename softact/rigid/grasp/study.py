@@ -59,6 +59,11 @@ class StudyConfig:
     """Run the corrupted-finger experiment (augmented vs plain Ω2, each finger, each repetition)."""
     seed: int = 0
     """Study seed."""
+    common_random_numbers: bool = False
+    """Evaluate every model of repetition r on object B under the same perturbation signal and sensor
+    noise (a seed per (object, repetition): the five DRR phases, the corrupted-finger runs, and the
+    reuse models Ω2^A on B and Ω1^{B←A} against B's scratch Ω1^B). Off by default, as in the shipped
+    tables, where each evaluation draws a new perturbation from its unit's generator in turn."""
 
     def __post_init__(self) -> None:
         require(self.repetitions >= 1, "repetitions", f"must be >= 1, got {self.repetitions}")
@@ -185,9 +190,12 @@ class Study:
 
     def unit_spec(self, unit: tuple[str, ...]) -> dict:
         """Everything the result of ``unit`` depends on: unit version, code digest, learning config, study seed,
-        the objects, the corrupted-finger flag (DRR) and the hash of the source DRR unit (reuse)."""
+        common random numbers (when on), the objects, the corrupted-finger flag (DRR) and the hash of the
+        source DRR unit (reuse)."""
         spec = {"version": UNIT_VERSION, "code": code_digest(UNIT_CODE, shallow=(__name__,)), "unit": list(unit),
                 "seed": self.cfg.seed, "learning": config_to_dict(self.cfg.learning)}
+        if self.cfg.common_random_numbers:  # only when on, so the default's specification keeps its form
+            spec["common_random_numbers"] = True
         if unit[0] == "drr":
             return spec | {"object": config_to_dict(get_object(unit[1])), "corrupt": self.cfg.corrupt}
         a, b, rep = unit[1], unit[2], unit[3]
@@ -224,7 +232,7 @@ class Study:
 
     def _drr(self, obj_name: str, rep: int) -> dict:
         cfg = self.cfg.learning
-        lab = GraspLab(get_object(obj_name), cfg, _unit_seed(self.cfg.seed, "drr", obj_name, rep))
+        lab = GraspLab(get_object(obj_name), cfg, _unit_seed(self.cfg.seed, "drr", obj_name, rep), eval_seed=self._eval_seed(obj_name, rep))
         try:
             models = lab.develop()
         except TooFewValidSamples as exc:
@@ -246,6 +254,10 @@ class Study:
                     out["corrupt"][f"{'augmented' if aug else 'plain'}_{finger}"] = lab.evaluate(models["Omega2"], augmented=aug, corrupt_finger=finger)
         return out
 
+    def _eval_seed(self, obj_name: str, rep: int) -> int | None:
+        """The evaluation seed of ``obj_name``'s repetition ``rep`` with common random numbers, else ``None``."""
+        return _unit_seed(self.cfg.seed, "eval", obj_name, rep) if self.cfg.common_random_numbers else None
+
     def _reuse(self, a: str, b: str, rep: int) -> dict:
         src = self.out / "models" / a / f"rep{rep}" / "Omega2.npz"
         if not src.exists():
@@ -256,7 +268,7 @@ class Study:
                 return {"from": a, "to": b, "rep": rep, "failed": f"source unit {source.stem} failed ({failed})", "fallbacks": []}
             raise FileNotFoundError(f"{src}: the DRR model of {a} (rep {rep}) must be built first")
         model_a = load_model(src)
-        lab = GraspLab(get_object(b), self.cfg.learning, _unit_seed(self.cfg.seed, "reuse", a, b, rep))
+        lab = GraspLab(get_object(b), self.cfg.learning, _unit_seed(self.cfg.seed, "reuse", a, b, rep), eval_seed=self._eval_seed(b, rep))
         direct = lab.evaluate(model_a)
         _, refined = lab.refine(model_a)
         _save_model(self.out / "models" / b / f"rep{rep}" / f"Omega1_from_{a}.npz", refined)

@@ -99,3 +99,15 @@ def test_correction_model_learns_the_polluted_pressures_and_replay_model_the_cle
     assert np.all(s_tilde > s_full + 1.0)  # the teacher's touch is in Ω̃ and not in Ω
     # The replay reproduces the corrected poses (the controller tracks them without the teacher).
     assert np.rad2deg(np.abs(traces["replay"].theta - traces["correction"].theta).mean()) < 3.0
+
+
+def test_eval_seed_gives_every_evaluation_the_same_perturbation() -> None:
+    """With eval_seed, evaluating one model twice (between other draws) gives identical metrics; without it, each evaluation meets a new perturbation."""
+    crn = GraspLab(get_object("box"), LearningConfig(**SHORT), seed=0, eval_seed=7)
+    model = crn.fit(crn.demonstrate())
+    first = crn.evaluate(model)
+    crn.correct(model)  # consumes the lab's generator in between
+    assert crn.evaluate(model) == first
+    plain = GraspLab(get_object("box"), LearningConfig(**SHORT), seed=0)
+    model = plain.fit(plain.demonstrate())
+    assert plain.evaluate(model) != plain.evaluate(model)

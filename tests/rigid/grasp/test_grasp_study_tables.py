@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 from pathlib import Path
@@ -184,7 +185,7 @@ def test_failed_demonstration_is_recorded_and_the_study_goes_on(tmp_path: Path, 
         n_components_ = 2
 
     class FakeLab:
-        def __init__(self, obj, cfg, seed: int) -> None:
+        def __init__(self, obj, cfg, seed: int, eval_seed: int | None = None) -> None:
             self.obj, self.fallbacks = obj, []
 
         def develop(self) -> dict:
@@ -211,3 +212,47 @@ def test_failed_demonstration_is_recorded_and_the_study_goes_on(tmp_path: Path, 
     assert rows["Omega1 > Omega0"]["n_total"] == 4 and "2 of 4 without a value" in rows["Omega1 > Omega0"]["verdict"]
     Study(cfg, tmp_path / "st", progress=False).run()
     assert len(developed) == 4  # the failed units are stored, not redone
+
+
+def test_common_random_numbers_share_the_eval_seed_of_object_and_repetition(tmp_path: Path, monkeypatch) -> None:
+    """With common_random_numbers, B's DRR unit and the reuse unit A -> B of a repetition get one evaluation seed (another per repetition);
+    off (the default) no lab gets one and the units' specification has no such key."""
+    import softact.rigid.grasp.study as study_module
+
+    seeds: dict[tuple[str, int], int | None] = {}
+
+    class Model:
+        n_components_ = 1
+
+    class RecordingLab:
+        def __init__(self, obj, cfg, seed: int, eval_seed: int | None = None) -> None:
+            self.obj, self.fallbacks, self.eval_seed = obj, [], eval_seed
+
+        def develop(self) -> dict:
+            seeds[("drr", self.obj.name)] = self.eval_seed
+            return {ph: Model() for ph in PHASES}
+
+        def evaluate(self, model, **kwargs) -> dict:
+            return _metrics(1.0)
+
+        def refine(self, model) -> tuple:
+            seeds[("reuse", self.obj.name)] = self.eval_seed
+            return Model(), Model()
+
+    monkeypatch.setattr(study_module, "GraspLab", RecordingLab)
+    monkeypatch.setattr(study_module, "_save_model", lambda path, model: path.parent.mkdir(parents=True, exist_ok=True) or path.write_bytes(b""))
+    monkeypatch.setattr(study_module, "load_model", lambda path: Model())
+    on = StudyConfig(objects=("small_can", "box"), repetitions=2, corrupt=False, common_random_numbers=True, learning=LearningConfig(simulator="numpy"))
+    study = Study(on, tmp_path / "on", progress=False)
+    study.run_unit(("drr", "small_can", "0"))
+    study.run_unit(("drr", "box", "0"))
+    study.run_unit(("reuse", "small_can", "box", "0"))
+    assert seeds[("reuse", "box")] == seeds[("drr", "box")] is not None
+    assert seeds[("drr", "small_can")] not in (None, seeds[("drr", "box")])
+    study.run_unit(("drr", "box", "1"))
+    assert seeds[("drr", "box")] != seeds[("reuse", "box")]  # repetition 1 has its own perturbation
+    off = dataclasses.replace(on, common_random_numbers=False)
+    assert "common_random_numbers" not in Study(off, "unused", progress=False).unit_spec(("drr", "box", "0"))
+    assert Study(off, "unused", progress=False).unit_hash(("drr", "box", "0")) != study.unit_hash(("drr", "box", "0"))
+    Study(off, tmp_path / "off", progress=False).run_unit(("drr", "box", "0"))
+    assert seeds[("drr", "box")] is None
