@@ -5,6 +5,7 @@ repetitions: 3
 reuse: true
 corrupt: true
 seed: 0
+common_random_numbers: false  # true: every model of a repetition meets the same perturbation (docs/grasp.md, limitations)
 learning:
   sample_dt: 0.02
   demo_duration: 6.0
