@@ -38,7 +38,8 @@ def test_shipped_policy_matches_its_config_and_episodes() -> None:
 def test_shipped_policy_tracks_the_shipped_demos() -> None:
     """Sixteen DDIM-10 rollouts (four per demo) on the quasi-static hand: at least 10 succeed, RMSE near replay's.
 
-    Measured for the shipped policy at this seed: 12 of 16 (13 of 16 at seed 0, docs/policy.md); four rollouts
+    Measured for the shipped policy (retrained 2026-12-22) at this seed: 10 of 16, RMSE 13.7 mm against replay's 11.7
+    (12 of 16 at seed 0, docs/policy.md; the policy before the ε change: 12 of 16 here); four rollouts
     were too few for a stable bound (1 to 4 of 4 succeed depending on the seed, with hold-phase on-target
     fractions of 0.89 against the 0.9 a success needs).
     """
