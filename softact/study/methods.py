@@ -14,7 +14,7 @@ from softact.study.learned import KeypointRegressor
 
 METHODS: dict[str, str] = {
     "softact": "SoftAct: force-balanced allocation + Stage 2 contact refinement (pad centres pulled onto the demo's contacts)",
-    "softact_force": "SoftAct + contact-force feed-forward τ += J_θᵀ F (the demo's squeeze on each finger, scaled into the torque limits)",
+    "softact_force": "SoftAct + contact-force feed-forward τ += J_θᵀ F (the demo's squeeze on each finger; where the torque limits bind, the closest force they allow)",
     "softact_no_refine": "SoftAct without Stage 2 refinement",
     "softact_uniform": "SoftAct without force-balanced allocation (uniform loads)",
     "kinematic": "kinematic retargeting (fingertip positions, Jacobian tracking)",

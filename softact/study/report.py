@@ -290,9 +290,23 @@ def _learned_fit(pipe: Pipeline) -> str:
         return ""
     err = 1e3 * np.array([f["train_error"] for f in fits])
     spread = 1e3 * np.array([f["tip_spread"] for f in fits])
-    return (f"; fitted per seed on {fits[0]['samples']} simulated pairs ({fits[0]['iterations']} epochs, profiles up to "
+    text = (f"; fitted per seed on {fits[0]['samples']} simulated pairs ({fits[0]['iterations']} epochs, profiles up to "
             f"{fits[0]['max_curl']} rad of curl), its held-out fingertip error on that data is {err.mean():.1f} mm "
             f"(seeds {err.min():.1f}–{err.max():.1f}), against {spread.mean():.0f} mm for predicting the mean fingertip")
+    span = max(abs(v) for v in fits[0]["sample_range"][1])
+    kin = [pipe.retarget_file("kinematic", s, d.stem) for s in range(pipe.cfg.seeds) for d in pipe.inputs]
+    kin = [f for f in kin if f.is_file()]
+    if kin:
+        from softact.retarget import load_result
+
+        need = float(np.percentile(np.concatenate([np.abs(load_result(f).actuation).ravel() for f in kin]), 95))
+        if need > span:
+            text += (f". The tasks' targets lie outside that data: the kinematic method's tracked actuations reach "
+                     f"{need:.2f} N·m (95th percentile of |τ|) against the ±{span:.3f} N·m the profiles span, so on the "
+                     "tasks this baseline misses far more than on its own data, and the comparisons against it below "
+                     "are against a baseline that cannot reach the targets (sampling the whole torque range instead "
+                     "leaves its own-data error no better than the mean's)")
+    return text
 
 
 def _task_lines(pipe: Pipeline) -> list[str]:
@@ -450,8 +464,8 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
                        f"{len(pipe.inputs)}): {summary}.")
         if per_m.get("softact") and per_m.get("softact_force"):
             a, b = per_m["softact"], per_m["softact_force"]
-            out.append("  - *Force feed-forward* (`softact_force`: τ += J_θᵀ F with the demo's squeeze, scaled into the torque "
-                       f"limits): geometric hold {100 * np.mean([r['geometric_hold_fraction'] for r in b]):.0f} % vs "
+            out.append("  - *Force feed-forward* (`softact_force`: τ += J_θᵀ F with the demo's squeeze, the closest force the torque "
+                       f"limits allow): geometric hold {100 * np.mean([r['geometric_hold_fraction'] for r in b]):.0f} % vs "
                        f"{100 * np.mean([r['geometric_hold_fraction'] for r in a]):.0f} % without, median summed pad force "
                        f"{np.mean([r['normal_force_median'] for r in b]):.2f} N vs {np.mean([r['normal_force_median'] for r in a]):.2f} N, "
                        f"tracking RMSE {1e3 * np.mean([r['tracking_rmse'] for r in b]):.1f} mm vs "
