@@ -19,7 +19,12 @@ fingertip error 47 mm, worse than the 37 mm spread of the tips about their mean)
 axis's mid-profile torque therefore spans at most ``k · max_curl / J`` (``max_curl`` = 2.5 rad; the
 linear profile's ends reach 1.5× that, and the shipped demos' largest contact curl is 2.9 rad), within
 the limits. With the study's 0.55 N·m limits, 20 000 samples and 500 epochs the held-out fingertip
-error is 2.9 mm against a 60 mm spread (7.9 mm at π, 2.1 mm at 2 rad; measured 2026-12-22).
+error is 2.9 mm against a 60 mm spread (7.9 mm at π, 2.1 mm at 2 rad; measured 2026-12-22). But the
+study's mapped targets need more: the kinematic tracker reaches them with torques of 0.27 N·m at the
+95th percentile (about 7 rad of curl per finger on the quasi-static hand), outside this range, so on
+the tasks this baseline misses by 54–63 mm (docs/results.md; the whole-range version, no better than
+the mean on its own data, missed by ~35 mm). A baseline that reaches them needs an inverse that stays
+one-to-one over the whole torque range (e.g. nearest neighbours in a dense sample, or a mixture model).
 
 All fingers of the hand are identical up to a rotation about the EE z axis, so one model serves
 every finger: inputs are fingertips in the finger's own base frame.
