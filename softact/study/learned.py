@@ -23,7 +23,7 @@ error is 2.9 mm against a 60 mm spread (7.9 mm at π, 2.1 mm at 2 rad; measured 
 study's mapped targets need more: the kinematic tracker reaches them with torques of 0.27 N·m at the
 95th percentile (about 7 rad of curl per finger on the quasi-static hand), outside this range, so on
 the tasks this baseline misses by 54–63 mm (docs/results.md; the whole-range version, no better than
-the mean on its own data, missed by ~35 mm). A baseline that reaches them needs an inverse that stays
+the mean on its own data, missed by 37–53 mm in session 9). A baseline that reaches them needs an inverse that stays
 one-to-one over the whole torque range (e.g. nearest neighbours in a dense sample, or a mixture model).
 
 All fingers of the hand are identical up to a rotation about the EE z axis, so one model serves
