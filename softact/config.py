@@ -170,11 +170,12 @@ def parse_overrides(overrides: Iterable[str]) -> dict[str, Any]:
     return out
 
 
-def _merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+def merge_values(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``extra`` put in: nested mappings merged key by key, other values replaced (inputs unchanged)."""
     merged = dict(base)
     for key, value in extra.items():
         if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
-            merged[key] = _merge(dict(merged[key]), value)
+            merged[key] = merge_values(merged[key], value)
         else:
             merged[key] = value
     return merged
@@ -210,7 +211,7 @@ def load_config(
         data = dict(loaded or {})
     extra = parse_overrides(overrides)
     if extra:
-        data = _merge(data, extra)
+        data = merge_values(data, extra)
         source = f"{source} + overrides"
     return config_from_dict(cls, data, source=source)
 

@@ -93,15 +93,6 @@ def _run_config(args: argparse.Namespace) -> WritingRunConfig:
     return load_config(WritingRunConfig, args.config, args.overrides)
 
 
-def _deep_merge(base: dict[str, object], extra: dict[str, object]) -> dict[str, object]:
-    """``base`` with ``extra`` merged in (nested mappings merged key by key, other values replaced)."""
-    out = dict(base)
-    for k, v in extra.items():
-        old = out.get(k)
-        out[k] = _deep_merge(old, v) if isinstance(old, dict) and isinstance(v, dict) else v
-    return out
-
-
 _RUN_SECTIONS = ("env", "ppo", "scripted", "bc")
 """Top-level sections of a run dir's ``config.json`` that are :class:`WritingRunConfig` fields."""
 
@@ -124,7 +115,7 @@ def _policy_run_config(args: argparse.Namespace, specs: list[str | None]) -> tup
     """
     from pathlib import Path
 
-    from softact.config import config_from_dict, parse_overrides
+    from softact.config import config_from_dict, merge_values, parse_overrides
     from softact.errors import ConfigError
     from softact.rigid.writing.training import WritingRunConfig
 
@@ -146,7 +137,7 @@ def _policy_run_config(args: argparse.Namespace, specs: list[str | None]) -> tup
         source = str(path)
         extra = parse_overrides(args.overrides)
         if extra:
-            data = _deep_merge(data, extra)
+            data = merge_values(data, extra)
             source += " + overrides"
         print(f"config: {path} (the run dir's; no --config given)", file=sys.stderr)
         return config_from_dict(WritingRunConfig, data, source=source), str(path)

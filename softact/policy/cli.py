@@ -93,9 +93,9 @@ def run_train(*, data: Sequence[str], out: str, config: str | None, overrides: S
     check_run_dir(run_dir, resume=resume, overwrite=overwrite)
     saved = saved_run_config(run_dir) if resume and config is None else None
     if saved is not None:
-        from softact.config import _merge, config_from_dict, parse_overrides
+        from softact.config import config_from_dict, merge_values, parse_overrides
 
-        cfg = config_from_dict(DiffusionTrainConfig, _merge(saved[0], parse_overrides(overrides)), source=saved[1])
+        cfg = config_from_dict(DiffusionTrainConfig, merge_values(saved[0], parse_overrides(overrides)), source=saved[1])
     else:
         cfg = load_config(DiffusionTrainConfig, config, overrides)
     files, episodes = load_episodes(data)

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from softact.config import config_from_dict, config_to_dict, load_config, parse_overrides
+from softact.config import config_from_dict, config_to_dict, load_config, merge_values, parse_overrides
 from softact.demo import load_demo
 from softact.errors import InputError
 from softact.hands.base import SoftHandModel
@@ -24,14 +24,6 @@ def default_output(demo: str | Path) -> Path:
     """``<dir>/<name>.retarget.npz`` next to the demo."""
     p = Path(demo)
     return p.with_name(f"{p.stem}.retarget.npz")
-
-
-def _nested_update(base: dict, extra: dict) -> dict:
-    """``base`` with ``extra``'s (nested) values put in."""
-    out = dict(base)
-    for k, v in extra.items():
-        out[k] = _nested_update(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
 
 
 def build_hand(kind: str, cfg: RetargetConfig, *, sim_overrides: Sequence[str] = (), sim_device: str | None = None) -> SoftHandModel:
@@ -65,7 +57,7 @@ def build_hand(kind: str, cfg: RetargetConfig, *, sim_overrides: Sequence[str] =
         )
         sim_cfg = HandSimConfig(num_fingers=h.num_fingers, base_radius=h.base_radius, finger=finger)
         if sim_overrides:
-            data = _nested_update(config_to_dict(sim_cfg), parse_overrides(sim_overrides))
+            data = merge_values(config_to_dict(sim_cfg), parse_overrides(sim_overrides))
             sim_cfg = config_from_dict(HandSimConfig, data, source="--sim-set")
         log.warning("--hand sim: every tracking update settles the FEM hand; expect minutes per second of demo on a CPU")
         return SimSoftHand(sim_cfg, device=sim_device)

@@ -156,13 +156,6 @@ def run_scene(scene: SceneConfig, device: str | None = None, fps: float = 25.0, 
     return SceneRecord(np.array(times), np.array(parts), np.array(bodies), np.array(tips), np.array(objs)), sim.layout
 
 
-def _merge(base: dict, extra: dict) -> dict:
-    out = dict(base)
-    for k, v in extra.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
 def run_scene_to_folder(scene_name: str, duration: float | None, out: Path, fps: float, device: str | None,
                         overrides: list[str]) -> SceneRecord:
     """Body of ``softact simulate``: resolve the scene, run it, write GIF, PNG, NPZ and config JSON to ``out``.
@@ -182,7 +175,7 @@ def run_scene_to_folder(scene_name: str, duration: float | None, out: Path, fps:
         InputError: A missing scene file, an unknown scene name, a bad scene field, or a bad (zero,
             negative, NaN or infinite) duration or frame rate; nothing is written then.
     """
-    from softact.config import config_from_dict, config_to_dict, load_config, parse_overrides
+    from softact.config import config_from_dict, config_to_dict, load_config, merge_values, parse_overrides
     from softact.errors import InputError
     from softact.fileio import save_npz_atomic, write_json_atomic
     from softact.sim.render import render_animation, render_frame
@@ -200,7 +193,7 @@ def run_scene_to_folder(scene_name: str, duration: float | None, out: Path, fps:
             raise InputError(f"--scene {scene_name!r}: expected curl, grasp, drop or a .yaml scene file") from None
         data = config_to_dict(base)
         if overrides:
-            data = _merge(data, parse_overrides(overrides))
+            data = merge_values(data, parse_overrides(overrides))
         scene = config_from_dict(SceneConfig, data, source=f"scene {scene_name} + --set")
     if duration is not None:
         if not (math.isfinite(duration) and duration > 0):
