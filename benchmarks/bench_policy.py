@@ -23,6 +23,10 @@ Do = 69 (the 3-finger spine hand's layout), for DDPM-100 and DDIM-10. Variants:
   fullgraph=True)`` of the whole unrolled DDIM-10 loop (bf16 weights): one graph of 10 UNets,
   inductor's own CUDA graphs. DDPM-100 is not compiled whole (100 unrolled UNets).
 
+- ``--triton CONFIGS`` (with ``--fast``, CUDA): :class:`softact.policy.triton_unet.TritonSampler`,
+  the step as one fused Triton launch per convolution (split-K weight reads, GroupNorm / Mish /
+  FiLM / residual / sampler update in the launch's last program), bf16 weights, in one CUDA graph;
+  one row per configuration.
 - ``--fast``: :class:`softact.policy.fast_sampler.FastSampler`, the UNet and sampler fused for
   inference (every block's FiLM step term tabulated per diffusion step, the observation term one
   matrix product per sequence, DDPM noise drawn once): eager fp32, and on CUDA in one CUDA graph
@@ -175,7 +179,8 @@ def capture_loop(unet: Callable[..., torch.Tensor], sampler: Any, cond: torch.Te
 def bench_latency(cfg: Any, model: Any, device: torch.device, repeats: int, *, compile_unet: bool, compile_mode: str,
                   whole_loop: bool, warm_only: bool, report: Callable[[dict[str, Any]], None], fast: bool = False,
                   plain_graphs: bool = True, gemm_modes: tuple[str, ...] = (), conv_fast: bool = True,
-                  profile_dir: Path | None = None, profiles: list[dict[str, Any]] | None = None) -> None:
+                  profile_dir: Path | None = None, profiles: list[dict[str, Any]] | None = None,
+                  triton_configs: tuple[str, ...] = ()) -> None:
     """Batch-1 action-generation latency of every variant, DDIM-10 and DDPM-100 (see the module docstring).
 
     Order: the cheap variants of both samplers first, then the compiled ones, then the whole-loop
@@ -236,9 +241,15 @@ def bench_latency(cfg: Any, model: Any, device: torch.device, repeats: int, *, c
         if fast:
             for run in runs:
                 bench_fast(run, unet, cond, noise, device, repeats, compile_mode=compile_mode if compile_unet else None,
-                           warm_only=warm_only, row=row, gemm_modes=gemm_modes if cuda else (), conv_fast=conv_fast)
+                           warm_only=warm_only, row=row, gemm_modes=gemm_modes if cuda else (), conv_fast=conv_fast,
+                           triton_configs=triton_configs if cuda else ())
         if cuda and profile_dir is not None and profiles is not None:
             for run in runs:
+                for spec in triton_configs[:1]:
+                    p = {"sampler": run["label"], **profile_triton(unet, run["sampler"], cond, noise, spec, profile_dir)}
+                    profiles.append(p)
+                    print(f"profile {p['sampler']} fused Triton ({spec}): {p['kernels_per_step']:.1f} kernels/step, "
+                          f"{p['gpu_us_per_step']:.1f} us GPU time/step", flush=True)
                 for mode in gemm_modes:
                     p = {"sampler": run["label"], **profile_gemm(unet, run["sampler"], cond, noise, mode, profile_dir)}
                     profiles.append(p)
@@ -277,14 +288,16 @@ def bench_latency(cfg: Any, model: Any, device: torch.device, repeats: int, *, c
 
 def bench_fast(run: dict[str, Any], unet: torch.nn.Module, cond: torch.Tensor, noise: torch.Tensor, device: torch.device,
                repeats: int, *, compile_mode: str | None, warm_only: bool, row: Callable[..., None],
-               gemm_modes: tuple[str, ...] = (), conv_fast: bool = True) -> None:
+               gemm_modes: tuple[str, ...] = (), conv_fast: bool = True, triton_configs: tuple[str, ...] = ()) -> None:
     """Variants of :class:`softact.policy.fast_sampler.FastSampler` (FiLM step terms tabulated, one noise draw).
 
     CPU: eager fp32 (conv and GEMM layouts). CUDA: eager fp32, then the whole loop in one CUDA
     graph with TF32 and with bf16 weights, and with ``compile_mode`` also the per-step UNet
     compiled by inductor inside the graph (bf16 weights, then TF32); then the GEMM layout
     (:class:`softact.policy.gemm_unet.GemmUnet`) in one graph, eager and with its whole step
-    (UNet + sampler update) compiled in every mode of ``gemm_modes``, bf16 weights.
+    (UNet + sampler update) compiled in every mode of ``gemm_modes``, bf16 weights; before those,
+    :class:`softact.policy.triton_unet.TritonSampler` (fused Triton kernels) in one graph for every
+    configuration of ``triton_configs``.
     """
     from softact.policy.fast_sampler import CudaGraphSampler, FastSampler
 
@@ -303,6 +316,8 @@ def bench_fast(run: dict[str, Any], unet: torch.nn.Module, cond: torch.Tensor, n
                      ("fused FiLM + graph, bf16 weights", torch.bfloat16, False, "conv", None)]
         if compile_mode is not None:
             variants += [(f"fused FiLM, compiled ({compile_mode}) + graph, bf16 weights", torch.bfloat16, False, "conv", compile_mode)]
+    for spec in triton_configs:
+        bench_triton(run, unet, cond, noise, device, repeats, spec, warm_only=warm_only, row=row)
     variants += [("GEMM layout + graph, bf16 weights", torch.bfloat16, False, "gemm", None)]
     variants += [(f"GEMM layout, compiled step ({m}) + graph, bf16 weights", torch.bfloat16, False, "gemm", m) for m in gemm_modes]
     for variant, dtype, tf32, layout, mode in variants:
@@ -319,6 +334,68 @@ def bench_fast(run: dict[str, Any], unet: torch.nn.Module, cond: torch.Tensor, n
         if not warm_only:
             row(run, variant, timeit(lambda: graph(cond, torch.randn(shape, device=device)), device, repeats), out, setup_s=setup)
         set_tf32(False)
+
+
+def parse_triton_config(spec: str) -> dict[str, Any]:
+    """``'auto'`` or colon-separated ``key=value`` TritonSampler options → keywords.
+
+    Keys: ``p`` target programs per launch, ``w`` warps, ``pdl`` and ``fence`` (0/1), ``t`` most
+    weight elements per program; e.g. ``pdl=0:fence=1``.
+    """
+    names = {"p": ("target_programs", int), "w": ("num_warps", int), "pdl": ("pdl", lambda v: bool(int(v))),
+             "fence": ("fence", lambda v: bool(int(v))), "t": ("max_tile", int)}
+    kw: dict[str, Any] = {}
+    for part in ([] if spec == "auto" else spec.split(":")):
+        key, _, value = part.partition("=")
+        if key not in names or not value:
+            raise SystemExit(f"--triton: expected 'auto' or key=value pairs joined by ':' with keys {sorted(names)}, got {spec!r}")
+        name, conv = names[key]
+        kw[name] = conv(value)
+    return kw
+
+
+def bench_triton(run: dict[str, Any], unet: torch.nn.Module, cond: torch.Tensor, noise: torch.Tensor, device: torch.device,
+                 repeats: int, spec: str, *, warm_only: bool, row: Callable[..., None]) -> None:
+    """:class:`softact.policy.triton_unet.TritonSampler` (bf16 weights) in one CUDA graph, configuration ``spec``."""
+    from softact.policy.fast_sampler import CudaGraphSampler
+    from softact.policy.triton_unet import TritonSampler
+
+    shape = tuple(noise.shape)
+    t0 = time.perf_counter()
+    try:
+        ts = TritonSampler(unet, run["sampler"], dtype=torch.bfloat16, **parse_triton_config(spec))
+        graph = CudaGraphSampler(ts, shape[0], shape[1])
+    except Exception as exc:  # a configuration this Triton/driver cannot run: record it, go on with the next
+        print(f"{run['label']:<9} fused Triton kernels ({spec}): FAILED: {type(exc).__name__}: {exc}", flush=True)
+        return
+    setup = time.perf_counter() - t0
+    out = graph(cond, noise).clone()
+    launches = len(ts._plan(shape[0], shape[1])[0])
+    if not warm_only:
+        row(run, f"fused Triton kernels ({spec}) + graph, bf16 weights", timeit(lambda: graph(cond, torch.randn(shape, device=device)), device, repeats),
+            out, setup_s=setup, launches_per_step=launches)
+
+
+def profile_triton(unet: torch.nn.Module, sampler: Any, cond: torch.Tensor, noise: torch.Tensor, spec: str, out_dir: Path) -> dict[str, Any]:
+    """Kernels and GPU time per denoising step of the Triton sampler (no graph); table to ``out_dir/profile_triton.txt``."""
+    from torch.profiler import ProfilerActivity, profile
+
+    from softact.policy.triton_unet import TritonSampler
+
+    ts = TritonSampler(unet, sampler, dtype=torch.bfloat16, **parse_triton_config(spec))
+    for _ in range(3):
+        ts.sample(cond, noise.clone())
+    torch.cuda.synchronize()
+    with profile(activities=[ProfilerActivity.CUDA]) as prof:
+        ts.sample(cond, noise.clone())
+        torch.cuda.synchronize()
+    events = [e for e in prof.key_averages() if e.device_type.name == "CUDA"]
+    n_steps = len(sampler.steps)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / f"profile_triton_{sampler.kind}.txt").write_text(prof.key_averages().table(sort_by="self_cuda_time_total", row_limit=60) + "\n",
+                                                       encoding="utf-8")
+    return {"mode": f"triton {spec}", "steps": n_steps, "kernels_per_step": sum(e.count for e in events) / n_steps,
+            "gpu_us_per_step": sum(e.self_device_time_total for e in events) / n_steps}
 
 
 def profile_gemm(unet: torch.nn.Module, sampler: Any, cond: torch.Tensor, noise: torch.Tensor, mode: str, out_dir: Path) -> dict[str, Any]:
@@ -371,6 +448,9 @@ def main() -> None:
     ap.add_argument("--gemm-modes", default="default",
                     help="with --fast on CUDA: comma-separated torch.compile modes for the GEMM-layout step ('' for none)")
     ap.add_argument("--no-conv-fast", action="store_true", help="with --fast: time only the GEMM layout of the fused sampler")
+    ap.add_argument("--triton", default="",
+                    help="with --fast on CUDA: comma-separated TritonSampler configurations, 'auto' or key=value pairs joined by ':' "
+                         "(p target programs per launch, w warps, pdl 0/1, fence 0/1, t max weight elements per program)")
     ap.add_argument("--profile", action="store_true",
                     help="CUDA: profile the compiled GEMM-layout sampler (kernels and GPU time per step) next to --out")
     ap.add_argument("--out", help="write results as JSON here")
@@ -423,7 +503,7 @@ def main() -> None:
                   whole_loop=args.whole_loop_compile, warm_only=args.warm_cache, report=report, fast=args.fast,
                   plain_graphs=not args.no_plain_graphs, gemm_modes=tuple(m for m in args.gemm_modes.split(",") if m),
                   conv_fast=not args.no_conv_fast, profile_dir=Path(args.out).parent if args.profile and args.out else None,
-                  profiles=result["profiles"])
+                  profiles=result["profiles"], triton_configs=tuple(c for c in args.triton.split(",") if c))
     save()
 
 

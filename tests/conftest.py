@@ -10,6 +10,14 @@ import pytest
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Without CUDA, Triton kernels run in Triton's CPU interpreter (set before anything imports triton)."""
+    import torch
+
+    if not torch.cuda.is_available():
+        os.environ.setdefault("TRITON_INTERPRET", "1")
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     """A seeded NumPy generator (seed 0)."""

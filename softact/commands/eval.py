@@ -22,9 +22,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="evaluate open-loop replay of the retargeted trajectory, or the kinematic retargeting baseline")
     p.add_argument("--sampler", choices=("ddpm", "ddim"), help="override the policy's sampler")
     p.add_argument("--steps", type=int, help="override the number of denoising steps (e.g. 10 with ddim)")
-    p.add_argument("--fast-sampler", nargs="?", const="conv", choices=("conv", "gemm"), default=None,
+    p.add_argument("--fast-sampler", nargs="?", const="conv", choices=("conv", "gemm", "triton"), default=None,
                    help="sample with softact.policy.fast_sampler (FiLM step terms tabulated; one CUDA graph per batch size "
-                        "on a GPU); 'gemm' runs every convolution as one matrix product (softact.policy.gemm_unet)")
+                        "on a GPU); 'gemm' runs every convolution as one matrix product (softact.policy.gemm_unet); "
+                        "'triton' (CUDA) one fused Triton kernel per convolution, bf16 weights (softact.policy.triton_unet)")
     p.add_argument("--seed", type=int, default=0, help="seed of initial-state noise and sampling")
     p.add_argument("--tolerance", type=float, default=0.005, help="success tolerance, m (default 0.005): a finger is on target when it is at most this much "
                         "farther from its contact target than the retargeted trajectory itself was")

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING
 
 import torch
 import torch.nn.functional as F
@@ -32,6 +33,9 @@ from softact.errors import InputError
 from softact.policy.gemm_unet import GemmUnet
 from softact.policy.sampling import Generators, UnrolledSampler, randn_rows
 from softact.policy.unet import ConditionalResidualBlock1D, ConditionalUnet1D
+
+if TYPE_CHECKING:
+    from softact.policy.triton_unet import TritonSampler
 
 
 def residual_blocks(unet: ConditionalUnet1D) -> Iterator[ConditionalResidualBlock1D]:
@@ -182,13 +186,13 @@ class CudaGraphSampler:
     Philox stream with a fresh offset each time), so every call samples new noise.
 
     Args:
-        fast: The fused sampler, on a CUDA device.
+        fast: The fused sampler (:class:`FastSampler` or :class:`~softact.policy.triton_unet.TritonSampler`), on a CUDA device.
         batch_size: Batch size ``B`` of every call.
         horizon: Sequence length ``H``.
         warmup: Eager calls on a side stream before capture (cuDNN autotuning, compilation).
     """
 
-    def __init__(self, fast: FastSampler, batch_size: int, horizon: int, *, warmup: int = 3) -> None:
+    def __init__(self, fast: FastSampler | TritonSampler, batch_size: int, horizon: int, *, warmup: int = 3) -> None:
         device = fast.step_film.device
         if device.type != "cuda":
             raise InputError(f"CudaGraphSampler: needs a CUDA device, the sampler is on {device}")

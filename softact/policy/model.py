@@ -15,6 +15,7 @@ from softact.errors import InputError
 from softact.policy.config import DiffusionPolicyConfig
 from softact.policy.fast_sampler import CudaGraphSampler, FastSampler
 from softact.policy.sampling import Generators, UnrolledSampler, randn_rows
+from softact.policy.triton_unet import TritonSampler
 from softact.policy.unet import ConditionalUnet1D
 
 
@@ -72,7 +73,7 @@ class DiffusionModel(nn.Module):
         self.sampler = make_inference_scheduler(config)
         # Held in a tuple so that nn.Module does not register the fast sampler as a submodule
         # (it must stay out of state_dict and checkpoints).
-        self._fast: tuple[FastSampler, ...] = ()
+        self._fast: tuple[FastSampler | TritonSampler, ...] = ()
         self._graphs: dict[int, CudaGraphSampler] = {}
         self._cuda_graph = True
         self.sampler_options: dict[str, object] = {"fast": False, "dtype": None, "cuda_graph": True, "layout": "conv"}
@@ -97,9 +98,12 @@ class DiffusionModel(nn.Module):
             dtype: Dtype of the fast sampler's UNet copy (e.g. ``torch.bfloat16`` on a GPU).
             cuda_graph: With ``fast`` on a CUDA device, capture the loop once per batch size in a
                 CUDA graph and replay it (the generator argument of sampling is then not used).
-            layout: With ``fast``, 'conv' (the UNet's own convolutions) or 'gemm'
+            layout: With ``fast``, 'conv' (the UNet's own convolutions), 'gemm'
                 (:class:`~softact.policy.gemm_unet.GemmUnet`: every convolution one matrix product on
-                time-major sequences, fewer and cheaper kernels at batch 1 on a GPU).
+                time-major sequences, fewer and cheaper kernels at batch 1 on a GPU) or 'triton'
+                (:class:`~softact.policy.triton_unet.TritonSampler`: one fused Triton kernel per
+                convolution, the fastest at batch 1 on a GPU; bf16 weights on a GPU unless ``dtype``
+                is given; needs Triton and a CUDA device, or Triton's CPU interpreter for tests).
         """
         self.sampler = make_inference_scheduler(self.config, kind, steps)
         self.sampler_options = {"fast": fast, "dtype": dtype, "cuda_graph": cuda_graph, "layout": layout}
@@ -108,7 +112,11 @@ class DiffusionModel(nn.Module):
         if fast:
             c = self.config
             unrolled = UnrolledSampler(self.sampler, c.prediction_type, c.clip_sample, c.clip_sample_range)
-            self._fast = (FastSampler(self.unet, unrolled, dtype=dtype, layout=layout),)
+            if layout == "triton":
+                on_gpu = self.unet.step_encoder[1].weight.device.type == "cuda"
+                self._fast = (TritonSampler(self.unet, unrolled, dtype=dtype or (torch.bfloat16 if on_gpu else torch.float32)),)
+            else:
+                self._fast = (FastSampler(self.unet, unrolled, dtype=dtype, layout=layout),)
         self._cuda_graph = cuda_graph
 
     def global_cond(self, obs: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,341 @@
+"""Fused low-latency sampler: the whole UNet step as ~30 Triton launches, one per convolution.
+
+The compiled GEMM-layout sampler (:mod:`softact.policy.gemm_unet` under ``torch.compile``) still
+runs about 134 kernels per denoising step at batch 1 on an H100: ~30 small matrix products that
+read their weights at a quarter of the memory bandwidth and ~100 fused GroupNorm/Mish/FiLM/residual
+kernels of 1–2 µs each (``docs/performance.md``). :class:`TritonSampler` evaluates the same network
+with one launch of :func:`softact.policy.triton_kernels.conv_gemm` per convolution: split-K for
+full-bandwidth weight reads, and the GroupNorm, Mish, FiLM, residual, transposed-convolution
+interleave and the DDPM/DDIM update done by the last program of each output tile.
+
+Per residual block that is two launches (conv1 with the 1×1 residual fused as extra columns,
+conv2 with the residual add); with the down/upsampling convolutions, the final block and the
+projection carrying the sampler update, a paper-size UNet (``down_dims (256, 512, 1024)``) step is
+30 launches. The FiLM step terms come from :class:`~softact.policy.fast_sampler.FastSampler`'s
+tables; activations are float32 between launches, weights in ``dtype`` (bfloat16 on the GPU).
+
+Requires Triton (installed with CUDA builds of torch) and ``horizon / 2**i`` and every GroupNorm
+group size a power of two. Sample with :class:`~softact.policy.fast_sampler.CudaGraphSampler`
+around it (the launches replay as one CUDA graph). Tested against
+:meth:`~softact.policy.fast_sampler.FastSampler.sample` (``tests/policy/test_triton_unet.py``,
+in Triton's interpreter on CPU and on CUDA where present).
+
+Shapes: ``cond (B, C)``, samples ``(B, H, Da)``, normalised units.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+
+from softact.errors import InputError
+from softact.policy.fast_sampler import FastSampler
+from softact.policy.gemm_unet import GemmConv, GemmConvBlock, GemmResidualBlock, GemmUnet, GemmUpsample
+from softact.policy.sampling import Generators, UnrolledSampler, randn_rows
+from softact.policy.unet import ConditionalUnet1D
+
+
+_MIN_KS = 32
+"""Fewest K rows per program. With 16 (a 16-deep product) and 4 warps, 64-column tiles summed
+nondeterministically wrong in 5–90 of 100 repeats on an H100 (Triton 3.6, with or without fences
+or acquire-release adds); 32 and more never did (``tests/policy/test_triton_unet.py`` repeats
+every launch of a paper-size step)."""
+
+
+def triton_available() -> bool:
+    """Whether Triton can be imported (CUDA builds of torch ship it; the CPU build does not)."""
+    return importlib.util.find_spec("triton") is not None
+
+
+def _pow2(n: int) -> bool:
+    return n > 0 and n & (n - 1) == 0
+
+
+def _kn(weight: torch.Tensor, taps: int) -> torch.Tensor:
+    """GemmConv weight ``(N, C·k)`` (column ``c·k + j``) → ``(k·C, N)`` (row ``j·C + c``), contiguous."""
+    n, ck = weight.shape
+    return weight.view(n, ck // taps, taps).permute(2, 1, 0).reshape(ck, n).contiguous()
+
+
+@dataclass
+class _Launch:
+    """One ``conv_gemm`` launch: static arguments; the step-dependent ones are filled per step."""
+
+    grid: tuple[int, int, int]
+    args: dict[str, Any]
+    film_offset: int | None = None  # column of the block's FiLM values in step_film / g
+    update: bool = False  # the final projection with the sampler update
+
+
+class TritonSampler:
+    """:class:`~softact.policy.fast_sampler.FastSampler`'s denoising loop with the UNet as fused Triton kernels.
+
+    Args:
+        unet: The trained denoiser (not modified).
+        sampler: The unrolled DDPM/DDIM steps.
+        dtype: Weight dtype (bfloat16 for speed; float32 weights use IEEE products, for tests).
+        target_programs: Programs to aim for per launch when choosing the K split (default: twice
+            the GPU's multiprocessor count; 4 on CPU, enough to exercise the split reduction).
+        max_tile: Most weight elements one program reads (a power of two ≥ 256).
+        num_warps: Triton warps per program.
+        pdl: Programmatic dependent launch (each launch reads its weights while the previous one
+            finishes); default: on for CUDA devices of compute capability 9.0 and later.
+        fence: Every thread also fences (``fence.acq_rel.gpu``) around the split-K semaphore. Off by
+            default: the barrier plus the counter's acquire-release add already order the sums
+            (the CUTLASS semaphore pattern); on measured no difference in results and cost ~0.03 ms
+            per step on an H100.
+
+    Raises:
+        InputError: Triton is missing, or the UNet's shapes are outside what the kernel covers.
+    """
+
+    def __init__(self, unet: ConditionalUnet1D, sampler: UnrolledSampler, *, dtype: torch.dtype = torch.bfloat16,
+                 target_programs: int | None = None, max_tile: int = 16384, num_warps: int = 4, pdl: bool | None = None,
+                 fence: bool = False) -> None:
+        if not triton_available():
+            raise InputError("TritonSampler: needs the 'triton' package (installed with CUDA builds of torch)")
+        on = unet.step_encoder[1].weight.device
+        if on.type != "cuda" and os.environ.get("TRITON_INTERPRET") != "1":
+            raise InputError(f"TritonSampler: needs a CUDA device (the UNet is on {on}); on a CPU only Triton's "
+                             "interpreter runs the kernels (set TRITON_INTERPRET=1 before importing triton; slow, for tests)")
+        if on.type != "cuda" and dtype == torch.bfloat16:
+            raise InputError("dtype: Triton's CPU interpreter computes bfloat16 products wrongly; use torch.float32 on a CPU")
+        self.fast = FastSampler(unet, sampler, dtype=dtype, layout="gemm")
+        self.net: GemmUnet = self.fast.net  # type: ignore[assignment]
+        self.sampler = sampler
+        self.dtype = dtype
+        self.input_dim = unet.input_dim
+        self.global_cond_dim = unet.global_cond_dim
+        self.down_factor = unet.down_factor
+        self.step_film = self.fast.step_film
+        device = self.step_film.device
+        if target_programs is None:
+            target_programs = 2 * torch.cuda.get_device_properties(device).multi_processor_count if device.type == "cuda" else 4
+        if not _pow2(max_tile) or max_tile < 256:
+            raise InputError(f"max_tile: expected a power of two >= 256, got {max_tile}")
+        if target_programs < 1:
+            raise InputError(f"target_programs: expected >= 1, got {target_programs}")
+        if num_warps not in (1, 2, 4, 8):
+            raise InputError(f"num_warps: expected 1, 2, 4 or 8, got {num_warps}")
+        cuda = device.type == "cuda"
+        if pdl is None:
+            pdl = cuda and torch.cuda.get_device_capability(device)[0] >= 9
+        if pdl and not cuda:
+            raise InputError("pdl: programmatic dependent launch needs a CUDA device")
+        if fence and not cuda:
+            raise InputError("fence: PTX fences need a CUDA device")
+        self.target_programs, self.max_tile, self.pdl = target_programs, max_tile, bool(pdl)
+        self.fence = bool(fence)
+        self.launch_opts: dict[str, Any] = {"num_warps": num_warps}
+        if self.pdl:
+            self.launch_opts["launch_pdl"] = True
+        self._plans: dict[tuple[int, int], tuple[list[_Launch], dict[str, torch.Tensor]]] = {}
+
+    # ---- plan --------------------------------------------------------------------------------
+
+    def _plan(self, batch: int, horizon: int) -> tuple[list[_Launch], dict[str, torch.Tensor]]:
+        key = (batch, horizon)
+        if key not in self._plans:
+            self._plans[key] = _Planner(self, batch, horizon).build()
+        return self._plans[key]
+
+    # ---- sampling ----------------------------------------------------------------------------
+
+    @torch.no_grad()
+    def sample(self, cond: torch.Tensor, x: torch.Tensor, *, step_noise: torch.Tensor | None = None,
+               generator: Generators = None) -> torch.Tensor:
+        """Denoise the initial noise ``x (B, H, Da)`` conditioned on ``cond (B, C)`` (as :meth:`FastSampler.sample`).
+
+        Returns:
+            The denoised sequence ``(B, H, Da)``, float32: a view of this sampler's buffer for
+            ``(B, H)``, overwritten by the next call (clone it to keep it).
+        """
+        if x.ndim != 3 or x.shape[-1] != self.input_dim or x.shape[1] % self.down_factor:
+            raise InputError(f"x: expected shape (B, H, {self.input_dim}) with H divisible by {self.down_factor}, got {tuple(x.shape)}")
+        if cond.shape != (x.shape[0], self.global_cond_dim):
+            raise InputError(f"cond: expected shape ({x.shape[0]}, {self.global_cond_dim}), got {tuple(cond.shape)}")
+        b, h, _ = x.shape
+        steps = self.sampler.steps
+        if self.sampler.kind == "ddpm" and step_noise is None:
+            step_noise = randn_rows((len(steps), *x.shape), generator, device=x.device, dtype=torch.float32, dim=1)
+        if step_noise is not None and step_noise.shape != (len(steps), *x.shape):
+            raise InputError(f"step_noise: expected shape ({len(steps)}, {', '.join(map(str, x.shape))}), got {tuple(step_noise.shape)}")
+        launches, bufs = self._plan(b, h)
+        g = bufs["g"]
+        g.copy_(self.fast.film(cond))
+        xs = bufs["x"]
+        xs.copy_(x.reshape(b * h, -1))
+        for i, s in enumerate(steps):
+            noise = None if step_noise is None or s.std is None or self.sampler.kind != "ddpm" else step_noise[i]
+            for ln in launches:
+                self.launch(ln, self.step_film[i], self.fast.coef[i], noise)
+        return xs.view(b, h, -1)
+
+    def launch(self, ln: _Launch, step_film: torch.Tensor, coef: torch.Tensor, noise: torch.Tensor | None) -> None:
+        """Run one planned launch for a step: its FiLM table row ``(F,)``, update scalars ``(8,)`` and noise (or None)."""
+        from softact.policy.triton_kernels import conv_gemm
+
+        args = ln.args
+        if ln.film_offset is not None:
+            args = {**args, "sf_ptr": step_film[ln.film_offset:]}
+        if ln.update:
+            args = {**args, "coef_ptr": coef, "noise_ptr": args["out_ptr"] if noise is None else noise, "HAS_NOISE": noise is not None}
+        conv_gemm[ln.grid](**args, **self.launch_opts)
+
+
+class _Planner:
+    """Walks the GEMM-layout UNet once for a batch size and horizon: buffers and launch arguments."""
+
+    def __init__(self, ts: TritonSampler, batch: int, horizon: int) -> None:
+        if not _pow2(horizon):
+            raise InputError(f"TritonSampler: horizon {horizon} must be a power of two (GroupNorm tiles hold whole sequences)")
+        self.ts, self.batch, self.horizon = ts, batch, horizon
+        self.device = ts.step_film.device
+        self.launches: list[_Launch] = []
+        self.bufs: dict[str, torch.Tensor] = {}
+        self.max_acc, self.max_tiles = 1, 1
+        self.film_cols = 0
+        self.ieee = ts.dtype == torch.float32
+
+    def alloc(self, rows: int, cols: int) -> torch.Tensor:
+        return torch.zeros((rows, cols), device=self.device, dtype=torch.float32)
+
+    def gemm(self, x: torch.Tensor, t_in: int, t_out: int, weight_kn: torch.Tensor, bias: torch.Tensor, cin: int,
+             stride: int, pad: int, *, epi: int, out: torch.Tensor, n_a: int | None = None, out2: torch.Tensor | None = None,
+             norm: GemmConvBlock | None = None, film: bool = False, res: torch.Tensor | None = None,
+             update: bool = False) -> _Launch:
+        """Add one launch; ``x``/``out``/``out2``/``res`` are 2-D float32 views (rows ``b·T + t``)."""
+        k_total, n = weight_kn.shape
+        n_a = n if n_a is None else n_a
+        m = self.batch * t_out
+        bm = max(16, t_out)
+        if epi == 1:
+            assert norm is not None
+            gc = n_a // norm.groups
+            if not _pow2(gc):
+                raise InputError(f"TritonSampler: GroupNorm group size {gc} ({n_a} channels, {norm.groups} groups) must be a power of two")
+            bn = max(gc, 16)
+            if n_a % bn or n % bn:
+                raise InputError(f"TritonSampler: {n_a} channels are fewer than a 16-column tile of whole GroupNorm groups")
+        else:
+            gc = 1
+            bn = 64 if n >= 64 else max(16, 1 << (n - 1).bit_length())
+        n_tiles, m_tiles = -(-n // bn), -(-m // bm)
+        # K rows per program: a power of two giving about target_programs programs, at most
+        # max_tile weight elements per program (they sit in registers until the product).
+        ks = 1 << max(0, (k_total * n_tiles * m_tiles // self.ts.target_programs).bit_length() - 1)
+        ks = max(_MIN_KS, min(ks, self.ts.max_tile // bn, 1 << (k_total - 1).bit_length()))
+        split = -(-k_total // ks)
+        self.max_acc = max(self.max_acc, m_tiles * bm * n)
+        self.max_tiles = max(self.max_tiles, n_tiles * m_tiles)
+        dummy = out
+        sampler = self.ts.sampler
+        args: dict[str, Any] = dict(
+            x_ptr=x, ldx=x.stride(0), w_ptr=weight_kn, bias_ptr=bias, acc_ptr=None, cnt_ptr=None,
+            out_ptr=out, ldo=out.stride(0), out2_ptr=dummy if out2 is None else out2, ldo2=0 if out2 is None else out2.stride(0),
+            gamma_ptr=dummy if norm is None else norm.gamma, beta_ptr=dummy if norm is None else norm.beta,
+            sf_ptr=dummy, g_ptr=self.bufs["g"][:, self.film_cols:], ldg=self.bufs["g"].stride(0),
+            res_ptr=dummy if res is None else res, ldr=0 if res is None else res.stride(0),
+            coef_ptr=dummy, noise_ptr=dummy, M=m, eps=1e-5 if norm is None else float(norm.eps),
+            clip_range=float(sampler.clip_range),
+            N=n, N_A=n_a, K=k_total, CIN=cin, T_IN=t_in, T_OUT=t_out, STRIDE=stride, PAD=pad, SPLIT=split,
+            BM=bm, BN=bn, KS=ks, EPI=epi, GC=gc, HAS_FILM=film, HAS_RES=res is not None,
+            PRED_EPS=sampler.prediction_type == "epsilon", CLIP=bool(sampler.clip), DDIM=sampler.kind == "ddim",
+            HAS_NOISE=False, IEEE=self.ieee, PDL=self.ts.pdl, FENCE=self.ts.fence)
+        ln = _Launch(grid=(n_tiles, split, m_tiles), args=args, film_offset=self.film_cols if film else None, update=update)
+        self.launches.append(ln)
+        return ln
+
+    def conv(self, conv: GemmConv, x: torch.Tensor, t_in: int, out: torch.Tensor | None = None) -> tuple[torch.Tensor, int]:
+        """A plain convolution (downsampling): returns its output view and length."""
+        t_out = (t_in + 2 * conv.pad - conv.k) // conv.stride + 1
+        cout = conv.weight.shape[0]
+        out = self.alloc(self.batch * t_out, cout) if out is None else out
+        bias = conv.bias if conv.bias is not None else conv.weight.new_zeros(cout)
+        self.gemm(x, t_in, t_out, _kn(conv.weight, conv.k), bias, x.shape[1], conv.stride, conv.pad, epi=0, out=out)
+        return out, t_out
+
+    def upsample(self, up: GemmUpsample, x: torch.Tensor, t: int, out: torch.Tensor | None = None) -> tuple[torch.Tensor, int]:
+        out = self.alloc(self.batch * 2 * t, up.cout) if out is None else out
+        self.gemm(x, t, t, _kn(up.weight, 3), up.bias, x.shape[1], 1, 1, epi=2, out=out, n_a=up.cout)
+        return out, 2 * t
+
+    def residual(self, blk: GemmResidualBlock, x: torch.Tensor, t: int, out: torch.Tensor | None = None) -> torch.Tensor:
+        c = blk.out_channels
+        out = self.alloc(self.batch * t, c) if out is None else out
+        h1 = self.alloc(self.batch * t, c)
+        conv1 = blk.block1.conv
+        if blk.fused is not None:
+            res = self.alloc(self.batch * t, c)
+            self.gemm(x, t, t, _kn(blk.fused_weight, conv1.k), blk.fused_bias, x.shape[1], 1, conv1.pad, epi=1, out=h1,
+                      n_a=c, out2=res, norm=blk.block1, film=True)
+        else:
+            if blk.residual is None:
+                res = x
+            else:
+                res, _ = self.conv(blk.residual, x, t)
+            bias = conv1.bias if conv1.bias is not None else conv1.weight.new_zeros(c)
+            self.gemm(x, t, t, _kn(conv1.weight, conv1.k), bias, x.shape[1], conv1.stride, conv1.pad, epi=1, out=h1,
+                      norm=blk.block1, film=True)
+        self.film_cols += 2 * c
+        conv2 = blk.block2.conv
+        bias2 = conv2.bias if conv2.bias is not None else conv2.weight.new_zeros(c)
+        self.gemm(h1, t, t, _kn(conv2.weight, conv2.k), bias2, c, conv2.stride, conv2.pad, epi=1, out=out,
+                  norm=blk.block2, res=res)
+        return out
+
+    def build(self) -> tuple[list[_Launch], dict[str, torch.Tensor]]:
+        net, b = self.ts.net, self.batch
+        self.bufs["g"] = self.alloc(b, self.ts.step_film.shape[1])
+        x = self.bufs["x"] = self.alloc(b * self.horizon, net.input_dim)
+        n_down, n_up = len(net.down), len(net.up)
+        # Up stage u reads [h, skip of down stage n_down − 1 − u]: both producers write into one buffer.
+        lengths = [self.horizon >> i for i in range(n_down)]
+        for t in lengths:
+            if not _pow2(t):
+                raise InputError(f"TritonSampler: horizon {self.horizon} halves to {t}, not a power of two")
+        cats = []
+        for u, (r1, _, _) in enumerate(net.up):
+            cin = r1.block1.conv.weight.shape[1] // r1.block1.conv.k
+            cats.append(self.alloc(b * lengths[n_down - 1 - u], cin))
+        skip_width = [net.down[n_down - 1 - u][1].out_channels for u in range(n_up)]
+
+        def cat_h(u: int) -> torch.Tensor | None:
+            return cats[u][:, : cats[u].shape[1] - skip_width[u]] if u < n_up else None
+
+        h, t = x, self.horizon
+        for level, (r1, r2, ds) in enumerate(net.down):
+            h = self.residual(r1, h, t)
+            u = n_down - 1 - level
+            h = self.residual(r2, h, t, out=cats[u][:, cats[u].shape[1] - skip_width[u]:] if u < n_up else None)
+            if isinstance(ds, GemmConv):
+                h, t = self.conv(ds, h, t)
+        for i, r in enumerate(net.mid):
+            h = self.residual(r, h, t, out=cat_h(0) if i == len(net.mid) - 1 else None)
+        for u, (r1, r2, us) in enumerate(net.up):
+            h = self.residual(r1, cats[u], t)
+            h = self.residual(r2, h, t)
+            h, t = self.upsample(us, h, t, out=cat_h(u + 1))
+        fb = net.final_block
+        hf = self.alloc(b * t, fb.conv.weight.shape[0])
+        bias = fb.conv.bias if fb.conv.bias is not None else fb.conv.weight.new_zeros(hf.shape[1])
+        self.gemm(h, t, t, _kn(fb.conv.weight, fb.conv.k), bias, h.shape[1], 1, fb.conv.pad, epi=1, out=hf, norm=fb)
+        proj = net.final_proj
+        bias = proj.bias if proj.bias is not None else proj.weight.new_zeros(net.input_dim)
+        self.gemm(hf, t, t, _kn(proj.weight, proj.k), bias, hf.shape[1], 1, proj.pad, epi=3, out=x, update=True)
+        if self.film_cols != self.ts.step_film.shape[1]:
+            raise InputError(f"TritonSampler: walked {self.film_cols} FiLM columns, the tables have {self.ts.step_film.shape[1]}")
+        return self.finish()
+
+    def finish(self) -> tuple[list[_Launch], dict[str, torch.Tensor]]:
+        """Allocate the shared split-K accumulator and tile counters (zero; each launch leaves them zero)."""
+        acc = self.bufs["acc"] = self.alloc(1, self.max_acc)
+        cnt = self.bufs["cnt"] = torch.zeros(self.max_tiles, device=self.device, dtype=torch.int32)
+        for ln in self.launches:
+            ln.args["acc_ptr"], ln.args["cnt_ptr"] = acc, cnt
+        return self.launches, self.bufs
