@@ -31,7 +31,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
-import torch.nn.functional as F
 
 from softact.errors import InputError
 from softact.policy.fast_sampler import FastSampler
