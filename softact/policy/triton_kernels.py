@@ -165,6 +165,7 @@ def conv_gemm(x_ptr, ldx, w_ptr, bias_ptr, acc_ptr, cnt_ptr, out_ptr, ldo, out2_
             if FENCE:
                 _fence_gpu()  # every thread reads the sums after the acquire
             total = tl.load(a_ptr, mask=tile_ok, other=0.0, volatile=True)
+            tl.debug_barrier()  # every thread has read the sums before any clears them
             tl.store(a_ptr, tl.zeros((BM, BN), dtype=tl.float32), mask=tile_ok)
             tl.atomic_xchg(cnt_ptr + cid, 0)
             _epilogue(total, rm, rn, m_ok, pid_n, bias_ptr, out_ptr, ldo, out2_ptr, ldo2, gamma_ptr, beta_ptr,

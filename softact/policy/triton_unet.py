@@ -43,7 +43,7 @@ _MIN_KS = 32
 """Fewest K rows per program. With 16 (a 16-deep product) and 4 warps, 64-column tiles summed
 nondeterministically wrong in 5–90 of 100 repeats on an H100 (Triton 3.6, with or without fences
 or acquire-release adds); 32 and more never did (``tests/policy/test_triton_unet.py`` repeats
-every launch of a paper-size step)."""
+every launch but the final update of a paper-size step)."""
 
 
 def triton_available() -> bool:
@@ -80,7 +80,8 @@ class TritonSampler:
         dtype: Weight dtype (bfloat16 for speed; float32 weights use IEEE products, for tests).
         target_programs: Programs to aim for per launch when choosing the K split (default: twice
             the GPU's multiprocessor count; 4 on CPU, enough to exercise the split reduction).
-        max_tile: Most weight elements one program reads (a power of two ≥ 256).
+        max_tile: Most weight elements one program reads (a power of two ≥ 256; a program reads
+            at least 32 rows whatever this says).
         num_warps: Triton warps per program.
         pdl: Programmatic dependent launch (each launch reads its weights while the previous one
             finishes); default: on for CUDA devices of compute capability 9.0 and later.
@@ -164,6 +165,8 @@ class TritonSampler:
             step_noise = randn_rows((len(steps), *x.shape), generator, device=x.device, dtype=torch.float32, dim=1)
         if step_noise is not None and step_noise.shape != (len(steps), *x.shape):
             raise InputError(f"step_noise: expected shape ({len(steps)}, {', '.join(map(str, x.shape))}), got {tuple(step_noise.shape)}")
+        if step_noise is not None:  # the kernel reads each step's noise as contiguous (B·H, Da) float32 rows
+            step_noise = step_noise.to(device=x.device, dtype=torch.float32).contiguous()
         launches, bufs = self._plan(b, h)
         g = bufs["g"]
         g.copy_(self.fast.film(cond))
@@ -220,7 +223,8 @@ class _Planner:
                 raise InputError(f"TritonSampler: GroupNorm group size {gc} ({n_a} channels, {norm.groups} groups) must be a power of two")
             bn = max(gc, 16)
             if n_a % bn or n % bn:
-                raise InputError(f"TritonSampler: {n_a} channels are fewer than a 16-column tile of whole GroupNorm groups")
+                raise InputError(f"TritonSampler: {n_a} channels are not a multiple of the {bn}-column tile "
+                                 f"(whole GroupNorm groups of {gc}, at least 16 columns)")
         else:
             gc = 1
             bn = 64 if n >= 64 else max(16, 1 << (n - 1).bit_length())
@@ -295,9 +299,6 @@ class _Planner:
         n_down, n_up = len(net.down), len(net.up)
         # Up stage u reads [h, skip of down stage n_down − 1 − u]: both producers write into one buffer.
         lengths = [self.horizon >> i for i in range(n_down)]
-        for t in lengths:
-            if not _pow2(t):
-                raise InputError(f"TritonSampler: horizon {self.horizon} halves to {t}, not a power of two")
         cats = []
         for u, (r1, _, _) in enumerate(net.up):
             cin = r1.block1.conv.weight.shape[1] // r1.block1.conv.k

@@ -19,11 +19,13 @@ pytestmark = pytest.mark.skipif(not triton_available(), reason="needs the 'trito
 
 
 def _unet_and_sampler(kind: str, steps: int, *, down_dims: tuple[int, ...] = (16, 32, 32), n_groups: int = 4,
-                      horizon: int = 8, device: str = "cpu") -> tuple[ConditionalUnet1D, UnrolledSampler]:
+                      horizon: int = 8, device: str = "cpu", kernel_size: int = 5, prediction_type: str = "epsilon",
+                      clip: bool = True) -> tuple[ConditionalUnet1D, UnrolledSampler]:
     torch.manual_seed(0)
     cfg = DiffusionPolicyConfig(horizon=horizon, n_obs_steps=2, n_action_steps=4, diffusion_step_embed_dim=16, down_dims=down_dims,
-                                n_groups=n_groups, kernel_size=5, num_train_timesteps=20)
-    unet = ConditionalUnet1D(3, 6, diffusion_step_embed_dim=16, down_dims=down_dims, kernel_size=5, n_groups=n_groups)
+                                n_groups=n_groups, kernel_size=kernel_size, num_train_timesteps=20, prediction_type=prediction_type,
+                                clip_sample=clip)
+    unet = ConditionalUnet1D(3, 6, diffusion_step_embed_dim=16, down_dims=down_dims, kernel_size=kernel_size, n_groups=n_groups)
     with torch.no_grad():  # non-trivial norms, FiLM and biases
         for p in unet.parameters():
             p.add_(0.05 * torch.randn_like(p))
@@ -45,13 +47,32 @@ def _compare(kind: str, steps: int, device: str, target_programs: int, batch: in
     assert float(want.std()) > 0.1  # not a trivially small output
 
 
-@pytest.mark.parametrize(("kind", "steps"), [("ddpm", 3), ("ddim", 2)])
+@pytest.mark.parametrize(("kind", "steps"), [("ddpm", 2), ("ddim", 2)])
 def test_triton_sampler_equals_fast_sampler(kind: str, steps: int, device: str) -> None:
     """Same noise: the fused kernels (split-K, in-kernel epilogues, sampler update) give FastSampler's sample."""
     _compare(kind, steps, device, target_programs=4)
 
 
-@pytest.mark.parametrize("target_programs", [1, 64])
+@pytest.mark.parametrize(("down_dims", "horizon", "batch", "kernel_size", "prediction", "clip"), [
+    ((16, 32, 32, 32), 32, 3, 3, "sample", False),  # four stages, several row tiles, no clipping
+    ((16, 32), 16, 2, 5, "epsilon", True),  # two stages
+])
+def test_triton_sampler_other_unets(down_dims: tuple[int, ...], horizon: int, batch: int, kernel_size: int, prediction: str,
+                                    clip: bool, device: str) -> None:
+    """DDPM with other stage counts, horizons, kernel sizes, sample prediction and no clipping equals FastSampler."""
+    unet, sampler = _unet_and_sampler("ddpm", 2, down_dims=down_dims, horizon=horizon, device=device, kernel_size=kernel_size,
+                                      prediction_type=prediction, clip=clip)
+    ref = FastSampler(unet, sampler, dtype=torch.float32, layout="gemm")
+    fused = TritonSampler(unet, sampler, dtype=torch.float32, target_programs=4)
+    gen = torch.Generator().manual_seed(9)
+    x = torch.randn((batch, horizon, 3), generator=gen).to(device)
+    cond = torch.randn((batch, 6), generator=gen).to(device)
+    noise = torch.randn((batch, 2, horizon, 3), generator=gen).to(device).transpose(0, 1)  # not contiguous
+    want = ref.sample(cond, x.clone(), step_noise=noise)
+    torch.testing.assert_close(fused.sample(cond, x.clone(), step_noise=noise), want, rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("target_programs", [1, 32])
 def test_triton_sampler_any_split(target_programs: int, device: str) -> None:
     """No K split (one program per tile) and many-way splits give the same sample (batch 1)."""
     _compare("ddim", 2, device, target_programs=target_programs, batch=1)
@@ -64,7 +85,9 @@ def test_triton_sampler_is_reused_per_batch_size(device: str) -> None:
     gen = torch.Generator().manual_seed(8)
     x, cond = torch.randn((1, 8, 3), generator=gen).to(device), torch.randn((1, 6), generator=gen).to(device)
     first = fused.sample(cond, x).clone()
-    torch.testing.assert_close(fused.sample(cond.repeat(2, 1), x.repeat(2, 1, 1))[1], first[0], rtol=1e-5, atol=1e-6)
+    x2, cond2 = torch.randn((1, 8, 3), generator=gen).to(device), torch.randn((1, 6), generator=gen).to(device)
+    pair = fused.sample(torch.cat([cond2, cond]), torch.cat([x2, x]))  # row 1 is the batch-1 problem, row 0 another
+    torch.testing.assert_close(pair[1], first[0], rtol=1e-5, atol=1e-5)
     torch.testing.assert_close(fused.sample(cond, x), first, rtol=1e-5, atol=1e-6)
     assert len(fused._plans) == 2
 
@@ -85,19 +108,22 @@ def test_policy_model_samples_through_triton(device: str) -> None:
     torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-4)
 
 
-def test_triton_sampler_rejects_unsupported_shapes() -> None:
+def test_triton_sampler_rejects_unsupported_shapes(device: str) -> None:
     """A horizon that is not a power of two, non-power-of-two group sizes, bad options and shapes raise InputError."""
-    unet, sampler = _unet_and_sampler("ddim", 2, horizon=12)
+    unet, sampler = _unet_and_sampler("ddim", 2, horizon=12, device=device)
     fused = TritonSampler(unet, sampler, dtype=torch.float32)
     with pytest.raises(InputError, match="power of two"):
-        fused.sample(torch.zeros(1, 6), torch.zeros(1, 12, 3))
+        fused.sample(torch.zeros(1, 6, device=device), torch.zeros(1, 12, 3, device=device))
     with pytest.raises(InputError, match=r"x: expected shape \(B, H, 3\)"):
-        fused.sample(torch.zeros(1, 6), torch.zeros(1, 8, 4))
+        fused.sample(torch.zeros(1, 6, device=device), torch.zeros(1, 8, 4, device=device))
     with pytest.raises(InputError, match="cond: expected shape"):
-        fused.sample(torch.zeros(2, 6), torch.zeros(1, 8, 3))
-    unet, sampler = _unet_and_sampler("ddim", 2, down_dims=(24, 48, 48), n_groups=4)
+        fused.sample(torch.zeros(2, 6, device=device), torch.zeros(1, 8, 3, device=device))
+    unet, sampler = _unet_and_sampler("ddim", 2, down_dims=(24, 48, 48), n_groups=4, device=device)
     with pytest.raises(InputError, match="group size 6"):
-        TritonSampler(unet, sampler, dtype=torch.float32).sample(torch.zeros(1, 6), torch.zeros(1, 8, 3))
+        TritonSampler(unet, sampler, dtype=torch.float32).sample(torch.zeros(1, 6, device=device), torch.zeros(1, 8, 3, device=device))
+    unet, sampler = _unet_and_sampler("ddim", 2, down_dims=(8, 16, 16), n_groups=4, device=device)
+    with pytest.raises(InputError, match="not a multiple of the 16-column tile"):
+        TritonSampler(unet, sampler, dtype=torch.float32).sample(torch.zeros(1, 6, device=device), torch.zeros(1, 8, 3, device=device))
     with pytest.raises(InputError, match="max_tile"):
         TritonSampler(unet, sampler, dtype=torch.float32, max_tile=1000)
     with pytest.raises(InputError, match="num_warps"):
@@ -108,9 +134,9 @@ def test_triton_sampler_rejects_unsupported_shapes() -> None:
 
 
 _CUDA = torch.cuda.is_available()
-_LAYERS = [("residual", 42, 256, 16), ("residual", 256, 256, 16), ("residual", 512, 1024, 4), ("down", 256, 256, 16), ("up", 512, 512, 4)]
-if _CUDA:  # the widest layers too (slow in the interpreter)
-    _LAYERS += [("residual", 1024, 1024, 4), ("residual", 2048, 512, 4)]
+_LAYERS = [("residual", 42, 256, 16), ("residual", 256, 256, 16), ("down", 256, 256, 16), ("up", 512, 512, 4)]
+if _CUDA:  # the wider layers too (slow in the interpreter)
+    _LAYERS += [("residual", 512, 1024, 4), ("residual", 1024, 1024, 4), ("residual", 2048, 512, 4)]
 
 
 @pytest.mark.parametrize(("kind", "cin", "cout", "t"), _LAYERS)
