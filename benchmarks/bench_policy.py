@@ -376,53 +376,40 @@ def bench_triton(run: dict[str, Any], unet: torch.nn.Module, cond: torch.Tensor,
             out, setup_s=setup, launches_per_step=launches)
 
 
-def profile_triton(unet: torch.nn.Module, sampler: Any, cond: torch.Tensor, noise: torch.Tensor, spec: str, out_dir: Path) -> dict[str, Any]:
-    """Kernels and GPU time per denoising step of the Triton sampler (no graph); table to ``out_dir/profile_triton.txt``."""
+def profile_sampler(sample: Callable[[], object], n_steps: int, table_path: Path) -> dict[str, Any]:
+    """Kernels and GPU time per denoising step of ``sample()`` (3 warm-up calls, then one under
+    ``torch.profiler``, no graph); writes the kernel table (sorted by GPU time) to ``table_path``."""
     from torch.profiler import ProfilerActivity, profile
 
-    from softact.policy.triton_unet import TritonSampler
-
-    ts = TritonSampler(unet, sampler, dtype=torch.bfloat16, **parse_triton_config(spec))
     for _ in range(3):
-        ts.sample(cond, noise.clone())
+        sample()
     torch.cuda.synchronize()
     with profile(activities=[ProfilerActivity.CUDA]) as prof:
-        ts.sample(cond, noise.clone())
+        sample()
         torch.cuda.synchronize()
     events = [e for e in prof.key_averages() if e.device_type.name == "CUDA"]
-    n_steps = len(sampler.steps)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / f"profile_triton_{sampler.kind}.txt").write_text(prof.key_averages().table(sort_by="self_cuda_time_total", row_limit=60) + "\n",
-                                                       encoding="utf-8")
-    return {"mode": f"triton {spec}", "steps": n_steps, "kernels_per_step": sum(e.count for e in events) / n_steps,
+    table_path.parent.mkdir(parents=True, exist_ok=True)
+    table_path.write_text(prof.key_averages().table(sort_by="self_cuda_time_total", row_limit=60) + "\n", encoding="utf-8")
+    return {"steps": n_steps, "kernels_per_step": sum(e.count for e in events) / n_steps,
             "gpu_us_per_step": sum(e.self_device_time_total for e in events) / n_steps}
 
 
+def profile_triton(unet: torch.nn.Module, sampler: Any, cond: torch.Tensor, noise: torch.Tensor, spec: str, out_dir: Path) -> dict[str, Any]:
+    """:func:`profile_sampler` of the Triton sampler (bf16 weights); table to ``out_dir/profile_triton_<kind>.txt``."""
+    from softact.policy.triton_unet import TritonSampler
+
+    ts = TritonSampler(unet, sampler, dtype=torch.bfloat16, **parse_triton_config(spec))
+    return {"mode": f"triton {spec}",
+            **profile_sampler(lambda: ts.sample(cond, noise.clone()), len(sampler.steps), out_dir / f"profile_triton_{sampler.kind}.txt")}
+
+
 def profile_gemm(unet: torch.nn.Module, sampler: Any, cond: torch.Tensor, noise: torch.Tensor, mode: str, out_dir: Path) -> dict[str, Any]:
-    """Kernel count and GPU time per denoising step of the compiled GEMM-layout sampler (no graph).
-
-    Runs ``torch.profiler`` over one sample of ``sampler`` (bf16 weights, step compiled in
-    ``mode``) and writes the kernel table (sorted by GPU time) to ``out_dir/profile_gemm_<mode>.txt``.
-    """
-    from torch.profiler import ProfilerActivity, profile
-
+    """:func:`profile_sampler` of the compiled GEMM-layout sampler (bf16 weights, step compiled in
+    ``mode``); table to ``out_dir/profile_gemm_<mode>.txt``."""
     from softact.policy.fast_sampler import FastSampler
 
     fs = FastSampler(unet, sampler, dtype=torch.bfloat16, layout="gemm").compile(mode)
-    for _ in range(3):
-        fs.sample(cond, noise.clone())
-    torch.cuda.synchronize()
-    with profile(activities=[ProfilerActivity.CUDA]) as prof:
-        fs.sample(cond, noise.clone())
-        torch.cuda.synchronize()
-    events = [e for e in prof.key_averages() if e.device_type.name == "CUDA"]
-    n_steps = len(sampler.steps)
-    kernels = sum(e.count for e in events)
-    gpu_us = sum(e.self_device_time_total for e in events)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    table = prof.key_averages().table(sort_by="self_cuda_time_total", row_limit=60)
-    (out_dir / f"profile_gemm_{mode}.txt").write_text(table + "\n", encoding="utf-8")
-    return {"mode": mode, "steps": n_steps, "kernels_per_step": kernels / n_steps, "gpu_us_per_step": gpu_us / n_steps}
+    return {"mode": mode, **profile_sampler(lambda: fs.sample(cond, noise.clone()), len(sampler.steps), out_dir / f"profile_gemm_{mode}.txt")}
 
 
 def main() -> None:
