@@ -152,8 +152,7 @@ class TritonSampler:
         """Denoise the initial noise ``x (B, H, Da)`` conditioned on ``cond (B, C)`` (as :meth:`FastSampler.sample`).
 
         Returns:
-            The denoised sequence ``(B, H, Da)``, float32: a view of this sampler's buffer for
-            ``(B, H)``, overwritten by the next call (clone it to keep it).
+            The denoised sequence ``(B, H, Da)``, float32 (a copy of the sampler's working buffer).
         """
         if x.ndim != 3 or x.shape[-1] != self.input_dim or x.shape[1] % self.down_factor:
             raise InputError(f"x: expected shape (B, H, {self.input_dim}) with H divisible by {self.down_factor}, got {tuple(x.shape)}")
@@ -176,7 +175,7 @@ class TritonSampler:
             noise = None if step_noise is None or s.std is None or self.sampler.kind != "ddpm" else step_noise[i]
             for ln in launches:
                 self.launch(ln, self.step_film[i], self.fast.coef[i], noise)
-        return xs.view(b, h, -1)
+        return xs.view(b, h, -1).clone()
 
     def launch(self, ln: _Launch, step_film: torch.Tensor, coef: torch.Tensor, noise: torch.Tensor | None) -> None:
         """Run one planned launch for a step: its FiLM table row ``(F,)``, update scalars ``(8,)`` and noise (or None)."""

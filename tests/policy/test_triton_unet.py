@@ -84,11 +84,13 @@ def test_triton_sampler_is_reused_per_batch_size(device: str) -> None:
     fused = TritonSampler(unet, sampler, dtype=torch.float32)
     gen = torch.Generator().manual_seed(8)
     x, cond = torch.randn((1, 8, 3), generator=gen).to(device), torch.randn((1, 6), generator=gen).to(device)
-    first = fused.sample(cond, x).clone()
+    first = fused.sample(cond, x)
     x2, cond2 = torch.randn((1, 8, 3), generator=gen).to(device), torch.randn((1, 6), generator=gen).to(device)
     pair = fused.sample(torch.cat([cond2, cond]), torch.cat([x2, x]))  # row 1 is the batch-1 problem, row 0 another
     torch.testing.assert_close(pair[1], first[0], rtol=1e-5, atol=1e-5)
-    torch.testing.assert_close(fused.sample(cond, x), first, rtol=1e-5, atol=1e-6)
+    again = fused.sample(cond, x)
+    assert again.data_ptr() != first.data_ptr()  # each call returns its own tensor
+    torch.testing.assert_close(again, first, rtol=1e-5, atol=1e-6)
     assert len(fused._plans) == 2
 
 
