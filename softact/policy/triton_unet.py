@@ -55,6 +55,11 @@ def _pow2(n: int) -> bool:
     return n > 0 and n & (n - 1) == 0
 
 
+def _bias(conv: GemmConv) -> torch.Tensor:
+    """The convolution's bias, or zeros where it has none."""
+    return conv.bias if conv.bias is not None else conv.weight.new_zeros(conv.weight.shape[0])
+
+
 def _kn(weight: torch.Tensor, taps: int) -> torch.Tensor:
     """GemmConv weight ``(N, C·k)`` (column ``c·k + j``) → ``(k·C, N)`` (row ``j·C + c``), contiguous."""
     n, ck = weight.shape
@@ -99,11 +104,12 @@ class TritonSampler:
                  fence: bool = False) -> None:
         if not triton_available():
             raise InputError("TritonSampler: needs the 'triton' package (installed with CUDA builds of torch)")
-        on = unet.step_encoder[1].weight.device
-        if on.type != "cuda" and os.environ.get("TRITON_INTERPRET") != "1":
-            raise InputError(f"TritonSampler: needs a CUDA device (the UNet is on {on}); on a CPU only Triton's "
+        device = unet.step_encoder[1].weight.device
+        cuda = device.type == "cuda"
+        if not cuda and os.environ.get("TRITON_INTERPRET") != "1":
+            raise InputError(f"TritonSampler: needs a CUDA device (the UNet is on {device}); on a CPU only Triton's "
                              "interpreter runs the kernels (set TRITON_INTERPRET=1 before importing triton; slow, for tests)")
-        if on.type != "cuda" and dtype == torch.bfloat16:
+        if not cuda and dtype == torch.bfloat16:
             raise InputError("dtype: Triton's CPU interpreter computes bfloat16 products wrongly; use torch.float32 on a CPU")
         self.fast = FastSampler(unet, sampler, dtype=dtype, layout="gemm")
         self.net: GemmUnet = self.fast.net  # type: ignore[assignment]
@@ -113,16 +119,14 @@ class TritonSampler:
         self.global_cond_dim = unet.global_cond_dim
         self.down_factor = unet.down_factor
         self.step_film = self.fast.step_film
-        device = self.step_film.device
         if target_programs is None:
-            target_programs = 2 * torch.cuda.get_device_properties(device).multi_processor_count if device.type == "cuda" else 4
+            target_programs = 2 * torch.cuda.get_device_properties(device).multi_processor_count if cuda else 4
         if not _pow2(max_tile) or max_tile < 256:
             raise InputError(f"max_tile: expected a power of two >= 256, got {max_tile}")
         if target_programs < 1:
             raise InputError(f"target_programs: expected >= 1, got {target_programs}")
         if num_warps not in (1, 2, 4, 8):
             raise InputError(f"num_warps: expected 1, 2, 4 or 8, got {num_warps}")
-        cuda = device.type == "cuda"
         if pdl is None:
             pdl = cuda and torch.cuda.get_device_capability(device)[0] >= 9
         if pdl and not cuda:
@@ -256,10 +260,8 @@ class _Planner:
     def conv(self, conv: GemmConv, x: torch.Tensor, t_in: int, out: torch.Tensor | None = None) -> tuple[torch.Tensor, int]:
         """A plain convolution (downsampling): returns its output view and length."""
         t_out = (t_in + 2 * conv.pad - conv.k) // conv.stride + 1
-        cout = conv.weight.shape[0]
-        out = self.alloc(self.batch * t_out, cout) if out is None else out
-        bias = conv.bias if conv.bias is not None else conv.weight.new_zeros(cout)
-        self.gemm(x, t_in, t_out, _kn(conv.weight, conv.k), bias, x.shape[1], conv.stride, conv.pad, epi=0, out=out)
+        out = self.alloc(self.batch * t_out, conv.weight.shape[0]) if out is None else out
+        self.gemm(x, t_in, t_out, _kn(conv.weight, conv.k), _bias(conv), x.shape[1], conv.stride, conv.pad, epi=0, out=out)
         return out, t_out
 
     def upsample(self, up: GemmUpsample, x: torch.Tensor, t: int, out: torch.Tensor | None = None) -> tuple[torch.Tensor, int]:
@@ -281,13 +283,11 @@ class _Planner:
                 res = x
             else:
                 res, _ = self.conv(blk.residual, x, t)
-            bias = conv1.bias if conv1.bias is not None else conv1.weight.new_zeros(c)
-            self.gemm(x, t, t, _kn(conv1.weight, conv1.k), bias, x.shape[1], conv1.stride, conv1.pad, epi=1, out=h1,
+            self.gemm(x, t, t, _kn(conv1.weight, conv1.k), _bias(conv1), x.shape[1], conv1.stride, conv1.pad, epi=1, out=h1,
                       norm=blk.block1, film=True)
         self.film_cols += 2 * c
         conv2 = blk.block2.conv
-        bias2 = conv2.bias if conv2.bias is not None else conv2.weight.new_zeros(c)
-        self.gemm(h1, t, t, _kn(conv2.weight, conv2.k), bias2, c, conv2.stride, conv2.pad, epi=1, out=out,
+        self.gemm(h1, t, t, _kn(conv2.weight, conv2.k), _bias(conv2), c, conv2.stride, conv2.pad, epi=1, out=out,
                   norm=blk.block2, res=res)
         return out
 
@@ -307,11 +307,13 @@ class _Planner:
         def cat_h(u: int) -> torch.Tensor | None:
             return cats[u][:, : cats[u].shape[1] - skip_width[u]] if u < n_up else None
 
+        def cat_skip(u: int) -> torch.Tensor | None:
+            return cats[u][:, cats[u].shape[1] - skip_width[u]:] if u < n_up else None
+
         h, t = x, self.horizon
         for level, (r1, r2, ds) in enumerate(net.down):
             h = self.residual(r1, h, t)
-            u = n_down - 1 - level
-            h = self.residual(r2, h, t, out=cats[u][:, cats[u].shape[1] - skip_width[u]:] if u < n_up else None)
+            h = self.residual(r2, h, t, out=cat_skip(n_down - 1 - level))
             if isinstance(ds, GemmConv):
                 h, t = self.conv(ds, h, t)
         for i, r in enumerate(net.mid):
@@ -322,11 +324,9 @@ class _Planner:
             h, t = self.upsample(us, h, t, out=cat_h(u + 1))
         fb = net.final_block
         hf = self.alloc(b * t, fb.conv.weight.shape[0])
-        bias = fb.conv.bias if fb.conv.bias is not None else fb.conv.weight.new_zeros(hf.shape[1])
-        self.gemm(h, t, t, _kn(fb.conv.weight, fb.conv.k), bias, h.shape[1], 1, fb.conv.pad, epi=1, out=hf, norm=fb)
+        self.gemm(h, t, t, _kn(fb.conv.weight, fb.conv.k), _bias(fb.conv), h.shape[1], 1, fb.conv.pad, epi=1, out=hf, norm=fb)
         proj = net.final_proj
-        bias = proj.bias if proj.bias is not None else proj.weight.new_zeros(net.input_dim)
-        self.gemm(hf, t, t, _kn(proj.weight, proj.k), bias, hf.shape[1], 1, proj.pad, epi=3, out=x, update=True)
+        self.gemm(hf, t, t, _kn(proj.weight, proj.k), _bias(proj), hf.shape[1], 1, proj.pad, epi=3, out=x, update=True)
         if self.film_cols != self.ts.step_film.shape[1]:
             raise InputError(f"TritonSampler: walked {self.film_cols} FiLM columns, the tables have {self.ts.step_film.shape[1]}")
         return self.finish()

@@ -33,16 +33,19 @@ def _unet_and_sampler(kind: str, steps: int, *, down_dims: tuple[int, ...] = (16
     return unet.to(device).eval(), sampler
 
 
-def _compare(kind: str, steps: int, device: str, target_programs: int, batch: int = 2) -> None:
-    unet, sampler = _unet_and_sampler(kind, steps, device=device)
+def _compare(kind: str, steps: int, device: str, target_programs: int, batch: int = 2, horizon: int = 8,
+             noise_contiguous: bool = True, **unet_kw: object) -> None:
+    unet, sampler = _unet_and_sampler(kind, steps, horizon=horizon, device=device, **unet_kw)  # type: ignore[arg-type]
     ref = FastSampler(unet, sampler, dtype=torch.float32, layout="gemm")
     fused = TritonSampler(unet, sampler, dtype=torch.float32, target_programs=target_programs)
     gen = torch.Generator().manual_seed(7)
-    x = torch.randn((batch, 8, 3), generator=gen).to(device)
+    x = torch.randn((batch, horizon, 3), generator=gen).to(device)
     cond = torch.randn((batch, 6), generator=gen).to(device)
-    noise = torch.randn((steps, batch, 8, 3), generator=gen).to(device)
+    noise = torch.randn((steps, batch, horizon, 3), generator=gen).to(device)
+    if not noise_contiguous:
+        noise = noise.transpose(0, 1).contiguous().transpose(0, 1)  # same values, batch-major memory
     want = ref.sample(cond, x.clone(), step_noise=noise)
-    got = fused.sample(cond, x.clone(), step_noise=noise).clone()
+    got = fused.sample(cond, x.clone(), step_noise=noise)
     torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-4)
     assert float(want.std()) > 0.1  # not a trivially small output
 
@@ -59,17 +62,9 @@ def test_triton_sampler_equals_fast_sampler(kind: str, steps: int, device: str) 
 ])
 def test_triton_sampler_other_unets(down_dims: tuple[int, ...], horizon: int, batch: int, kernel_size: int, prediction: str,
                                     clip: bool, device: str) -> None:
-    """DDPM with other stage counts, horizons, kernel sizes, sample prediction and no clipping equals FastSampler."""
-    unet, sampler = _unet_and_sampler("ddpm", 2, down_dims=down_dims, horizon=horizon, device=device, kernel_size=kernel_size,
-                                      prediction_type=prediction, clip=clip)
-    ref = FastSampler(unet, sampler, dtype=torch.float32, layout="gemm")
-    fused = TritonSampler(unet, sampler, dtype=torch.float32, target_programs=4)
-    gen = torch.Generator().manual_seed(9)
-    x = torch.randn((batch, horizon, 3), generator=gen).to(device)
-    cond = torch.randn((batch, 6), generator=gen).to(device)
-    noise = torch.randn((batch, 2, horizon, 3), generator=gen).to(device).transpose(0, 1)  # not contiguous
-    want = ref.sample(cond, x.clone(), step_noise=noise)
-    torch.testing.assert_close(fused.sample(cond, x.clone(), step_noise=noise), want, rtol=1e-4, atol=1e-4)
+    """DDPM with other stage counts, horizons, kernel sizes, sample prediction, no clipping and non-contiguous noise equals FastSampler."""
+    _compare("ddpm", 2, device, target_programs=4, batch=batch, horizon=horizon, noise_contiguous=False, down_dims=down_dims,
+             kernel_size=kernel_size, prediction_type=prediction, clip=clip)
 
 
 @pytest.mark.parametrize("target_programs", [1, 32])
