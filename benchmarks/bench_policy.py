@@ -350,22 +350,31 @@ def parse_triton_config(spec: str) -> dict[str, Any]:
         if key not in names or not value:
             raise SystemExit(f"--triton: expected 'auto' or key=value pairs joined by ':' with keys {sorted(names)}, got {spec!r}")
         name, conv = names[key]
-        kw[name] = conv(value)
+        try:
+            kw[name] = conv(value)
+        except ValueError as exc:
+            raise SystemExit(f"--triton: {key}={value!r} in {spec!r} is not an integer") from exc
     return kw
 
 
 def bench_triton(run: dict[str, Any], unet: torch.nn.Module, cond: torch.Tensor, noise: torch.Tensor, device: torch.device,
                  repeats: int, spec: str, *, warm_only: bool, row: Callable[..., None]) -> None:
     """:class:`softact.policy.triton_unet.TritonSampler` (bf16 weights) in one CUDA graph, configuration ``spec``."""
+    from triton.compiler.errors import CompilationError
+    from triton.runtime.errors import OutOfResources
+
+    from softact.errors import InputError
     from softact.policy.fast_sampler import CudaGraphSampler
     from softact.policy.triton_unet import TritonSampler
 
     shape = tuple(noise.shape)
+    options = parse_triton_config(spec)  # a malformed spec stops the bench (SystemExit), before the try
     t0 = time.perf_counter()
     try:
-        ts = TritonSampler(unet, run["sampler"], dtype=torch.bfloat16, **parse_triton_config(spec))
+        ts = TritonSampler(unet, run["sampler"], dtype=torch.bfloat16, **options)
         graph = CudaGraphSampler(ts, shape[0], shape[1])
-    except Exception as exc:  # a configuration this Triton/driver cannot run: record it, go on with the next
+    except (InputError, CompilationError, OutOfResources, RuntimeError) as exc:
+        # a configuration this Triton / driver / card cannot run: record it, go on with the next
         print(f"{run['label']:<9} fused Triton kernels ({spec}): FAILED: {type(exc).__name__}: {exc}", flush=True)
         return
     setup = time.perf_counter() - t0
@@ -442,6 +451,9 @@ def main() -> None:
                     help="CUDA: profile the compiled GEMM-layout sampler (kernels and GPU time per step) next to --out")
     ap.add_argument("--out", help="write results as JSON here")
     args = ap.parse_args()
+    for spec in args.triton.split(","):  # a malformed --triton stops here, not after the other benchmarks
+        if spec:
+            parse_triton_config(spec)
     if args.threads:
         torch.set_num_threads(args.threads)
     device = torch.device("cuda" if args.device == "auto" and torch.cuda.is_available() else ("cpu" if args.device == "auto" else args.device))

@@ -63,7 +63,7 @@ class FastSampler(nn.Module):
                  layout: str = "conv") -> None:
         super().__init__()
         if layout not in ("conv", "gemm"):
-            raise InputError(f"layout: expected 'conv' or 'gemm', got {layout!r}")
+            raise InputError(f"layout: expected 'conv' or 'gemm' (the fused Triton kernels are TritonSampler), got {layout!r}")
         self.layout = layout
         ref_w = unet.step_encoder[1].weight
         self.dtype = dtype or ref_w.dtype
@@ -162,21 +162,48 @@ class FastSampler(nn.Module):
         Returns:
             The denoised sequence ``(B, H, D)``, float32.
         """
-        if x.ndim != 3 or x.shape[-1] != self.input_dim or x.shape[1] % self.down_factor:
-            raise InputError(f"x: expected shape (B, H, {self.input_dim}) with H divisible by {self.down_factor}, got {tuple(x.shape)}")
-        if cond.shape != (x.shape[0], self.global_cond_dim):
-            raise InputError(f"cond: expected shape ({x.shape[0]}, {self.global_cond_dim}), got {tuple(cond.shape)}")
         steps = self.sampler.steps
-        if self.sampler.kind == "ddpm" and step_noise is None:
-            step_noise = randn_rows((len(steps), *x.shape), generator, device=x.device, dtype=torch.float32, dim=1)
-        if step_noise is not None and step_noise.shape != (len(steps), *x.shape):
-            raise InputError(f"step_noise: expected shape ({len(steps)}, {', '.join(map(str, x.shape))}), got {tuple(step_noise.shape)}")
+        step_noise = check_sample_inputs(self, cond, x, step_noise, generator)
         g = self.film(cond)
         x = x.float()
         step = self._compiled_step or self.step
         for i in range(len(steps)):
             x = step(x, self.step_film[i], g, self.coef[i], None if step_noise is None else step_noise[i])
         return x
+
+
+def check_sample_inputs(fast: FastSampler | TritonSampler, cond: torch.Tensor, x: torch.Tensor,
+                        step_noise: torch.Tensor | None, generator: Generators) -> torch.Tensor | None:
+    """Check a ``sample`` call's inputs against the sampler; returns the DDPM step noise on its device.
+
+    Args:
+        fast: The sampler (its ``input_dim``, ``global_cond_dim``, ``down_factor``, ``sampler`` and
+            the device of its ``step_film`` table).
+        cond: Global condition ``(B, C)``.
+        x: Initial noise ``(B, H, D)``, ``H`` divisible by the UNet's down factor.
+        step_noise: ``(S, B, H, D)`` DDPM step noise, or None (drawn here from ``generator`` for DDPM).
+        generator: Source of the drawn step noise (see :meth:`FastSampler.sample`).
+
+    Returns:
+        The step noise as float32 on the sampler's device (None for DDIM without given noise).
+
+    Raises:
+        InputError: A shape or device that does not match the sampler, naming the argument.
+    """
+    device = fast.step_film.device
+    if x.ndim != 3 or x.shape[-1] != fast.input_dim or x.shape[1] % fast.down_factor:
+        raise InputError(f"x: expected shape (B, H, {fast.input_dim}) with H divisible by {fast.down_factor}, got {tuple(x.shape)}")
+    if cond.shape != (x.shape[0], fast.global_cond_dim):
+        raise InputError(f"cond: expected shape ({x.shape[0]}, {fast.global_cond_dim}), got {tuple(cond.shape)}")
+    for name, t in (("x", x), ("cond", cond)):
+        if t.device != device:
+            raise InputError(f"{name}: expected a tensor on the sampler's device {device}, got one on {t.device}")
+    steps = fast.sampler.steps
+    if fast.sampler.kind == "ddpm" and step_noise is None:
+        step_noise = randn_rows((len(steps), *x.shape), generator, device=device, dtype=torch.float32, dim=1)
+    if step_noise is not None and step_noise.shape != (len(steps), *x.shape):
+        raise InputError(f"step_noise: expected shape ({len(steps)}, {', '.join(map(str, x.shape))}), got {tuple(step_noise.shape)}")
+    return None if step_noise is None else step_noise.to(device=device, dtype=torch.float32)
 
 
 class CudaGraphSampler:

@@ -105,6 +105,8 @@ class DiffusionModel(nn.Module):
                 convolution, the fastest at batch 1 on a GPU; bf16 weights on a GPU unless ``dtype``
                 is given; needs Triton and a CUDA device, or Triton's CPU interpreter for tests).
         """
+        if layout not in ("conv", "gemm", "triton"):
+            raise InputError(f"layout: expected 'conv', 'gemm' or 'triton', got {layout!r}")
         self.sampler = make_inference_scheduler(self.config, kind, steps)
         self.sampler_options = {"fast": fast, "dtype": dtype, "cuda_graph": cuda_graph, "layout": layout}
         self._graphs = {}

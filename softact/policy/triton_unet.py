@@ -14,8 +14,9 @@ projection carrying the sampler update, a paper-size UNet (``down_dims (256, 512
 30 launches. The FiLM step terms come from :class:`~softact.policy.fast_sampler.FastSampler`'s
 tables; activations are float32 between launches, weights in ``dtype`` (bfloat16 on the GPU).
 
-Requires Triton (installed with CUDA builds of torch) and ``horizon / 2**i`` and every GroupNorm
-group size a power of two. Sample with :class:`~softact.policy.fast_sampler.CudaGraphSampler`
+Requires Triton with programmatic-dependent-launch support (3.4 and later; measured with 3.6,
+tested with 3.8's interpreter), a power-of-two horizon, GroupNorm groups of a power-of-two size and
+block widths that are multiples of max(group size, 16) (checked when the sampler is built). Sample with :class:`~softact.policy.fast_sampler.CudaGraphSampler`
 around it (the launches replay as one CUDA graph). Tested against
 :meth:`~softact.policy.fast_sampler.FastSampler.sample` (``tests/policy/test_triton_unet.py``,
 in Triton's interpreter on CPU and on CUDA where present).
@@ -33,9 +34,9 @@ from typing import Any
 import torch
 
 from softact.errors import InputError
-from softact.policy.fast_sampler import FastSampler
+from softact.policy.fast_sampler import FastSampler, check_sample_inputs
 from softact.policy.gemm_unet import GemmConv, GemmConvBlock, GemmResidualBlock, GemmUnet, GemmUpsample
-from softact.policy.sampling import Generators, UnrolledSampler, randn_rows
+from softact.policy.sampling import Generators, UnrolledSampler
 from softact.policy.unet import ConditionalUnet1D
 
 
@@ -60,6 +61,18 @@ def _bias(conv: GemmConv) -> torch.Tensor:
     return conv.bias if conv.bias is not None else conv.weight.new_zeros(conv.weight.shape[0])
 
 
+def _import_kernels() -> Any:
+    """The kernel module; a Triton too old for it (no ``gdc_wait``) is an :class:`InputError` naming the version."""
+    try:
+        from softact.policy import triton_kernels
+    except ImportError as exc:
+        import triton
+
+        raise InputError(f"TritonSampler: Triton {triton.__version__} lacks what the kernel uses "
+                         f"(triton.language.extra.cuda.gdc_wait, Triton 3.4 and later): {exc}") from exc
+    return triton_kernels
+
+
 def _kn(weight: torch.Tensor, taps: int) -> torch.Tensor:
     """GemmConv weight ``(N, C·k)`` (column ``c·k + j``) → ``(k·C, N)`` (row ``j·C + c``), contiguous."""
     n, ck = weight.shape
@@ -82,7 +95,8 @@ class TritonSampler:
     Args:
         unet: The trained denoiser (not modified).
         sampler: The unrolled DDPM/DDIM steps.
-        dtype: Weight dtype (bfloat16 for speed; float32 weights use IEEE products, for tests).
+        dtype: Weight dtype: bfloat16 (for speed) or float16 on a GPU; float32 (IEEE products, for
+            tests; the only one Triton's CPU interpreter computes correctly).
         target_programs: Programs to aim for per launch when choosing the K split (default: twice
             the GPU's multiprocessor count; 4 on CPU, enough to exercise the split reduction).
         max_tile: Most weight elements one program reads (a power of two ≥ 256; a program reads
@@ -96,7 +110,8 @@ class TritonSampler:
             per step on an H100.
 
     Raises:
-        InputError: Triton is missing, or the UNet's shapes are outside what the kernel covers.
+        InputError: Triton is missing or too old, an option is out of range, or the UNet's shapes are
+            outside what the kernel covers (all checked here, before the first sample).
     """
 
     def __init__(self, unet: ConditionalUnet1D, sampler: UnrolledSampler, *, dtype: torch.dtype = torch.bfloat16,
@@ -109,16 +124,11 @@ class TritonSampler:
         if not cuda and os.environ.get("TRITON_INTERPRET") != "1":
             raise InputError(f"TritonSampler: needs a CUDA device (the UNet is on {device}); on a CPU only Triton's "
                              "interpreter runs the kernels (set TRITON_INTERPRET=1 before importing triton; slow, for tests)")
-        if not cuda and dtype == torch.bfloat16:
-            raise InputError("dtype: Triton's CPU interpreter computes bfloat16 products wrongly; use torch.float32 on a CPU")
-        self.fast = FastSampler(unet, sampler, dtype=dtype, layout="gemm")
-        self.net: GemmUnet = self.fast.net  # type: ignore[assignment]
-        self.sampler = sampler
-        self.dtype = dtype
-        self.input_dim = unet.input_dim
-        self.global_cond_dim = unet.global_cond_dim
-        self.down_factor = unet.down_factor
-        self.step_film = self.fast.step_film
+        if dtype not in (torch.bfloat16, torch.float16, torch.float32):
+            raise InputError(f"dtype: expected torch.bfloat16, torch.float16 or torch.float32, got {dtype}")
+        if not cuda and dtype != torch.float32:
+            raise InputError(f"dtype: Triton's CPU interpreter computes {dtype} products wrongly; use torch.float32 on a CPU")
+        _import_kernels()
         if target_programs is None:
             target_programs = 2 * torch.cuda.get_device_properties(device).multi_processor_count if cuda else 4
         if not _pow2(max_tile) or max_tile < 256:
@@ -138,7 +148,26 @@ class TritonSampler:
         self.launch_opts: dict[str, Any] = {"num_warps": num_warps}
         if self.pdl:
             self.launch_opts["launch_pdl"] = True
+        self.fast = FastSampler(unet, sampler, dtype=dtype, layout="gemm")
+        self.net: GemmUnet = self.fast.net  # type: ignore[assignment]
+        self.sampler = sampler
+        self.dtype = dtype
+        self.input_dim = unet.input_dim
+        self.global_cond_dim = unet.global_cond_dim
+        self.down_factor = unet.down_factor
+        self.step_film = self.fast.step_film
+        self._weights: dict[tuple[int, int], tuple[torch.Tensor, torch.Tensor]] = {}
         self._plans: dict[tuple[int, int], tuple[list[_Launch], dict[str, torch.Tensor]]] = {}
+        # The channel checks do not depend on the batch or horizon: plan the smallest problem once
+        # (and drop it) so that a UNet the kernel cannot run fails here, not at the first sample.
+        _Planner(self, 1, self.down_factor).build()
+
+    def weight_kn(self, weight: torch.Tensor, taps: int) -> torch.Tensor:
+        """``_kn(weight, taps)``, made once per weight and shared by every batch size's plan."""
+        key = (id(weight), taps)
+        if key not in self._weights:  # the entry holds the weight, so its id is not reused
+            self._weights[key] = (weight, _kn(weight, taps))
+        return self._weights[key][1]
 
     # ---- plan --------------------------------------------------------------------------------
 
@@ -155,21 +184,26 @@ class TritonSampler:
                generator: Generators = None) -> torch.Tensor:
         """Denoise the initial noise ``x (B, H, Da)`` conditioned on ``cond (B, C)`` (as :meth:`FastSampler.sample`).
 
+        Args:
+            cond: Global condition ``(B, C)`` (the flattened normalised observation window), on the
+                sampler's device.
+            x: Initial Gaussian noise ``(B, H, Da)``, normalised units, on the sampler's device;
+                ``H`` a power of two divisible by the UNet's down factor.
+            step_noise: ``(S, B, H, Da)`` DDPM step noise (ignored by DDIM); drawn from ``generator``
+                when None.
+            generator: Source of ``step_noise``: one generator, or one per batch row.
+
         Returns:
             The denoised sequence ``(B, H, Da)``, float32 (a copy of the sampler's working buffer).
+
+        Raises:
+            InputError: A shape or device that does not fit, naming the argument.
         """
-        if x.ndim != 3 or x.shape[-1] != self.input_dim or x.shape[1] % self.down_factor:
-            raise InputError(f"x: expected shape (B, H, {self.input_dim}) with H divisible by {self.down_factor}, got {tuple(x.shape)}")
-        if cond.shape != (x.shape[0], self.global_cond_dim):
-            raise InputError(f"cond: expected shape ({x.shape[0]}, {self.global_cond_dim}), got {tuple(cond.shape)}")
-        b, h, _ = x.shape
         steps = self.sampler.steps
-        if self.sampler.kind == "ddpm" and step_noise is None:
-            step_noise = randn_rows((len(steps), *x.shape), generator, device=x.device, dtype=torch.float32, dim=1)
-        if step_noise is not None and step_noise.shape != (len(steps), *x.shape):
-            raise InputError(f"step_noise: expected shape ({len(steps)}, {', '.join(map(str, x.shape))}), got {tuple(step_noise.shape)}")
+        step_noise = check_sample_inputs(self, cond, x, step_noise, generator)
         if step_noise is not None:  # the kernel reads each step's noise as contiguous (B·H, Da) float32 rows
-            step_noise = step_noise.to(device=x.device, dtype=torch.float32).contiguous()
+            step_noise = step_noise.contiguous()
+        b, h, _ = x.shape
         launches, bufs = self._plan(b, h)
         g = bufs["g"]
         g.copy_(self.fast.film(cond))
@@ -182,9 +216,12 @@ class TritonSampler:
         return xs.view(b, h, -1).clone()
 
     def launch(self, ln: _Launch, step_film: torch.Tensor, coef: torch.Tensor, noise: torch.Tensor | None) -> None:
-        """Run one planned launch for a step: its FiLM table row ``(F,)``, update scalars ``(8,)`` and noise (or None)."""
-        from softact.policy.triton_kernels import conv_gemm
+        """Run one planned launch for a step: its FiLM table row ``(F,)``, update scalars ``(8,)`` and noise (or None).
 
+        ``ln`` is one entry of a plan (``_plan(batch, horizon)[0]``); :meth:`sample` runs them all
+        per step. Public for tests and profiling of single launches.
+        """
+        conv_gemm = _import_kernels().conv_gemm
         args = ln.args
         if ln.film_offset is not None:
             args = {**args, "sf_ptr": step_film[ln.film_offset:]}
@@ -217,6 +254,8 @@ class _Planner:
         """Add one launch; ``x``/``out``/``out2``/``res`` are 2-D float32 views (rows ``b·T + t``)."""
         k_total, n = weight_kn.shape
         n_a = n if n_a is None else n_a
+        # The update epilogue addresses the sample and the step noise as contiguous (M, N) rows.
+        assert epi != 3 or out.stride(0) == n, "the sample buffer of the update must be contiguous"
         m = self.batch * t_out
         bm = max(16, t_out)
         if epi == 1:
@@ -261,12 +300,12 @@ class _Planner:
         """A plain convolution (downsampling): returns its output view and length."""
         t_out = (t_in + 2 * conv.pad - conv.k) // conv.stride + 1
         out = self.alloc(self.batch * t_out, conv.weight.shape[0]) if out is None else out
-        self.gemm(x, t_in, t_out, _kn(conv.weight, conv.k), _bias(conv), x.shape[1], conv.stride, conv.pad, epi=0, out=out)
+        self.gemm(x, t_in, t_out, self.ts.weight_kn(conv.weight, conv.k), _bias(conv), x.shape[1], conv.stride, conv.pad, epi=0, out=out)
         return out, t_out
 
     def upsample(self, up: GemmUpsample, x: torch.Tensor, t: int, out: torch.Tensor | None = None) -> tuple[torch.Tensor, int]:
         out = self.alloc(self.batch * 2 * t, up.cout) if out is None else out
-        self.gemm(x, t, t, _kn(up.weight, 3), up.bias, x.shape[1], 1, 1, epi=2, out=out, n_a=up.cout)
+        self.gemm(x, t, t, self.ts.weight_kn(up.weight, 3), up.bias, x.shape[1], 1, 1, epi=2, out=out, n_a=up.cout)
         return out, 2 * t
 
     def residual(self, blk: GemmResidualBlock, x: torch.Tensor, t: int, out: torch.Tensor | None = None) -> torch.Tensor:
@@ -276,18 +315,18 @@ class _Planner:
         conv1 = blk.block1.conv
         if blk.fused is not None:
             res = self.alloc(self.batch * t, c)
-            self.gemm(x, t, t, _kn(blk.fused_weight, conv1.k), blk.fused_bias, x.shape[1], 1, conv1.pad, epi=1, out=h1,
+            self.gemm(x, t, t, self.ts.weight_kn(blk.fused_weight, conv1.k), blk.fused_bias, x.shape[1], 1, conv1.pad, epi=1, out=h1,
                       n_a=c, out2=res, norm=blk.block1, film=True)
         else:
             if blk.residual is None:
                 res = x
             else:
                 res, _ = self.conv(blk.residual, x, t)
-            self.gemm(x, t, t, _kn(conv1.weight, conv1.k), _bias(conv1), x.shape[1], conv1.stride, conv1.pad, epi=1, out=h1,
+            self.gemm(x, t, t, self.ts.weight_kn(conv1.weight, conv1.k), _bias(conv1), x.shape[1], conv1.stride, conv1.pad, epi=1, out=h1,
                       norm=blk.block1, film=True)
         self.film_cols += 2 * c
         conv2 = blk.block2.conv
-        self.gemm(h1, t, t, _kn(conv2.weight, conv2.k), _bias(conv2), c, conv2.stride, conv2.pad, epi=1, out=out,
+        self.gemm(h1, t, t, self.ts.weight_kn(conv2.weight, conv2.k), _bias(conv2), c, conv2.stride, conv2.pad, epi=1, out=out,
                   norm=blk.block2, res=res)
         return out
 
@@ -324,9 +363,9 @@ class _Planner:
             h, t = self.upsample(us, h, t, out=cat_h(u + 1))
         fb = net.final_block
         hf = self.alloc(b * t, fb.conv.weight.shape[0])
-        self.gemm(h, t, t, _kn(fb.conv.weight, fb.conv.k), _bias(fb.conv), h.shape[1], 1, fb.conv.pad, epi=1, out=hf, norm=fb)
+        self.gemm(h, t, t, self.ts.weight_kn(fb.conv.weight, fb.conv.k), _bias(fb.conv), h.shape[1], 1, fb.conv.pad, epi=1, out=hf, norm=fb)
         proj = net.final_proj
-        self.gemm(hf, t, t, _kn(proj.weight, proj.k), _bias(proj), hf.shape[1], 1, proj.pad, epi=3, out=x, update=True)
+        self.gemm(hf, t, t, self.ts.weight_kn(proj.weight, proj.k), _bias(proj), hf.shape[1], 1, proj.pad, epi=3, out=x, update=True)
         if self.film_cols != self.ts.step_film.shape[1]:
             raise InputError(f"TritonSampler: walked {self.film_cols} FiLM columns, the tables have {self.ts.step_film.shape[1]}")
         return self.finish()

@@ -86,6 +86,8 @@ def test_bad_shapes_and_cpu_graph_give_clear_errors() -> None:
         fast.sample(torch.zeros((1, 5)), torch.zeros((1, 8, 2)))
     with pytest.raises(InputError, match="step_noise: expected"):
         fast.sample(torch.zeros((1, 6)), torch.zeros((1, 8, 2)), step_noise=torch.zeros((3, 1, 8, 2)))
+    with pytest.raises(InputError, match="cond: expected a tensor on the sampler's device cpu"):
+        fast.sample(torch.zeros((1, 6), device="meta"), torch.zeros((1, 8, 2)))
     if not torch.cuda.is_available():
         with pytest.raises(InputError, match="CUDA device"):
             CudaGraphSampler(fast, 1, 8)
@@ -120,3 +122,5 @@ def test_model_fast_sampler_matches_and_stays_out_of_the_checkpoint() -> None:
     got = model.conditional_sample(obs, generator=torch.Generator().manual_seed(8))
     torch.testing.assert_close(got, ref, rtol=1e-5, atol=1e-5)
     assert set(model.state_dict()) == keys
+    with pytest.raises(InputError, match="layout: expected 'conv', 'gemm' or 'triton'"):
+        model.set_sampler("ddim", 5, fast=True, layout="triton_unet")

@@ -34,7 +34,7 @@ def _unet_and_sampler(kind: str, steps: int, *, down_dims: tuple[int, ...] = (16
 
 
 def _compare(kind: str, steps: int, device: str, target_programs: int, batch: int = 2, horizon: int = 8,
-             noise_contiguous: bool = True, **unet_kw: object) -> None:
+             noise_contiguous: bool = True, **unet_kw: object) -> TritonSampler:
     unet, sampler = _unet_and_sampler(kind, steps, horizon=horizon, device=device, **unet_kw)  # type: ignore[arg-type]
     ref = FastSampler(unet, sampler, dtype=torch.float32, layout="gemm")
     fused = TritonSampler(unet, sampler, dtype=torch.float32, target_programs=target_programs)
@@ -48,6 +48,20 @@ def _compare(kind: str, steps: int, device: str, target_programs: int, batch: in
     got = fused.sample(cond, x.clone(), step_noise=noise)
     torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-4)
     assert float(want.std()) > 0.1  # not a trivially small output
+    return fused
+
+
+def test_triton_sampler_equals_the_unet_itself(device: str) -> None:
+    """DDIM through the fused kernels equals UnrolledSampler.sample on the unmodified ConditionalUnet1D (no shared tables)."""
+    unet, sampler = _unet_and_sampler("ddim", 3, device=device)
+    gen = torch.Generator().manual_seed(9)
+    x = torch.randn((2, 8, 3), generator=gen).to(device)
+    cond = torch.randn((2, 6), generator=gen).to(device)
+    with torch.no_grad():
+        want = sampler.sample(unet, cond, x.clone())
+    got = TritonSampler(unet, sampler, dtype=torch.float32).sample(cond, x.clone())
+    torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-4)
+    assert float(want.std()) > 0.1
 
 
 @pytest.mark.parametrize(("kind", "steps"), [("ddpm", 2), ("ddim", 2)])
@@ -69,8 +83,13 @@ def test_triton_sampler_other_unets(down_dims: tuple[int, ...], horizon: int, ba
 
 @pytest.mark.parametrize("target_programs", [1, 32])
 def test_triton_sampler_any_split(target_programs: int, device: str) -> None:
-    """No K split (one program per tile) and many-way splits give the same sample (batch 1)."""
-    _compare("ddim", 2, device, target_programs=target_programs, batch=1)
+    """The fewest K splits (one or two per tile) and many-way splits give the same sample (batch 1)."""
+    fused = _compare("ddim", 2, device, target_programs=target_programs, batch=1)
+    splits = [ln.grid[1] for ln in fused._plan(1, 8)[0]]
+    if target_programs == 1:  # K blocks are the largest power of two <= K, so K = 80 still splits in two
+        assert 1 in splits and max(splits) <= 2
+    else:
+        assert max(splits) >= 4
 
 
 def test_triton_sampler_is_reused_per_batch_size(device: str) -> None:
@@ -84,7 +103,10 @@ def test_triton_sampler_is_reused_per_batch_size(device: str) -> None:
     pair = fused.sample(torch.cat([cond2, cond]), torch.cat([x2, x]))  # row 1 is the batch-1 problem, row 0 another
     torch.testing.assert_close(pair[1], first[0], rtol=1e-5, atol=1e-5)
     again = fused.sample(cond, x)
-    assert again.data_ptr() != first.data_ptr()  # each call returns its own tensor
+    work = fused._plans[(1, 8)][1]["x"]
+    assert again.data_ptr() != work.data_ptr()  # a copy: the next call overwrites the working buffer
+    fused.sample(cond2, x2)
+    torch.testing.assert_close(again, first, rtol=1e-5, atol=1e-6)  # ... and not the returned one
     torch.testing.assert_close(again, first, rtol=1e-5, atol=1e-6)
     assert len(fused._plans) == 2
 
@@ -115,12 +137,21 @@ def test_triton_sampler_rejects_unsupported_shapes(device: str) -> None:
         fused.sample(torch.zeros(1, 6, device=device), torch.zeros(1, 8, 4, device=device))
     with pytest.raises(InputError, match="cond: expected shape"):
         fused.sample(torch.zeros(2, 6, device=device), torch.zeros(1, 8, 3, device=device))
+    if device == "cpu":
+        with pytest.raises(InputError, match="x: expected a tensor on the sampler's device"):
+            fused.sample(torch.zeros(1, 6), torch.zeros(1, 8, 3, dtype=torch.float32, device="meta"))
+    else:
+        with pytest.raises(InputError, match="x: expected a tensor on the sampler's device"):
+            fused.sample(torch.zeros(1, 6, device=device), torch.zeros(1, 8, 3))
     unet, sampler = _unet_and_sampler("ddim", 2, down_dims=(24, 48, 48), n_groups=4, device=device)
-    with pytest.raises(InputError, match="group size 6"):
-        TritonSampler(unet, sampler, dtype=torch.float32).sample(torch.zeros(1, 6, device=device), torch.zeros(1, 8, 3, device=device))
+    with pytest.raises(InputError, match="group size 6"):  # when the sampler is built, not at the first sample
+        TritonSampler(unet, sampler, dtype=torch.float32)
     unet, sampler = _unet_and_sampler("ddim", 2, down_dims=(8, 16, 16), n_groups=4, device=device)
     with pytest.raises(InputError, match="not a multiple of the 16-column tile"):
-        TritonSampler(unet, sampler, dtype=torch.float32).sample(torch.zeros(1, 6, device=device), torch.zeros(1, 8, 3, device=device))
+        TritonSampler(unet, sampler, dtype=torch.float32)
+    unet, sampler = _unet_and_sampler("ddim", 2, device=device)
+    with pytest.raises(InputError, match="dtype: expected"):
+        TritonSampler(unet, sampler, dtype=torch.float64)
     with pytest.raises(InputError, match="max_tile"):
         TritonSampler(unet, sampler, dtype=torch.float32, max_tile=1000)
     with pytest.raises(InputError, match="num_warps"):
