@@ -15,8 +15,8 @@ torque_limit: 0.55
 stiffness_scale: 0.1
 length_scale: 0.05
 radius_scale: 0.05
-regressor_samples: 20000
-regressor_iterations: 500
+regressor_samples: 200000
+regressor_neighbours: 32
 contact:
   friction: 0.6
   tip_radius: 0.008

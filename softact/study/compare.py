@@ -50,10 +50,10 @@ class CompareConfig:
     """Half-range of the replay hand's relative capsule-length perturbation."""
     radius_scale: float = 0.05
     """Half-range of the replay hand's relative base-radius perturbation."""
-    regressor_samples: int = 20000
-    """Simulated training pairs of the learned baseline."""
-    regressor_iterations: int = 500
-    """Training epochs of the learned baseline."""
+    regressor_samples: int = 200000
+    """Simulated (actuation, fingertip) pairs of the learned baseline (a tenth held out)."""
+    regressor_neighbours: int = 32
+    """Candidates per query of the learned baseline's lookup (its continuity prior picks among them)."""
     retarget: RetargetConfig = dataclasses.field(default_factory=RetargetConfig)
     """Base retargeting config (hand, Stage 1, Stage 2) shared by all methods."""
 
@@ -65,7 +65,7 @@ class CompareConfig:
             v = getattr(self, name)
             require(0 <= v < 1, name, f"must be in [0, 1), got {v}")
         require(self.regressor_samples >= 100, "regressor_samples", f"must be >= 100, got {self.regressor_samples}")
-        require(self.regressor_iterations >= 1, "regressor_iterations", f"must be >= 1, got {self.regressor_iterations}")
+        require(self.regressor_neighbours >= 1, "regressor_neighbours", f"must be >= 1, got {self.regressor_neighbours}")
 
 
 def perturbed_hand(base: SpineHandConfig, cfg: CompareConfig, rng: np.random.Generator) -> SpineHandConfig:
@@ -112,7 +112,7 @@ def compare_methods(demos: list[str], cfg: CompareConfig, out: str | Path) -> di
                 key = (seed, json.dumps(config_to_dict(rcfg.hand), sort_keys=True))
                 if key not in regressors:
                     regressors[key] = KeypointRegressor(
-                        samples=cfg.regressor_samples, max_iter=cfg.regressor_iterations, random_state=seed
+                        samples=cfg.regressor_samples, neighbours=cfg.regressor_neighbours, random_state=seed
                     ).fit(tracking_hand(hand, rcfg.stage2.pad_radius))
                 reg = regressors[key]
             res = run_method(method, demo, hand, rcfg, regressor=reg, demo_path=str(path))

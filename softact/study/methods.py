@@ -18,7 +18,7 @@ METHODS: dict[str, str] = {
     "softact_no_refine": "SoftAct without Stage 2 refinement",
     "softact_uniform": "SoftAct without force-balanced allocation (uniform loads)",
     "kinematic": "kinematic retargeting (fingertip positions, Jacobian tracking)",
-    "learned": "learned keypoint→actuation regressor (sim-trained MLP, open loop)",
+    "learned": "learned keypoint→actuation inverse (nearest-neighbour lookup in simulated fingertips over the whole torque range, with a torque-continuity prior; open loop)",
 }
 """Method name → one-line description."""
 
@@ -46,7 +46,7 @@ def run_method(
     """Retarget ``demo`` with method ``name``.
 
     ``learned`` takes the kinematic baseline's mapping and references and replaces tracking by
-    the regressor's open-loop actuation (``regressor`` must be fitted on the point Stage 2 tracks,
+    the learned inverse's open-loop actuation along the reference (``regressor`` must be fitted on the point Stage 2 tracks,
     ``tracking_hand(hand, base.stage2.pad_radius)``).
     """
     result = retarget(demo, hand, method_config(name, base), demo_path=demo_path)
@@ -55,7 +55,7 @@ def run_method(
         return result
     if regressor is None:
         raise ValueError("run_method('learned'): pass a KeypointRegressor fitted on this hand's tracked point")
-    actuation = regressor.predict(result.fingertip_reference)
+    actuation = regressor.predict_trajectory(result.fingertip_reference)
     actual = tracking_hand(hand, base.stage2.pad_radius).fingertip_positions(actuation)
     err = result.fingertip_reference - actual
     result.actuation = actuation

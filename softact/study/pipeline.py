@@ -299,7 +299,7 @@ class Pipeline:
     def regressor(self, seed: int) -> KeypointRegressor:
         """The learned baseline of seed ``seed``, fitted on the nominal hand (cached; deterministic)."""
         if seed not in self._regressors:
-            self._regressors[seed] = KeypointRegressor(samples=self.cfg.regressor_samples, max_iter=self.cfg.regressor_iterations,
+            self._regressors[seed] = KeypointRegressor(samples=self.cfg.regressor_samples, neighbours=self.cfg.regressor_neighbours,
                                                        random_state=seed).fit(tracking_hand(QuasiStaticSpineHand(self.cfg.retarget.hand), self.cfg.retarget.stage2.pad_radius))
         return self._regressors[seed]
 
@@ -341,7 +341,7 @@ class Pipeline:
         spec = {"stage": "retarget", "method": method, "seed": seed, "retarget": config_to_dict(rcfg),
                 "demos": {d.stem: d.digest for d in self.inputs}, "code": stage_code("retarget")}
         if method == "learned":
-            spec["regressor"] = {"samples": self.cfg.regressor_samples, "iterations": self.cfg.regressor_iterations}
+            spec["regressor"] = {"samples": self.cfg.regressor_samples, "neighbours": self.cfg.regressor_neighbours}
 
         def body(folder: Path, resume: bool) -> dict[str, Any]:
             hand = QuasiStaticSpineHand(rcfg.hand)
@@ -354,7 +354,7 @@ class Pipeline:
             if reg is not None:  # how well the baseline inverts its own simulated data (the report quotes it)
                 write_json_atomic(folder / "regressor.json", {
                     "train_error": reg.train_error_, "tip_spread": reg.tip_spread_, "samples": reg.samples,
-                    "iterations": reg.max_iter, "max_curl": reg.max_curl,
+                    "neighbours": reg.neighbours, "smoothness": reg.smoothness, "max_curl": reg.max_curl,
                     "sample_range": [reg.sample_lower_.tolist(), reg.sample_upper_.tolist()]})
             return {"nominal_rmse": rmse}
 

@@ -290,22 +290,23 @@ def _learned_fit(pipe: Pipeline) -> str:
         return ""
     err = 1e3 * np.array([f["train_error"] for f in fits])
     spread = 1e3 * np.array([f["tip_spread"] for f in fits])
-    text = (f"; fitted per seed on {fits[0]['samples']} simulated pairs ({fits[0]['iterations']} epochs, profiles up to "
-            f"{fits[0]['max_curl']} rad of curl), its held-out fingertip error on that data is {err.mean():.1f} mm "
-            f"(seeds {err.min():.1f}–{err.max():.1f}), against {spread.mean():.0f} mm for predicting the mean fingertip")
     span = max(abs(v) for v in fits[0]["sample_range"][1])
+    text = (f"; fitted per seed on {fits[0]['samples']} simulated pairs of smooth spine torque profiles within "
+            f"±{span:.2f} N·m, {fits[0]['neighbours']} candidates per query, continuity weight "
+            f"{fits[0]['smoothness']:g} m²/(N·m)²; its held-out fingertip error on that data is {err.mean():.1f} mm "
+            f"(seeds {err.min():.1f}–{err.max():.1f}), against {spread.mean():.0f} mm for predicting the mean fingertip")
     kin = [pipe.retarget_file("kinematic", s, d.stem) for s in range(pipe.cfg.seeds) for d in pipe.inputs]
     kin = [f for f in kin if f.is_file()]
     if kin:
         from softact.retarget import load_result
 
         need = float(np.percentile(np.concatenate([np.abs(load_result(f).actuation).ravel() for f in kin]), 95))
+        text += f"; the kinematic method's tracked actuations reach {need:.2f} N·m (95th percentile of |τ|)"
         if need > span:
-            text += (f". The tasks' targets lie outside that data: the kinematic method's tracked actuations reach "
-                     f"{need:.2f} N·m (95th percentile of |τ|) against the ±{span:.3f} N·m the profiles span, so on the "
-                     "tasks this baseline misses far more than on its own data, and the comparisons against it below "
-                     "are against a baseline that cannot reach the targets (sampling the whole torque range instead "
-                     "leaves its own-data error no better than the mean's)")
+            text += (", outside the sampled range, so on the tasks this baseline misses far more than on its own data "
+                     "and the comparisons against it below are against a baseline that cannot reach the targets")
+        else:
+            text += ", inside the sampled range"
     return text
 
 

@@ -10,6 +10,7 @@ import pytest
 
 from softact.cli import main
 from softact.demo import save_demo
+from softact.errors import InputError
 from softact.hands import QuasiStaticSpineHand, SpineHandConfig
 from softact.retarget import RetargetConfig
 from softact.retarget.pipeline import tracking_hand
@@ -20,33 +21,53 @@ from tests.meshes import tiny_demo
 
 
 def test_regressor_inverts_the_hand_on_its_training_distribution() -> None:
-    """A fitted regressor's actuation reaches held-out profile fingertips to a few mm."""
+    """A fitted inverse's actuation reaches held-out profile fingertips and the rest fingertips to a few mm."""
     hand = QuasiStaticSpineHand()
-    reg = KeypointRegressor(samples=3000, max_iter=200, random_state=0).fit(hand)
+    reg = KeypointRegressor(samples=20000, random_state=0).fit(hand)
     rng = np.random.default_rng(5)
     lo, hi = hand.actuation_limits()
     tau = reg.sample_actuations(lo[0], hi[0], 200, rng)
     tips = hand.fingertip_positions(np.repeat(tau[:, None], 3, axis=1))
     reached = hand.fingertip_positions(reg.predict(tips))
     err = np.linalg.norm(reached - tips, axis=-1)
-    assert np.sqrt(np.mean(err**2)) < 0.006
-    assert reg.train_error_ < 0.006
-    # Rest-pose fingertips need (almost) no torque.
-    rest = reg.predict(hand.fingertip_positions(hand.rest_actuation())[None])[0]
-    assert np.abs(rest).max() < 0.3 * hi.max()
+    assert np.sqrt(np.mean(err**2)) < 0.004
+    assert reg.train_error_ < 0.004 < 0.1 * reg.tip_spread_
+    rest_tips = hand.fingertip_positions(hand.rest_actuation())
+    assert np.linalg.norm(hand.fingertip_positions(reg.predict(rest_tips)) - rest_tips, axis=-1).max() < 0.004
 
 
-def test_regressor_samples_postures_not_the_torque_limits() -> None:
-    """With a study's 0.55 N·m limits the profiles stay in the posture range and the fit beats the mean by > 10×."""
+def test_regressor_lookup_is_the_brute_force_nearest_fingertip() -> None:
+    """predict returns the actuation of the training fingertip nearest the target (brute force over all kept samples)."""
+    hand = QuasiStaticSpineHand()
+    reg = KeypointRegressor(samples=2000, random_state=1).fit(hand)
+    frames, base = reg._frames(hand), hand.base_positions
+    stored = hand.fingertip_positions(np.repeat(reg.actuations_[:, None], 3, axis=1))  # (n, 3, 3)
+    targets = hand.fingertip_positions(np.random.default_rng(2).uniform(-0.04, 0.04, size=(30, 3, 14)))
+    got = reg.predict(targets)  # (30, 3, A)
+    for f in range(3):
+        local_stored = (stored[:, f] - base[f]) @ frames[f]
+        local_target = (targets[:, f] - base[f]) @ frames[f]
+        d = np.linalg.norm(local_target[:, None] - local_stored[None], axis=-1)
+        np.testing.assert_allclose(got[:, f], reg.actuations_[d.argmin(axis=1)])
+
+
+def test_regressor_trajectory_reaches_wound_fingers_without_jumping_branches() -> None:
+    """With a study's 0.55 N·m limits (15 rad of curl) the whole range is sampled; a smooth curl-up is tracked smoothly."""
     hand = QuasiStaticSpineHand(SpineHandConfig(torque_limit=0.55))
-    reg = KeypointRegressor(samples=6000, max_iter=300, random_state=0).fit(hand)
-    span = 0.2 * 2.5 / 7  # k · max_curl / J, N·m
-    np.testing.assert_allclose(reg.sample_upper_, span)
-    np.testing.assert_allclose(reg.sample_lower_, -span)
-    assert reg.train_error_ < 0.1 * reg.tip_spread_
-    # Over the whole limit range the inverse is a many-to-one tangle: no better than predicting the mean.
-    wide = KeypointRegressor(samples=2000, max_iter=100, max_curl=None, random_state=0).fit(hand)
-    assert wide.train_error_ > 0.5 * wide.tip_spread_
+    reg = KeypointRegressor(samples=100000, random_state=0).fit(hand)
+    np.testing.assert_allclose(reg.sample_upper_, 0.55)
+    np.testing.assert_allclose(reg.sample_lower_, -0.55)
+    ramp = np.linspace(0.0, 1.0, 120)[:, None, None]
+    tau = np.broadcast_to(ramp * np.tile([0.35, 0.1], 7), (120, 3, 14))  # curls to 7 × 0.35 / 0.2 ≈ 12 rad
+    tips = hand.fingertip_positions(tau)
+    smooth = reg.predict_trajectory(tips)
+    err = np.linalg.norm(hand.fingertip_positions(smooth) - tips, axis=-1)
+    assert np.sqrt(np.mean(err**2)) < 0.005
+    plain = KeypointRegressor(samples=100000, smoothness=0.0, random_state=0).fit(hand).predict_trajectory(tips)
+    jump, plain_jump = (np.percentile(np.abs(np.diff(a, axis=0)).max(axis=(1, 2)), 90) for a in (smooth, plain))
+    assert jump < 0.5 * plain_jump  # the prior keeps consecutive frames on one winding (0.25 vs 0.84 N·m)
+    with pytest.raises(InputError, match=r"tips: expected shape \(T, 3, 3\)"):
+        reg.predict_trajectory(tips[0])
 
 
 class _LongerSecondFinger(QuasiStaticSpineHand):
@@ -61,10 +82,8 @@ class _LongerSecondFinger(QuasiStaticSpineHand):
 
 def test_regressor_refuses_fingers_that_differ() -> None:
     """One regressor serves all fingers, so fitting it on a hand with a non-identical finger raises InputError."""
-    from softact.errors import InputError
-
     with pytest.raises(InputError, match="identical up to rotation"):
-        KeypointRegressor(samples=200, max_iter=5, random_state=0).fit(_LongerSecondFinger())
+        KeypointRegressor(samples=200, random_state=0).fit(_LongerSecondFinger())
 
 
 def test_method_configs() -> None:
@@ -98,7 +117,7 @@ def test_compare_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     path = save_demo(tiny_demo(), tmp_path / "tiny.npz")
     out = tmp_path / "cmp"
     rc = main(["compare-retarget", str(path), "--out", str(out), "--set", "seeds=2",
-               "--set", "regressor_samples=500", "--set", "regressor_iterations=20"])
+               "--set", "regressor_samples=500", "--set", "regressor_neighbours=4"])
     assert rc == 0
     report = json.loads((out / "metrics.json").read_text())
     assert {r["method"] for r in report["rows"]} == set(METHODS)

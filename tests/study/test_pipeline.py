@@ -296,7 +296,7 @@ def test_fem_diverged_worlds_are_listed_not_averaged(pinch: Path, tmp_path: Path
 
 def test_learned_baseline_fit_is_recorded_and_reported(pinch: Path, tmp_path: Path) -> None:
     """The learned baseline's retarget stage records how well it inverts its training data; the report quotes it."""
-    over = TINY + ["methods=[learned]", "seeds=1", "regressor_samples=3000", "regressor_iterations=200"]
+    over = TINY + ["methods=[learned]", "seeds=1", "regressor_samples=3000", "regressor_neighbours=8"]
     cfg = load_config(PipelineConfig, REPO / "configs" / "pipeline_quick.yaml", over)
     out = tmp_path / "run"
     Pipeline([pinch], cfg, out).run(("retarget", "replay", "report"))
