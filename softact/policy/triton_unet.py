@@ -128,7 +128,7 @@ class TritonSampler:
             raise InputError(f"dtype: expected torch.bfloat16, torch.float16 or torch.float32, got {dtype}")
         if not cuda and dtype != torch.float32:
             raise InputError(f"dtype: Triton's CPU interpreter computes {dtype} products wrongly; use torch.float32 on a CPU")
-        _import_kernels()
+        self._kernels = _import_kernels()
         if target_programs is None:
             target_programs = 2 * torch.cuda.get_device_properties(device).multi_processor_count if cuda else 4
         if not _pow2(max_tile) or max_tile < 256:
@@ -221,7 +221,7 @@ class TritonSampler:
         ``ln`` is one entry of a plan (``_plan(batch, horizon)[0]``); :meth:`sample` runs them all
         per step. Public for tests and profiling of single launches.
         """
-        conv_gemm = _import_kernels().conv_gemm
+        conv_gemm = self._kernels.conv_gemm
         args = ln.args
         if ln.film_offset is not None:
             args = {**args, "sf_ptr": step_film[ln.film_offset:]}
