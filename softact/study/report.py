@@ -381,6 +381,20 @@ def _policy_lines(pipe: Pipeline) -> list[str]:
     return lines
 
 
+def _nominal_lines(rep: list[dict[str, Any]]) -> list[str]:
+    """Where the learned lookup out-tracks the Jacobian tracker on the planning hand itself: say so, with the numbers."""
+    nominal = {m: 1e3 * float(np.mean([r["nominal_rmse"] for r in rep if r["method"] == m]))
+               for m in ("softact", "kinematic", "learned") if any(r["method"] == m for r in rep)}
+    if "learned" not in nominal or "kinematic" not in nominal or nominal["learned"] >= nominal["kinematic"]:
+        return []
+    soft = f" and SoftAct's by {nominal['softact']:.1f} mm" if "softact" in nominal else ""
+    return [f"- **Why the learned baseline tracks better:** already on the nominal planning hand, before any replay, the "
+            f"kinematic method's Jacobian tracker misses its own targets by {nominal['kinematic']:.1f} mm RMS (mean over "
+            f"tasks and seeds){soft}, while the learned lookup, which bypasses the tracker, misses by "
+            f"{nominal['learned']:.1f} mm: Stage 2's default tracking settings (`stage2.tracking_iterations`, `max_step`, "
+            "`damping`) lag the reference (`docs/retargeting.md`)."]
+
+
 def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any], rows: dict[str, Any], pipe: Pipeline) -> list[str]:
     out = []
     for key, label, claim in (("rmse_vs_baselines", "tracking RMSE", PAPER_RMSE_REDUCTION),
@@ -392,6 +406,7 @@ def _paper_bullets(tables: dict[str, list[dict[str, Any]]], facts: dict[str, Any
             out.append(f"- **{label[0].upper() + label[1:]}, SoftAct vs {base}:** lower on {c['better']} of {c['tasks']} tasks; best "
                        f"{100 * c['best']:+.0f} % ({best_task}), mean over tasks {100 * c['mean']:+.0f} %. The paper claims up to "
                        f"−{100 * claim:.0f} %.")
+    out += _nominal_lines(rows["replay"])
     rep = rows["replay"]
     if rep:
         n_ok = sum(bool(r["success"]) for r in rep)

@@ -303,3 +303,15 @@ def test_learned_baseline_fit_is_recorded_and_reported(pinch: Path, tmp_path: Pa
     fit = json.loads((out / "retarget" / "learned" / "seed0" / "regressor.json").read_text())
     assert 0 < fit["train_error"] < 0.2 * fit["tip_spread"] and fit["samples"] == 3000
     assert f"its held-out fingertip error on that data is {1e3 * fit['train_error']:.1f} mm" in (out / "report" / "results.md").read_text()
+
+
+def test_report_explains_a_learned_baseline_that_out_tracks_the_tracker() -> None:
+    """The report's nominal-tracking bullet quotes the per-method means, and only where learned beats kinematic."""
+    from softact.study.report import _nominal_lines
+
+    rows = [{"method": m, "nominal_rmse": v} for m, v in
+            (("kinematic", 0.008), ("kinematic", 0.010), ("learned", 0.001), ("learned", 0.002), ("softact", 0.011))]
+    (line,) = _nominal_lines(rows)
+    assert "by 9.0 mm RMS" in line and "SoftAct's by 11.0 mm" in line and "misses by 1.5 mm" in line
+    worse = [dict(r, nominal_rmse=0.02) if r["method"] == "learned" else r for r in rows]
+    assert _nominal_lines(worse) == [] and _nominal_lines([r for r in rows if r["method"] != "learned"]) == []
